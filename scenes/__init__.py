@@ -1,0 +1,1 @@
+"""Objects to put at the device's focus F. :mod:`scenes.pcb` is the synthetic PCB."""

@@ -1,0 +1,310 @@
+"""A synthetic printed circuit board (PCB) with three materials, built with trimesh.
+
+Geometry (lengths in [mm]): a square FR-4 board ``size_mm`` across and 1.6 mm thick, top
+face at z = 0 (the mirror focus F), covered by solder mask; silver traces (copper relief
+``copper_um`` = 35 µm, 1 oz copper, with an immersion-silver finish) and gold pads (ENIG:
+copper plus ≈ 5 µm Ni/Au, so pads stand ``copper_um + enig_um`` high and lie on top of traces
+they touch). The layout — IC footprints with rows of rectangular SMD pads, round through-hole
+and via pads, Manhattan traces — comes from ``layout_seed``.
+
+Materials (grayscale, Mitsuba mono):
+- substrate: solder mask as a rough dielectric coating over a diffuse base (``roughplastic``,
+  GGX, n = 1.5 for the epoxy-acrylate mask). Base albedo 0.12 (dark green mask seen in gray).
+  Roughness varies between α = 0.08 and 0.25 (``blendbsdf`` weighted by a noise texture),
+  albedo by a noise texture (relative std ``albedo_rel_std``).
+- silver: ``roughconductor`` with Mitsuba's ``Ag`` preset, GGX, α = 0.10 (immersion silver
+  is bright and fairly smooth), α modulated by noise (log-normal, ``alpha_log_std``).
+- gold: ``roughconductor`` with the ``Au`` preset, GGX, α = 0.20 (ENIG is satin: its nickel
+  underlayer is micro-rough), modulated likewise.
+All three carry a micro-normal perturbation (``normalmap`` from a random height field,
+RMS tilt ``normal_tilt_deg``), so the within-class scatter holds physical variation, not only
+Monte Carlo noise. The values are plausible mid-range choices for these finishes, fixed
+before any classification was run; they are not tuned to make a method win.
+
+Ground truth: :meth:`PCB.material_at` gives the top-most material at board points
+(gold > silver > substrate), from the layout itself — exact, unlike render-based ids.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import trimesh
+
+LABELS = ("substrate", "silver", "gold")
+SUBSTRATE, SILVER, GOLD = 0, 1, 2
+MIXED = -1  # a pixel that straddles two materials (left out of scoring)
+
+
+@dataclasses.dataclass(frozen=True)
+class PCBParams:
+    """Parameters of the synthetic PCB. Lengths in [mm] unless noted."""
+
+    size_mm: float = 20.0
+    thickness_mm: float = 1.6
+    copper_um: float = 35.0
+    enig_um: float = 5.0
+    layout_seed: int = 0
+    texture_seed: int = 1
+    n_ics: int = 3
+    n_traces: int = 28
+    n_vias: int = 14
+    trace_width_mm: tuple[float, float] = (0.25, 0.6)
+    # materials
+    substrate_albedo: float = 0.12
+    substrate_ior: float = 1.5
+    substrate_alpha: tuple[float, float] = (0.08, 0.25)
+    silver_alpha: float = 0.10
+    gold_alpha: float = 0.20
+    albedo_rel_std: float = 0.15
+    alpha_log_std: float = 0.3
+    normal_tilt_deg: float = 2.0
+    noise_scale_mm: float = 0.3
+    texture_res: int = 512
+
+    def __post_init__(self):
+        def positive(name):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"PCB parameter {name} must be a positive number, got {v!r}")
+        for name in ("size_mm", "thickness_mm", "copper_um", "substrate_albedo",
+                     "substrate_ior", "silver_alpha", "gold_alpha", "noise_scale_mm"):
+            positive(name)
+        for name in ("n_ics", "n_traces", "n_vias", "enig_um", "albedo_rel_std",
+                     "alpha_log_std", "normal_tilt_deg"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and v >= 0):
+                raise ValueError(f"PCB parameter {name} must be >= 0, got {v!r}")
+        if not (4 <= self.size_mm <= 40):
+            raise ValueError(f"PCB parameter size_mm must be in [4, 40] mm, got {self.size_mm}")
+        if not 0 < self.substrate_albedo < 1:
+            raise ValueError("PCB parameter substrate_albedo must be in (0, 1)")
+        if not (isinstance(self.texture_res, int) and self.texture_res >= 16):
+            raise ValueError("PCB parameter texture_res must be an integer >= 16")
+
+    def to_dict(self):
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PCBParams":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise ValueError(f"unknown PCB parameter(s): {sorted(unknown)}; "
+                             f"expected some of {sorted(names)}")
+        d = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+        return cls(**d)
+
+
+@dataclasses.dataclass
+class Layout:
+    """2-D features of the board: axis-aligned rectangles (x0, y0, x1, y1) and disks
+    (cx, cy, r), per material."""
+
+    silver_rects: list = dataclasses.field(default_factory=list)
+    gold_rects: list = dataclasses.field(default_factory=list)
+    gold_disks: list = dataclasses.field(default_factory=list)
+
+
+def _make_layout(p: PCBParams) -> Layout:
+    rng = np.random.default_rng(p.layout_seed)
+    half = 0.5 * p.size_mm
+    margin = 0.8
+    lay = Layout()
+    anchors = []  # pad centres that traces connect
+    # IC footprints: two rows of SMD pads
+    for _ in range(p.n_ics):
+        n_pads = int(rng.integers(4, 9))
+        pitch = float(rng.choice([0.65, 0.8, 1.0, 1.27]))
+        pw, ph = 0.55 * pitch, float(rng.uniform(0.9, 1.5))
+        body = float(rng.uniform(2.5, 4.5))
+        wid = (n_pads - 1) * pitch + pw
+        cx = float(rng.uniform(-half + margin + wid / 2, half - margin - wid / 2))
+        cy = float(rng.uniform(-half + margin + body / 2 + ph, half - margin - body / 2 - ph))
+        vertical = bool(rng.integers(0, 2))
+        for row in (-1, 1):
+            for k in range(n_pads):
+                x = cx - wid / 2 + pw / 2 + k * pitch
+                y = cy + row * (body / 2 + ph / 2)
+                r = (x - pw / 2, y - ph / 2, x + pw / 2, y + ph / 2)
+                if vertical:  # rotate the footprint by 90° about its centre
+                    r = (cx - (r[3] - cy), cy + (r[0] - cx), cx - (r[1] - cy), cy + (r[2] - cx))
+                    r = (min(r[0], r[2]), min(r[1], r[3]), max(r[0], r[2]), max(r[1], r[3]))
+                lay.gold_rects.append(r)
+                anchors.append((0.5 * (r[0] + r[2]), 0.5 * (r[1] + r[3])))
+    # through-hole / via pads
+    for _ in range(p.n_vias):
+        r = float(rng.uniform(0.3, 0.7))
+        c = rng.uniform(-half + margin, half - margin, size=2)
+        lay.gold_disks.append((float(c[0]), float(c[1]), r))
+        anchors.append((float(c[0]), float(c[1])))
+    # Manhattan traces: from a pad (or a random point) with 1-3 axis-aligned segments
+    lo, hi = -half + 0.3, half - 0.3
+    for _ in range(p.n_traces):
+        w = float(rng.uniform(*p.trace_width_mm))
+        if anchors and rng.random() < 0.8:
+            x, y = anchors[int(rng.integers(len(anchors)))]
+        else:
+            x, y = (float(v) for v in rng.uniform(lo, hi, size=2))
+        for _seg in range(int(rng.integers(1, 4))):
+            length = float(rng.uniform(1.0, 7.0)) * rng.choice([-1, 1])
+            if rng.random() < 0.5:
+                nx, ny = float(np.clip(x + length, lo, hi)), y
+            else:
+                nx, ny = x, float(np.clip(y + length, lo, hi))
+            lay.silver_rects.append((min(x, nx) - w / 2, min(y, ny) - w / 2,
+                                     max(x, nx) + w / 2, max(y, ny) + w / 2))
+            x, y = nx, ny
+    return lay
+
+
+def _noise(res: int, size_mm: float, scale_mm: float, rng) -> np.ndarray:
+    """Zero-mean, unit-variance Gaussian random field with correlation length ~scale_mm."""
+    white = rng.standard_normal((res, res))
+    k = np.fft.fftfreq(res, d=size_mm / res)
+    kx, ky = np.meshgrid(k, k, indexing="ij")
+    filt = np.exp(-2 * (math.pi * scale_mm) ** 2 * (kx ** 2 + ky ** 2))
+    field = np.real(np.fft.ifft2(np.fft.fft2(white) * filt))
+    field -= field.mean()
+    return field / field.std()
+
+
+class PCB:
+    """The synthetic PCB: layout, trimesh meshes, Mitsuba shapes and ground truth."""
+
+    def __init__(self, params: PCBParams | None = None):
+        self.params = params or PCBParams()
+        self.layout = _make_layout(self.params)
+        rng = np.random.default_rng(self.params.texture_seed)
+        p = self.params
+        self.textures = {
+            "albedo": _noise(p.texture_res, p.size_mm, p.noise_scale_mm, rng),
+            "substrate_rough": _noise(p.texture_res, p.size_mm, p.noise_scale_mm, rng),
+            "silver_rough": _noise(p.texture_res, p.size_mm, p.noise_scale_mm, rng),
+            "gold_rough": _noise(p.texture_res, p.size_mm, p.noise_scale_mm, rng),
+            "height": _noise(p.texture_res, p.size_mm, 0.5 * p.noise_scale_mm, rng),
+        }
+
+    # -- geometry ------------------------------------------------------------------------
+    def meshes(self) -> dict[str, trimesh.Trimesh]:
+        """One trimesh per material, in [mm]."""
+        p = self.params
+        cu = p.copper_um * 1e-3
+        au = cu + p.enig_um * 1e-3
+        board = trimesh.creation.box(extents=[p.size_mm, p.size_mm, p.thickness_mm])
+        board.apply_translation([0, 0, -0.5 * p.thickness_mm])
+
+        def slab(x0, y0, x1, y1, h):
+            b = trimesh.creation.box(extents=[x1 - x0, y1 - y0, h])
+            b.apply_translation([0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.5 * h])
+            return b
+
+        silver = [slab(*r, cu) for r in self.layout.silver_rects]
+        gold = [slab(*r, au) for r in self.layout.gold_rects]
+        for cx, cy, r in self.layout.gold_disks:
+            c = trimesh.creation.cylinder(radius=r, height=au, sections=48)
+            c.apply_translation([cx, cy, 0.5 * au])
+            gold.append(c)
+        out = {"substrate": board}
+        if silver:
+            out["silver"] = trimesh.util.concatenate(silver)
+        if gold:
+            out["gold"] = trimesh.util.concatenate(gold)
+        return out
+
+    def material_at(self, x, y) -> np.ndarray:
+        """Top-most material label at board points (x, y) [mm]: 0 substrate, 1 silver, 2 gold;
+        points off the board get :data:`MIXED`."""
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float)
+        lab = np.full(x.shape, SUBSTRATE, dtype=np.int8)
+        for x0, y0, x1, y1 in self.layout.silver_rects:
+            lab[(x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)] = SILVER
+        for x0, y0, x1, y1 in self.layout.gold_rects:
+            lab[(x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)] = GOLD
+        for cx, cy, r in self.layout.gold_disks:
+            lab[(x - cx) ** 2 + (y - cy) ** 2 <= r * r] = GOLD
+        half = 0.5 * self.params.size_mm
+        lab[(np.abs(x) > half) | (np.abs(y) > half)] = MIXED
+        return lab
+
+    # -- Mitsuba -------------------------------------------------------------------------
+    def _bitmap(self, arr):
+        from simulator.runtime import mi
+        return {"type": "bitmap", "bitmap": mi.Bitmap(np.ascontiguousarray(arr, np.float32)),
+                "raw": True, "filter_type": "bilinear", "wrap_mode": "clamp"}
+
+    def _normalmap(self):
+        p = self.params
+        h = self.textures["height"]
+        # scale the height field so that the RMS surface tilt is normal_tilt_deg
+        gx, gy = np.gradient(h, p.size_mm / p.texture_res)
+        rms = math.sqrt(float(np.mean(gx ** 2 + gy ** 2))) or 1.0
+        s = math.tan(math.radians(p.normal_tilt_deg)) / rms
+        n = np.stack([-s * gx, -s * gy, np.ones_like(h)], axis=-1)
+        n /= np.linalg.norm(n, axis=-1, keepdims=True)
+        return self._bitmap(0.5 * (n + 1.0))
+
+    def bsdfs(self) -> dict[str, dict]:
+        """Mitsuba BSDF dicts per material (see the module docstring)."""
+        p, t = self.params, self.textures
+        albedo = np.clip(p.substrate_albedo * (1 + p.albedo_rel_std * t["albedo"]), 0.01, 0.95)
+        blend = 1.0 / (1.0 + np.exp(-1.5 * t["substrate_rough"]))  # in (0, 1)
+        a_lo, a_hi = p.substrate_alpha
+
+        def plastic(alpha):
+            return {"type": "roughplastic", "distribution": "ggx", "alpha": float(alpha),
+                    "int_ior": float(p.substrate_ior), "ext_ior": 1.0,
+                    "diffuse_reflectance": self._bitmap(albedo), "nonlinear": False}
+
+        def conductor(material, alpha, tex):
+            a = np.clip(alpha * np.exp(p.alpha_log_std * tex), 0.02, 0.8)
+            return {"type": "roughconductor", "material": material, "distribution": "ggx",
+                    "alpha": self._bitmap(a)}
+
+        raw = {
+            "substrate": {"type": "blendbsdf", "weight": self._bitmap(blend),
+                          "bsdf_0": plastic(a_lo), "bsdf_1": plastic(a_hi)},
+            "silver": conductor("Ag", p.silver_alpha, t["silver_rough"]),
+            "gold": conductor("Au", p.gold_alpha, t["gold_rough"]),
+        }
+        if p.normal_tilt_deg > 0:
+            nm = self._normalmap()
+            return {k: {"type": "normalmap", "normalmap": nm, "bsdf": v} for k, v in raw.items()}
+        return raw
+
+    def mitsuba_shapes(self) -> dict:
+        """``{name: mi.Mesh}`` with BSDFs attached, ready for ``mi.load_dict``.
+
+        Texture coordinates are the planar map u = (x + s/2)/s, v = (y + s/2)/s.
+        """
+        from simulator.runtime import mi
+        bsdfs = self.bsdfs()
+        s = self.params.size_mm
+        out = {}
+        for name, mesh in self.meshes().items():
+            v = np.asarray(mesh.vertices, dtype=np.float32)
+            f = np.asarray(mesh.faces, dtype=np.uint32)
+            props = mi.Properties()
+            props["bsdf"] = mi.load_dict(bsdfs[name])
+            m = mi.Mesh(f"pcb_{name}", v.shape[0], f.shape[0], props=props,
+                        has_vertex_normals=False, has_vertex_texcoords=True)
+            params = mi.traverse(m)
+            params["vertex_positions"] = mi.Float(v.ravel())
+            params["faces"] = mi.UInt32(f.ravel())
+            uv = np.clip((v[:, :2] + 0.5 * s) / s, 0, 1).astype(np.float32)
+            params["vertex_texcoords"] = mi.Float(uv.ravel())
+            params.update()
+            out[f"pcb_{name}"] = m
+        return out
+
+    def export_ply(self, directory) -> list[str]:
+        """Write one PLY per material into ``directory``; returns the paths."""
+        import os
+        paths = []
+        for name, mesh in self.meshes().items():
+            path = os.path.join(directory, f"pcb_{name}.ply")
+            mesh.export(path)
+            paths.append(path)
+        return paths

@@ -1,0 +1,86 @@
+"""Rendering: images of a scene under patterns, and illumination series (eq. 9).
+
+``Renderer.render(patterns)`` returns one image channel per pattern from a single call; this
+implementation swaps patterns through ``mi.traverse`` and renders each (the one-pass
+reflectance-field renderer is a later rung). Images are radiance at the camera in relative
+units [W/(sr·m²)]: linear response, no noise, no tone mapping.
+
+Determinism: the Mitsuba seed of a pattern is derived from ``(seed, pattern name)``, so the
+same pattern rendered twice with the same seed gives the same image, and different patterns
+get independent noise.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+import zlib
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .patterns import Pattern
+from .runtime import dr, mi
+
+
+def pattern_seed(seed: int, name: str) -> int:
+    """The 32-bit Mitsuba seed for one pattern of a render with ``seed``."""
+    return (int(seed) * 0x9E3779B1 + zlib.crc32(name.encode())) % (2 ** 32)
+
+
+@dataclasses.dataclass
+class RenderStats:
+    images: int = 0
+    seconds: float = 0.0
+
+
+class Renderer:
+    """Renders images of a scene wrapper (e.g. :class:`simulator.scene.DistantScene`).
+
+    Parameters
+    ----------
+    scene:
+        The scene wrapper; it must have ``set_pattern(pattern)`` and ``.scene``.
+    spp:
+        Samples per pixel (>= 1).
+    seed:
+        Base seed (>= 0).
+    """
+
+    def __init__(self, scene, *, spp: int = 64, seed: int = 0):
+        if not (isinstance(spp, int) and spp >= 1):
+            raise ValueError(f"spp must be an integer >= 1, got {spp!r}")
+        if not (isinstance(seed, int) and seed >= 0):
+            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        self.scene = scene
+        self.spp = spp
+        self.seed = seed
+        self.stats = RenderStats()
+
+    def render_one(self, pattern: Pattern) -> np.ndarray:
+        """Image (H, W) float32 of the scene under one pattern."""
+        t0 = time.perf_counter()
+        self.scene.set_pattern(pattern)
+        img = mi.render(self.scene.scene, spp=self.spp, seed=pattern_seed(self.seed, pattern.name))
+        out = np.array(img, dtype=np.float32)[..., 0]
+        dr.sync_thread()
+        self.stats.images += 1
+        self.stats.seconds += time.perf_counter() - t0
+        return out
+
+    def render(self, patterns: Sequence[Pattern],
+               progress: Callable[[int], None] | None = None) -> np.ndarray:
+        """Images under each pattern, stacked (k, H, W) float32. ``progress(1)`` per image."""
+        patterns = list(patterns)
+        names = [p.name for p in patterns]
+        if len(set(names)) != len(names):
+            raise ValueError("pattern names must be unique within one render call")
+        out = np.empty((len(patterns), self.scene.resolution, self.scene.resolution), np.float32)
+        for i, p in enumerate(patterns):
+            out[i] = self.render_one(p)
+            if progress is not None:
+                progress(1)
+        return out
+
+    def describe(self) -> dict:
+        return {"spp": self.spp, "seed": self.seed, "variant": mi.variant(),
+                "mitsuba": mi.__version__, "drjit": dr.__version__}

@@ -1,0 +1,55 @@
+"""Mitsuba/Dr.Jit start-up: libLLVM discovery and variant selection.
+
+Every module that needs Mitsuba imports it through here (``from simulator.runtime import mi, dr``)
+so that ``DRJIT_LIBLLVM_PATH`` is set before drjit loads and one variant is active.
+"""
+from __future__ import annotations
+
+import os
+
+from . import _llvm
+
+#: Variants this project renders with: grayscale imaging (the paper's camera is monochrome).
+SUPPORTED_VARIANTS = ("llvm_ad_mono", "cuda_ad_mono")
+
+if "drjit" not in __import__("sys").modules:
+    try:
+        _llvm.configure()
+    except _llvm.LLVMNotFoundError:
+        # A CUDA machine may not need LLVM; the error is raised in set_variant() if it does.
+        if not os.environ.get("CATADIOPTRIC_VARIANT", "").startswith("cuda"):
+            raise
+
+import drjit as dr  # noqa: E402
+import mitsuba as mi  # noqa: E402
+
+
+def default_variant() -> str:
+    """``cuda_ad_mono`` where a CUDA GPU is usable, else ``llvm_ad_mono``.
+
+    ``CATADIOPTRIC_VARIANT`` overrides the choice.
+    """
+    env = os.environ.get("CATADIOPTRIC_VARIANT")
+    if env:
+        return env
+    try:
+        if dr.has_backend(dr.JitBackend.CUDA):
+            return "cuda_ad_mono"
+    except Exception:  # pragma: no cover - backend probing may fail on odd drivers
+        pass
+    return "llvm_ad_mono"
+
+
+def set_variant(name: str | None = None) -> str:
+    """Activate a Mitsuba variant (default: :func:`default_variant`) and return its name."""
+    name = name or default_variant()
+    if name not in SUPPORTED_VARIANTS:
+        raise ValueError(f"variant must be one of {SUPPORTED_VARIANTS}, got {name!r}")
+    if mi.variant() != name:
+        mi.set_variant(name)
+    return name
+
+
+set_variant()
+
+__all__ = ["mi", "dr", "set_variant", "default_variant", "SUPPORTED_VARIANTS"]
