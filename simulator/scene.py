@@ -38,7 +38,8 @@ class DistantScene:
     rung = "distant"
 
     def __init__(self, object_shapes: dict, basis: BasisPatterns, *, resolution: int = 128,
-                 field_mm: float = 18.0, envmap_width: int = 512, max_depth: int = 3):
+                 field_mm: float = 18.0, envmap_width: int = 512, max_depth: int = 3,
+                 sampler: str = "independent"):
         if not (isinstance(resolution, int) and 4 <= resolution <= 8192):
             raise ValueError(f"resolution must be an integer in [4, 8192] px, got {resolution!r}")
         if not (isinstance(field_mm, (int, float)) and field_mm > 0):
@@ -49,6 +50,7 @@ class DistantScene:
         self.resolution = resolution
         self.field_mm = float(field_mm)
         self.max_depth = max_depth
+        self.sampler = sampler
         self.raster = EnvmapRaster(basis, width=envmap_width)
         half = 0.5 * self.field_mm
         to_world = (mi.ScalarTransform4f().look_at(origin=[0, 0, 100.0], target=[0, 0, 0],
@@ -59,7 +61,7 @@ class DistantScene:
             "integrator": {"type": "path", "max_depth": max_depth, "hide_emitters": True},
             "sensor": {
                 "type": "orthographic", "to_world": to_world,
-                "sampler": {"type": "independent"},
+                "sampler": {"type": sampler},
                 "film": {"type": "hdrfilm", "width": resolution, "height": resolution,
                          "pixel_format": "luminance", "rfilter": {"type": "box"}},
             },

@@ -1,0 +1,63 @@
+"""``catadioptric`` command line."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _positive_int(s):
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {s!r}")
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
+    return v
+
+
+def _nonneg_int(s):
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {s!r}")
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="catadioptric", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+    d = sub.add_parser("demo", help="run the vertical slice on the default PCB")
+    d.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
+    d.add_argument("--rung", default="distant", choices=["distant"],
+                   help="fidelity rung for all renders (default distant)")
+    d.add_argument("--res", type=_positive_int, default=128, help="image size [px]")
+    d.add_argument("--spp", type=_positive_int, default=64, help="samples per pixel")
+    d.add_argument("--seed", type=_nonneg_int, default=1, help="render seed")
+    d.add_argument("--m", type=_positive_int, default=60, help="number of basis patterns")
+    d.add_argument("--delta", type=float, default=15.0, help="cap diameter δ [deg]")
+    d.add_argument("--max-depth", type=_positive_int, default=3, help="path depth (2 = direct)")
+    d.add_argument("--quiet", action="store_true", help="no progress output")
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "demo":
+            from .pipeline import DemoConfig, run_demo
+            cfg = DemoConfig(resolution=args.res, spp=args.spp, seed=args.seed, m=args.m,
+                             delta_deg=args.delta, max_depth=args.max_depth)
+            run_demo(args.out, cfg, quiet=args.quiet)
+    except (ValueError, TypeError, FileNotFoundError) as e:
+        print(f"catadioptric: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("catadioptric: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

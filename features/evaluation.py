@@ -1,0 +1,70 @@
+"""Unsupervised material classification of score images and its cross-validation.
+
+Protocol (section 4 of the paper, made leak-free):
+- Pixels labelled MIXED (straddling two materials) are left out; the rest are split into
+  ``n_splits`` = 10 stratified folds (shuffled with ``seed``).
+- In each fold, the feature extractor (FDA, PCA, …) is fitted on the training pixels only, so
+  no test pixel enters a pattern; k-means (k = number of classes, ``n_init`` restarts) is fitted
+  on the training pixels' scores; clusters are matched to labels by the Hungarian algorithm on
+  the training confusion matrix; test pixels are assigned to the nearest centre and scored.
+- Accuracy is the fraction of test pixels classified correctly, pooled over the folds.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+from sklearn.cluster import KMeans
+from sklearn.model_selection import StratifiedKFold
+
+
+def match_clusters(clusters: np.ndarray, labels: np.ndarray, k: int) -> np.ndarray:
+    """Map cluster index → label maximising agreement (Hungarian); returns an array (k,)."""
+    conf = np.zeros((k, k), dtype=np.int64)
+    np.add.at(conf, (clusters, labels), 1)
+    rows, cols = linear_sum_assignment(-conf)
+    mapping = np.zeros(k, dtype=np.int64)
+    mapping[rows] = cols
+    return mapping
+
+
+class KMeansClassifier:
+    """k-means on score vectors with Hungarian matching of clusters to labels."""
+
+    def __init__(self, k: int, *, seed: int = 0, n_init: int = 4):
+        self.k = k
+        self.seed = seed
+        self.n_init = n_init
+
+    def fit(self, scores: np.ndarray, labels: np.ndarray) -> "KMeansClassifier":
+        s = np.asarray(scores, dtype=float).reshape(len(labels), -1)
+        self.km_ = KMeans(self.k, n_init=self.n_init, random_state=self.seed).fit(s)
+        self.mapping_ = match_clusters(self.km_.labels_, labels, self.k)
+        return self
+
+    def predict(self, scores: np.ndarray) -> np.ndarray:
+        s = np.asarray(scores, dtype=float).reshape(scores.shape[0], -1)
+        return self.mapping_[self.km_.predict(s)]
+
+
+def cross_validated_accuracy(X: np.ndarray, y: np.ndarray,
+                             features: Callable[[np.ndarray, np.ndarray], Callable],
+                             *, n_splits: int = 10, seed: int = 0) -> float:
+    """Pooled test accuracy of k-means on features, by stratified k-fold CV (module docstring).
+
+    ``features(X_train, y_train)`` returns a function mapping pixel rows of X to score vectors
+    (fitted on the training fold only).
+    """
+    X = np.asarray(X, dtype=float)
+    y = np.asarray(y)
+    if X.shape[0] != y.shape[0]:
+        raise ValueError("X and y must have the same number of rows")
+    k = np.unique(y).size
+    correct = 0
+    folds = StratifiedKFold(n_splits=n_splits, shuffle=True, random_state=seed)
+    for train, test in folds.split(X, y):
+        transform = features(X[train], y[train])
+        clf = KMeansClassifier(k, seed=seed).fit(transform(X[train]), y[train])
+        correct += int(np.sum(clf.predict(transform(X[test])) == y[test]))
+    return correct / y.shape[0]

@@ -1,0 +1,116 @@
+"""Linear feature extractors whose loadings are illumination patterns (paper eqs. 8–10, 17).
+
+Both follow scikit-learn's estimator API (``fit``, ``transform``, fitted attributes ending in
+``_``). ``loadings_`` is W of shape (m, l): column k is the loading vector w_k, a pattern over
+the m basis images. ``transform(G) = G·W`` (eq. 9) *without centring*, because that is what
+the optics computes: the image under L_k = Σ_j w_jk L_j is Σ_j w_jk g_j (eq. 11–13), and no
+pattern can subtract a mean. A constant offset per feature changes nothing for k-means.
+
+Signs are made deterministic: each loading is flipped so that its entry of largest magnitude
+is positive.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+from sklearn.base import BaseEstimator, TransformerMixin
+from sklearn.utils.validation import check_array, check_is_fitted, check_X_y
+
+
+def _fix_signs(w: np.ndarray) -> np.ndarray:
+    idx = np.argmax(np.abs(w), axis=0)
+    s = np.sign(w[idx, np.arange(w.shape[1])])
+    s[s == 0] = 1
+    return w * s
+
+
+class _Linear(TransformerMixin, BaseEstimator):
+    def transform(self, X):
+        """Scores G·W [same units as G], shape (n, l)."""
+        check_is_fitted(self, "loadings_")
+        X = check_array(X, dtype=np.float64)
+        if X.shape[1] != self.loadings_.shape[0]:
+            raise ValueError(f"X has {X.shape[1]} features, the {type(self).__name__} was fitted "
+                             f"with {self.loadings_.shape[0]}")
+        return X @ self.loadings_
+
+    @property
+    def components_(self):
+        """W transposed, shape (l, m), as scikit-learn names it."""
+        check_is_fitted(self, "loadings_")
+        return self.loadings_.T
+
+
+class FDA(_Linear):
+    """Fisher's linear discriminant analysis (eq. 17) with shrinkage of S_W.
+
+    Parameters
+    ----------
+    n_components:
+        Number of discriminants l ≤ c − 1 (default c − 1).
+    shrinkage:
+        γ in [0, 1]: S_W ← (1 − γ)·S_W + γ·(tr S_W / m)·I, which keeps a singular
+        within-class scatter invertible (e.g. dark basis images with no variance).
+
+    Fitted attributes: ``classes_``, ``means_`` (c, m), ``loadings_`` (m, l) scaled so that the
+    pooled within-class covariance of the scores is the identity, ``eigenvalues_`` (l,).
+    """
+
+    def __init__(self, n_components: int | None = None, shrinkage: float = 1e-3):
+        self.n_components = n_components
+        self.shrinkage = shrinkage
+
+    def fit(self, X, y):
+        X, y = check_X_y(X, y, dtype=np.float64)
+        if not (0.0 <= self.shrinkage <= 1.0):
+            raise ValueError(f"shrinkage must be in [0, 1], got {self.shrinkage!r}")
+        self.classes_, yi = np.unique(y, return_inverse=True)
+        c = self.classes_.size
+        if c < 2:
+            raise ValueError("FDA needs at least two classes")
+        l = c - 1 if self.n_components is None else self.n_components
+        if not (isinstance(l, (int, np.integer)) and 1 <= l <= c - 1):
+            raise ValueError(f"n_components must be in [1, c - 1 = {c - 1}], got {l!r}")
+        n, m = X.shape
+        mean = X.mean(axis=0)
+        self.means_ = np.stack([X[yi == k].mean(axis=0) for k in range(c)])
+        centred = X - self.means_[yi]
+        sw = centred.T @ centred
+        d = self.means_ - mean
+        counts = np.bincount(yi)
+        sb = (d * counts[:, None]).T @ d
+        g = self.shrinkage
+        sw = (1 - g) * sw + g * np.trace(sw) / m * np.eye(m)
+        vals, vecs = scipy.linalg.eigh(sb, sw)
+        order = np.argsort(vals)[::-1][:l]
+        w = vecs[:, order] * np.sqrt(max(n - c, 1))
+        self.eigenvalues_ = vals[order]
+        self.loadings_ = _fix_signs(w)
+        self.n_features_in_ = m
+        return self
+
+
+class PCA(_Linear):
+    """Principal component analysis; loadings are the unit principal axes.
+
+    Fitted attributes: ``mean_`` (m,), ``loadings_`` (m, l), ``explained_variance_`` (l,),
+    ``explained_variance_ratio_`` (l,).
+    """
+
+    def __init__(self, n_components: int = 2):
+        self.n_components = n_components
+
+    def fit(self, X, y=None):
+        X = check_array(X, dtype=np.float64)
+        n, m = X.shape
+        l = self.n_components
+        if not (isinstance(l, (int, np.integer)) and 1 <= l <= min(n, m)):
+            raise ValueError(f"n_components must be in [1, {min(n, m)}], got {l!r}")
+        self.mean_ = X.mean(axis=0)
+        _, s, vt = np.linalg.svd(X - self.mean_, full_matrices=False)
+        var = s ** 2 / max(n - 1, 1)
+        self.explained_variance_ = var[:l]
+        self.explained_variance_ratio_ = var[:l] / var.sum()
+        self.loadings_ = _fix_signs(vt[:l].T.copy())
+        self.n_features_in_ = m
+        return self
