@@ -32,12 +32,12 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
     d.add_argument("--rung", default="distant", choices=["distant"],
                    help="fidelity rung for all renders (default distant)")
-    d.add_argument("--res", type=_positive_int, default=128, help="image size [px]")
+    d.add_argument("--res", type=_positive_int, default=96, help="image size [px]")
     d.add_argument("--spp", type=_positive_int, default=64, help="samples per pixel")
     d.add_argument("--seed", type=_nonneg_int, default=1, help="render seed")
     d.add_argument("--m", type=_positive_int, default=60, help="number of basis patterns")
     d.add_argument("--delta", type=float, default=15.0, help="cap diameter δ [deg]")
-    d.add_argument("--max-depth", type=_positive_int, default=3, help="path depth (2 = direct)")
+    d.add_argument("--max-depth", type=_positive_int, default=2, help="path depth (2 = direct)")
     d.add_argument("--quiet", action="store_true", help="no progress output")
     return p
 

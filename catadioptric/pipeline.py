@@ -32,13 +32,16 @@ OPTICAL_TOLERANCE = 0.02
 
 @dataclasses.dataclass(frozen=True)
 class DemoConfig:
-    resolution: int = 128
+    resolution: int = 96
     spp: int = 64
+    series_emitter_samples: int = 16
+    optical_emitter_samples: int = 128
+    fda_shrinkage: float = 0.3
     seed: int = 1
     m: int = 60
     delta_deg: float = 15.0
     field_mm: float = 18.0
-    max_depth: int = 3
+    max_depth: int = 2
     sampler: str = "multijitter"
     pca_components: int = 3
     n_splits: int = 10
@@ -80,7 +83,14 @@ def run_demo(out: str, config: DemoConfig = DemoConfig(), *, quiet: bool = False
         pcb = PCB(PCBParams(layout_seed=c.layout_seed))
         scene = DistantScene(pcb.mitsuba_shapes(), basis, resolution=c.resolution,
                              field_mm=c.field_mm, max_depth=c.max_depth, sampler=c.sampler)
-        renderer = Renderer(scene, spp=c.spp, seed=c.seed)
+        # direct-only rendering (max_depth 2) uses the `direct` integrator with several emitter
+        # samples; deeper paths use the scene's `path` integrator with spp scaled alike
+        direct = c.max_depth == 2
+        renderer = Renderer(scene, spp=c.spp * (1 if direct else c.series_emitter_samples),
+                            seed=c.seed, emitter_samples=c.series_emitter_samples if direct else None)
+        optical_renderer = Renderer(
+            scene, spp=c.spp * (1 if direct else c.optical_emitter_samples), seed=c.seed,
+            emitter_samples=c.optical_emitter_samples if direct else None)
         labels = pixel_labels(scene, pcb, c.label_supersample)
     scored = labels.ravel() >= 0
     y = labels.ravel()[scored].astype(int)
@@ -97,13 +107,13 @@ def run_demo(out: str, config: DemoConfig = DemoConfig(), *, quiet: bool = False
     Gs = G[scored]
 
     with timings.stage("fit_features"):
-        fda = FDA().fit(Gs, y)
+        fda = FDA(shrinkage=c.fda_shrinkage).fit(Gs, y)
         pca = PCA(n_components=c.pca_components).fit(Gs)
         fda_pairs = pattern_pairs(fda.loadings_, basis, prefix="fda_")
         pca_pairs = pattern_pairs(pca.loadings_, basis, prefix="pca_")
     with timings.stage("render_optical"):
-        fda_opt = optical_scores(fda_pairs, renderer, progress=bar.update)
-        pca_opt = optical_scores(pca_pairs, renderer, progress=bar.update)
+        fda_opt = optical_scores(fda_pairs, optical_renderer, progress=bar.update)
+        pca_opt = optical_scores(pca_pairs, optical_renderer, progress=bar.update)
     bar.close()
 
     shape = (c.resolution, c.resolution)
@@ -127,7 +137,8 @@ def run_demo(out: str, config: DemoConfig = DemoConfig(), *, quiet: bool = False
             Xu, y, lambda X, yy: (lambda Z: Z), n_splits=c.n_splits, seed=c.seed)
         for l in (1, 2):
             acc = cross_validated_accuracy(
-                Gs, y, lambda X, yy, l=l: FDA(n_components=l).fit(X, yy).transform,
+                Gs, y, lambda X, yy, l=l: FDA(n_components=l, shrinkage=c.fda_shrinkage)
+                .fit(X, yy).transform,
                 n_splits=c.n_splits, seed=c.seed)
             accuracy["fda"][str(sum(p.n_images for p in fda_pairs[:l]))] = acc
         for l in range(1, c.pca_components + 1):
@@ -184,7 +195,8 @@ def run_demo(out: str, config: DemoConfig = DemoConfig(), *, quiet: bool = False
         "basis": basis.to_dict(),
         "scene": scene.describe(),
         "pcb": pcb.params.to_dict(),
-        "render": renderer.describe(),
+        "render": {"series": renderer.describe(), "optical": optical_renderer.describe(),
+                   "mitsuba": renderer.describe()["mitsuba"]},
         "versions": {"catadioptric": simulator_version, "python": sys.version.split()[0]},
     }
     write_json(os.path.join(out, "summary.json"), summary)

@@ -49,4 +49,5 @@ def _jsonable(x):
 def write_npz(path, **arrays) -> None:
     """Write a compressed ``.npz`` atomically."""
     with atomic_path(path, suffix=".npz") as tmp:
-        np.savez_compressed(tmp, **arrays)
+        with open(tmp, "wb") as f:  # a file object: numpy would append ".npz" to a name
+            np.savez_compressed(f, **arrays)

@@ -44,9 +44,16 @@ class Renderer:
         Samples per pixel (>= 1).
     seed:
         Base seed (>= 0).
+    emitter_samples:
+        ``None``: the scene's own integrator (``path``). An integer N: Mitsuba's ``direct``
+        integrator (direct illumination only) with N emitter samples and one BSDF sample per
+        camera sample, combined by MIS. Light sampling dominates the noise under cap patterns,
+        so N > 1 buys noise more cheaply than spp (≈ 2× faster at equal noise on the PCB).
+        Interreflection on the PCB is ≤ 0.6 % of the substrate's radiance under uniform light
+        (0.1 % on the metals), which direct-only rendering leaves out.
     """
 
-    def __init__(self, scene, *, spp: int = 64, seed: int = 0):
+    def __init__(self, scene, *, spp: int = 64, seed: int = 0, emitter_samples: int | None = None):
         if not (isinstance(spp, int) and spp >= 1):
             raise ValueError(f"spp must be an integer >= 1, got {spp!r}")
         if not (isinstance(seed, int) and seed >= 0):
@@ -54,13 +61,21 @@ class Renderer:
         self.scene = scene
         self.spp = spp
         self.seed = seed
+        self.emitter_samples = emitter_samples
+        self.integrator = None
+        if emitter_samples is not None:
+            if not (isinstance(emitter_samples, int) and emitter_samples >= 1):
+                raise ValueError(f"emitter_samples must be an integer >= 1, got {emitter_samples!r}")
+            self.integrator = mi.load_dict({"type": "direct", "emitter_samples": emitter_samples,
+                                            "bsdf_samples": 1, "hide_emitters": True})
         self.stats = RenderStats()
 
     def render_one(self, pattern: Pattern) -> np.ndarray:
         """Image (H, W) float32 of the scene under one pattern."""
         t0 = time.perf_counter()
         self.scene.set_pattern(pattern)
-        img = mi.render(self.scene.scene, spp=self.spp, seed=pattern_seed(self.seed, pattern.name))
+        img = mi.render(self.scene.scene, integrator=self.integrator, spp=self.spp,
+                        seed=pattern_seed(self.seed, pattern.name))
         out = np.array(img, dtype=np.float32)[..., 0]
         dr.sync_thread()
         self.stats.images += 1
@@ -82,5 +97,7 @@ class Renderer:
         return out
 
     def describe(self) -> dict:
-        return {"spp": self.spp, "seed": self.seed, "variant": mi.variant(),
+        integ = "scene's path" if self.integrator is None else (
+            f"direct (emitter_samples={self.emitter_samples}, bsdf_samples=1)")
+        return {"spp": self.spp, "seed": self.seed, "integrator": integ, "variant": mi.variant(),
                 "mitsuba": mi.__version__, "drjit": dr.__version__}

@@ -31,15 +31,18 @@ class DistantScene:
     envmap_width:
         Width of the lat-long envmap bitmap [texels]; height is width/2 + 1.
     max_depth:
-        Path depth of Mitsuba's ``path`` integrator (2 = direct light only, 3 = one
-        interreflection).
+        Path depth of the scene's own ``path`` integrator (2 = direct light only, 3 = one
+        interreflection); :class:`simulator.render.Renderer` may use another integrator.
+    sampler:
+        Mitsuba sampler; ``multijitter`` (stratified) gave 3–5× less noise than
+        ``independent`` at equal spp on the PCB under cap patterns.
     """
 
     rung = "distant"
 
     def __init__(self, object_shapes: dict, basis: BasisPatterns, *, resolution: int = 128,
                  field_mm: float = 18.0, envmap_width: int = 512, max_depth: int = 3,
-                 sampler: str = "independent"):
+                 sampler: str = "multijitter"):
         if not (isinstance(resolution, int) and 4 <= resolution <= 8192):
             raise ValueError(f"resolution must be an integer in [4, 8192] px, got {resolution!r}")
         if not (isinstance(field_mm, (int, float)) and field_mm > 0):

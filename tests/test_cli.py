@@ -1,0 +1,47 @@
+"""The command line: a tiny end-to-end demo, and clear errors for bad input."""
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "catadioptric.cli", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=600)
+
+
+def test_demo_end_to_end(tmp_path):
+    out = tmp_path / "demo"
+    r = run("demo", "--out", str(out), "--res", "32", "--spp", "16", "--m", "30",
+            "--delta", "20", "--quiet")
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert set(s["optical_vs_digital"]) >= {"fda_1", "fda_2", "pca_1"}
+    assert set(s["accuracy"]) >= {"uniform", "fda", "pca"}
+    assert len(s["accuracy"]["fda"]) == 2  # l = 1, 2 discriminants
+    for curve in s["accuracy"].values():
+        for acc in curve.values():
+            assert 0.0 <= acc <= 1.0
+    assert s["timings_s"]["render_series"] > 0
+    for png in ("pcb_uniform.png", "fda_scores.png", "fda_joint_histogram.png"):
+        assert (out / png).stat().st_size > 1000
+    assert not [p for p in os.listdir(out) if p.endswith(".tmp")]  # atomic writes left no temp
+    assert s["render"]["mitsuba"].startswith("3.9")
+
+
+@pytest.mark.parametrize("args, word", [
+    (("demo", "--res", "0"), "--res"),
+    (("demo", "--spp", "many"), "--spp"),
+    (("demo", "--delta", "200", "--res", "8"), "delta_deg"),
+    (("demo", "--rung", "moon"), "--rung"),
+    (("frobnicate",), "invalid choice"),
+])
+def test_bad_input_is_one_clear_line(args, word, tmp_path):
+    r = run(*args, "--out", str(tmp_path / "x")) if args[0] == "demo" else run(*args)
+    assert r.returncode != 0
+    assert word in r.stderr
+    assert "Traceback" not in r.stderr

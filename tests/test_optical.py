@@ -1,0 +1,73 @@
+"""Optical FDA scores s⁺·g(L⁺) − s⁻·g(L⁻) equal the image-space scores G·w (eqs. 11–16).
+
+Noise-derived bound. Every image is rendered twice with independent seeds (1 and 2). For a
+score image, half the mean squared difference between the two renders estimates its noise
+variance: σ²_opt from the optical pairs, σ²_dig from G·w. If optical and image-space scores
+agree in expectation, RMS(optical₁ − digital₁) ≈ √(σ²_opt + σ²_dig). (σ²_dig is conservative:
+W is fitted on G₁, which makes G₁·w a little less noisy than G₂·w.) With ~800 scored pixels an
+RMS estimate has a relative standard error of about 1/√(2n) ≈ 2.5 % for Gaussian noise;
+heavy-tailed Monte Carlo noise roughly doubles it, so the factor 1.25 allows ≈ 5 standard
+errors. A power check shows the bound catches a real error: a combination with the wrong
+scale (10 %) on the negative part fails it.
+"""
+import numpy as np
+import pytest
+
+from features import FDA
+from features.optical import optical_scores, pattern_pairs
+from scenes.pcb import PCB, PCBParams
+from simulator.geometry import DeviceGeometry
+from simulator.patterns import BasisPatterns, basis_series
+from simulator.render import Renderer
+from simulator.scene import DistantScene
+
+FACTOR = 1.25
+
+
+@pytest.fixture(scope="module")
+def data():
+    from catadioptric.pipeline import pixel_labels
+    basis = BasisPatterns.regular(DeviceGeometry(), m=30, delta_deg=20)
+    pcb = PCB(PCBParams(texture_res=128))
+    scene = DistantScene(pcb.mitsuba_shapes(), basis, resolution=32, max_depth=2,
+                         envmap_width=256, sampler="multijitter")
+    labels = pixel_labels(scene, pcb, 4).ravel()
+    mask = labels >= 0
+    r1, r2 = Renderer(scene, spp=64, seed=1), Renderer(scene, spp=64, seed=2)
+    series = basis_series(basis)
+    G1 = r1.render(series).reshape(basis.m, -1).T
+    G2 = r2.render(series).reshape(basis.m, -1).T
+    fda = FDA().fit(G1[mask], labels[mask])
+    pairs = pattern_pairs(fda.loadings_, basis, prefix="fda_")
+    O1 = optical_scores(pairs, r1).reshape(len(pairs), -1)
+    O2 = optical_scores(pairs, r2).reshape(len(pairs), -1)
+    return dict(basis=basis, mask=mask, G1=G1, G2=G2, W=fda.loadings_, pairs=pairs, O1=O1,
+                O2=O2, r1=r1)
+
+
+def _bound(d, k):
+    m = d["mask"]
+    dig1, dig2 = (d["G1"] @ d["W"][:, k])[m], (d["G2"] @ d["W"][:, k])[m]
+    o1, o2 = d["O1"][k][m], d["O2"][k][m]
+    var_opt = np.mean((o1 - o2) ** 2) / 2
+    var_dig = np.mean((dig1 - dig2) ** 2) / 2
+    return FACTOR * np.sqrt(var_opt + var_dig), dig1, o1
+
+
+@pytest.mark.parametrize("k", [0, 1])
+def test_optical_equals_image_space_within_noise(data, k):
+    bound, dig, opt = _bound(data, k)
+    rms = np.sqrt(np.mean((opt - dig) ** 2))
+    assert rms <= bound
+    assert dig.std() > 3 * bound  # the score carries signal well above the noise
+
+
+def test_bound_has_power(data):
+    """A 10 % error in the scale of the negative part must break the bound."""
+    k = 0
+    pair = data["pairs"][k]
+    assert pair.scale_neg > 0 and pair.scale_pos > 0
+    imgs = data["r1"].render(pair.patterns).reshape(2, -1)
+    wrong = pair.scale_pos * imgs[0] - 0.9 * pair.scale_neg * imgs[1]
+    bound, dig, _ = _bound(data, k)
+    assert np.sqrt(np.mean((wrong[data["mask"]] - dig) ** 2)) > bound
