@@ -35,7 +35,7 @@ class DemoConfig:
     resolution: int = 96
     spp: int = 64
     series_emitter_samples: int = 16
-    optical_emitter_samples: int = 128
+    optical_emitter_samples: int = 192
     fda_shrinkage: float = 0.3
     seed: int = 1
     m: int = 60

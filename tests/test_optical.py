@@ -33,11 +33,13 @@ def data():
                          envmap_width=256, sampler="multijitter")
     labels = pixel_labels(scene, pcb, 4).ravel()
     mask = labels >= 0
-    r1, r2 = Renderer(scene, spp=64, seed=1), Renderer(scene, spp=64, seed=2)
+    # as in the demo: direct light, more emitter samples for the broad optical patterns
+    g1, g2 = (Renderer(scene, spp=16, seed=s, emitter_samples=16) for s in (1, 2))
+    r1, r2 = (Renderer(scene, spp=16, seed=s, emitter_samples=64) for s in (1, 2))
     series = basis_series(basis)
-    G1 = r1.render(series).reshape(basis.m, -1).T
-    G2 = r2.render(series).reshape(basis.m, -1).T
-    fda = FDA().fit(G1[mask], labels[mask])
+    G1 = g1.render(series).reshape(basis.m, -1).T
+    G2 = g2.render(series).reshape(basis.m, -1).T
+    fda = FDA(shrinkage=0.3).fit(G1[mask], labels[mask])
     pairs = pattern_pairs(fda.loadings_, basis, prefix="fda_")
     O1 = optical_scores(pairs, r1).reshape(len(pairs), -1)
     O2 = optical_scores(pairs, r2).reshape(len(pairs), -1)
@@ -58,6 +60,7 @@ def _bound(d, k):
 def test_optical_equals_image_space_within_noise(data, k):
     bound, dig, opt = _bound(data, k)
     rms = np.sqrt(np.mean((opt - dig) ** 2))
+    print(f"fda_{k + 1}: rms {rms:.4g}, bound {bound:.4g}, score std {dig.std():.4g}")
     assert rms <= bound
     assert dig.std() > 3 * bound  # the score carries signal well above the noise
 
