@@ -39,6 +39,22 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--delta", type=float, default=15.0, help="cap diameter δ [deg]")
     d.add_argument("--max-depth", type=_positive_int, default=2, help="path depth (2 = direct)")
     d.add_argument("--quiet", action="store_true", help="no progress output")
+
+    r = sub.add_parser("render", help="render an illumination series into one OpenEXR file")
+    r.add_argument("--scene", default=None,
+                   help="TOML scene config (default: the built-in defaults = scenes/pcb.toml)")
+    r.add_argument("--patterns", default="basis:60",
+                   help="'basis:N', 'uniform', or a file of weights over the basis (k × m)")
+    r.add_argument("--delta", type=float, default=None, help="cap diameter δ [deg]")
+    r.add_argument("--rung", default="distant", choices=["distant", "collimated", "device"])
+    r.add_argument("--res", type=_positive_int, default=None, help="image size [px]")
+    r.add_argument("--spp", type=_positive_int, default=None, help="samples per pixel")
+    r.add_argument("--seed", type=_nonneg_int, default=0, help="render seed")
+    r.add_argument("--out", required=True, help="output .exr (written atomically)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    i = sub.add_parser("info", help="print the metadata and channels of a series file")
+    i.add_argument("file")
     return p
 
 
@@ -50,6 +66,12 @@ def main(argv=None) -> int:
             cfg = DemoConfig(resolution=args.res, spp=args.spp, seed=args.seed, m=args.m,
                              delta_deg=args.delta, max_depth=args.max_depth)
             run_demo(args.out, cfg, quiet=args.quiet)
+        elif args.command == "render":
+            from .series_cmd import cmd_render
+            return cmd_render(args)
+        elif args.command == "info":
+            from .series_cmd import cmd_info
+            return cmd_info(args)
     except (ValueError, TypeError, FileNotFoundError) as e:
         print(f"catadioptric: error: {e}", file=sys.stderr)
         return 2

@@ -59,10 +59,7 @@ class Timings(dict):
 
 def pixel_labels(scene: DistantScene, pcb: PCB, supersample: int) -> np.ndarray:
     """Ground-truth label per pixel; MIXED where the pixel's subsamples disagree."""
-    pts = scene.pixel_points(supersample)
-    lab = pcb.material_at(pts[..., 0], pts[..., 1])
-    pure = np.all(lab == lab[..., :1], axis=-1)
-    return np.where(pure, lab[..., 0], MIXED).astype(np.int8)
+    return pcb.pixel_labels(scene.pixel_points(supersample))
 
 
 def _log(msg, quiet):

@@ -229,6 +229,14 @@ class PCB:
         lab[(np.abs(x) > half) | (np.abs(y) > half)] = MIXED
         return lab
 
+    def pixel_labels(self, points) -> np.ndarray:
+        """Label per pixel from (H, W, S, 2) board points of S subsamples each (e.g.
+        :meth:`simulator.scene.DistantScene.pixel_points`); MIXED where they disagree."""
+        points = np.asarray(points)
+        lab = self.material_at(points[..., 0], points[..., 1])
+        pure = np.all(lab == lab[..., :1], axis=-1)
+        return np.where(pure, lab[..., 0], MIXED).astype(np.int8)
+
     # -- Mitsuba -------------------------------------------------------------------------
     def _bitmap(self, arr):
         from simulator.runtime import mi

@@ -66,7 +66,7 @@ def read_series(path):
         raise SeriesFileError(f"no such series file: {path}")
     try:
         with OpenEXR.File(path, separate_channels=True) as f:
-            header = f.header()
+            header = dict(f.header())
             channels = {k: np.array(v.pixels) for k, v in f.channels().items()}
     except Exception as e:  # OpenEXR raises plain RuntimeErrors for corrupt/truncated files
         raise SeriesFileError(f"cannot read {path} as OpenEXR ({e})") from None

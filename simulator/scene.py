@@ -42,7 +42,7 @@ class DistantScene:
 
     def __init__(self, object_shapes: dict, basis: BasisPatterns, *, resolution: int = 128,
                  field_mm: float = 18.0, envmap_width: int = 512, max_depth: int = 3,
-                 sampler: str = "multijitter"):
+                 sampler: str = "multijitter", projector=None):
         if not (isinstance(resolution, int) and 4 <= resolution <= 8192):
             raise ValueError(f"resolution must be an integer in [4, 8192] px, got {resolution!r}")
         if not (isinstance(field_mm, (int, float)) and field_mm > 0):
@@ -54,6 +54,7 @@ class DistantScene:
         self.field_mm = float(field_mm)
         self.max_depth = max_depth
         self.sampler = sampler
+        self.projector = projector  # simulator.camera.ProjectorModel or None (ideal)
         self.raster = EnvmapRaster(basis, width=envmap_width)
         half = 0.5 * self.field_mm
         to_world = (mi.ScalarTransform4f().look_at(origin=[0, 0, 100.0], target=[0, 0, 0],
@@ -80,6 +81,8 @@ class DistantScene:
     def _envmap_data(self, pattern: Pattern) -> np.ndarray:
         """The envmap tensor Mitsuba 3.9 keeps: H × (W + 2) × 3, periodic columns padded."""
         img = self.raster.image(pattern)
+        if self.projector is not None:
+            img = self.projector.emitted(img)
         padded = np.concatenate([img[:, -1:], img, img[:, :1]], axis=1)
         return np.ascontiguousarray(np.repeat(padded[..., None], 3, axis=2), dtype=np.float32)
 

@@ -1,0 +1,102 @@
+"""Camera and projector models: linear camera with optional noise, quantisation and HDR merge;
+projector with a native gamma, its linearisation and optional quantisation. All off by default.
+
+Units: the camera's *signal* is radiance [W/(sr·m²)] × ``exposure`` (1.0 = full scale);
+:meth:`CameraModel.capture` returns radiance again (signal / exposure), so captured images are
+comparable with rendered ones whatever the exposure.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class CameraModel:
+    """Linear camera (the paper assumes a linear response, eq. 2).
+
+    exposure: gain from radiance to signal (1.0 = full scale). full_well: photo-electrons at
+    full scale, for Poisson shot noise (0 = none). read_noise: Gaussian read noise, std in
+    full-scale units (0 = none). bit_depth: ADC bits (0 = float, no clipping).
+    hdr_exposures: several exposures merged into one HDR image (paper: HDR capture): each
+    pixel is the weighted mean of signal/exposure over the exposures where it is not saturated.
+    """
+
+    exposure: float = 1.0
+    full_well: float = 0.0
+    read_noise: float = 0.0
+    bit_depth: int = 0
+    hdr_exposures: tuple = ()
+
+    def __post_init__(self):
+        if not self.exposure > 0:
+            raise ValueError(f"camera exposure must be > 0, got {self.exposure!r}")
+        if self.full_well < 0 or self.read_noise < 0:
+            raise ValueError("camera full_well and read_noise must be >= 0")
+        if not (0 <= int(self.bit_depth) <= 32):
+            raise ValueError(f"camera bit_depth must be in [0, 32], got {self.bit_depth!r}")
+        object.__setattr__(self, "hdr_exposures", tuple(float(e) for e in self.hdr_exposures))
+        if any(e <= 0 for e in self.hdr_exposures):
+            raise ValueError("camera hdr_exposures must be positive")
+
+    @property
+    def is_ideal(self) -> bool:
+        return (self.full_well == 0 and self.read_noise == 0 and self.bit_depth == 0
+                and not self.hdr_exposures)
+
+    def _single(self, signal, rng):
+        s = np.asarray(signal, dtype=np.float64)
+        if self.full_well > 0:
+            s = rng.poisson(np.clip(s, 0, None) * self.full_well) / self.full_well
+        if self.read_noise > 0:
+            s = s + rng.normal(0.0, self.read_noise, s.shape)
+        if self.bit_depth > 0:
+            q = 2 ** int(self.bit_depth) - 1
+            s = np.round(np.clip(s, 0.0, 1.0) * q) / q
+        return s
+
+    def capture(self, radiance, rng: np.random.Generator) -> np.ndarray:
+        """Captured image in radiance units [W/(sr·m²)], float32."""
+        radiance = np.asarray(radiance, dtype=np.float64)
+        if self.is_ideal:
+            return radiance.astype(np.float32)
+        if not self.hdr_exposures:
+            return (self._single(radiance * self.exposure, rng) / self.exposure).astype(np.float32)
+        num = np.zeros_like(radiance)
+        den = np.zeros_like(radiance)
+        for e in sorted(self.hdr_exposures):
+            t = e * self.exposure
+            s = self._single(radiance * t, rng)
+            w = (s < 0.95) & (s > 0.0) if self.bit_depth else np.ones(s.shape, bool)
+            num += np.where(w, s * t, 0.0)  # weight ∝ exposure: least relative noise
+            den += np.where(w, t * t, 0.0)
+        shortest = min(self.hdr_exposures) * self.exposure
+        fallback = self._single(radiance * shortest, rng) / shortest
+        out = np.where(den > 0, num / np.where(den > 0, den, 1.0), fallback)
+        return out.astype(np.float32)
+
+
+@dataclasses.dataclass(frozen=True)
+class ProjectorModel:
+    """Projector transfer: native y = x^gamma, driven with the linearised x = L^(1/gamma)
+    (the paper linearised with a colorimeter), optionally quantised to ``bits`` per pixel.
+    With bits = 0 the emitted radiance equals the requested one exactly."""
+
+    gamma: float = 1.0
+    bits: int = 0
+
+    def __post_init__(self):
+        if not (0.1 <= self.gamma <= 10):
+            raise ValueError(f"projector gamma must be in [0.1, 10], got {self.gamma!r}")
+        if not (0 <= int(self.bits) <= 16):
+            raise ValueError(f"projector bits must be in [0, 16], got {self.bits!r}")
+
+    def emitted(self, requested) -> np.ndarray:
+        """Emitted relative radiance for requested values in [0, 1]."""
+        L = np.clip(np.asarray(requested, dtype=np.float64), 0.0, 1.0)
+        if self.bits == 0:
+            return L.astype(np.float32)
+        q = 2 ** int(self.bits) - 1
+        drive = np.round(L ** (1.0 / self.gamma) * q) / q
+        return (drive ** self.gamma).astype(np.float32)

@@ -1,0 +1,81 @@
+"""Resumable rendering of an illumination series.
+
+Each finished pattern image is saved atomically as ``<parts>/<index>.npy`` next to the output,
+with ``<parts>/manifest.json`` holding a digest of the job (everything that changes the
+pixels). Run the same job again after Ctrl-C or SIGKILL and finished patterns are loaded, not
+re-rendered. Seeds are derived per pattern (:func:`simulator.render.pattern_seed`), so the
+result is bit-identical to an uninterrupted run. The parts folder is removed once the final
+file is written.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+
+import numpy as np
+
+from .io import atomic_path, write_json
+
+
+class ResumeMismatchError(ValueError):
+    """The parts folder belongs to a different job."""
+
+
+def job_digest(job: dict) -> str:
+    return hashlib.sha256(json.dumps(job, sort_keys=True, default=str).encode()).hexdigest()
+
+
+class SeriesParts:
+    """The on-disk store of finished pattern images of one job."""
+
+    def __init__(self, folder: str, job: dict):
+        self.folder = folder
+        self.digest = job_digest(job)
+        manifest = os.path.join(folder, "manifest.json")
+        if os.path.isdir(folder):
+            try:
+                with open(manifest) as f:
+                    old = json.load(f).get("digest")
+            except (OSError, ValueError):
+                old = None
+            if old != self.digest:
+                raise ResumeMismatchError(
+                    f"{folder} holds the partial results of a different job (other scene, "
+                    f"patterns, resolution, spp or seed); rerun that job, or delete the folder")
+        else:
+            os.makedirs(folder)
+            write_json(manifest, {"digest": self.digest, "job": job})
+
+    def _path(self, i: int) -> str:
+        return os.path.join(self.folder, f"{i:05d}.npy")
+
+    def done(self, i: int) -> bool:
+        return os.path.isfile(self._path(i))
+
+    def load(self, i: int) -> np.ndarray:
+        return np.load(self._path(i))
+
+    def save(self, i: int, image: np.ndarray) -> None:
+        with atomic_path(self._path(i), suffix=".npy") as tmp:
+            with open(tmp, "wb") as f:
+                np.save(f, np.asarray(image, dtype=np.float32))
+
+    def remove(self) -> None:
+        shutil.rmtree(self.folder, ignore_errors=True)
+
+
+def render_resumable(renderer, patterns, parts: SeriesParts, progress=None) -> np.ndarray:
+    """Images (k, H, W) of all patterns, rendering only those not yet in ``parts``."""
+    n = renderer.scene.resolution
+    out = np.empty((len(patterns), n, n), np.float32)
+    for i, p in enumerate(patterns):
+        if parts.done(i):
+            out[i] = parts.load(i)
+        else:
+            out[i] = renderer.render_one(p)
+            parts.save(i, out[i])
+        if progress is not None:
+            progress(1)
+    return out

@@ -1,0 +1,142 @@
+"""Illumination series files: EXR round trip, resume after SIGKILL, bad input."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from simulator.exr import SeriesFileError, read_series, series_matrix, write_series
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FAST = ["--res", "24", "--spp", "4", "--seed", "1", "--quiet"]
+
+
+def cli(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "catadioptric.cli", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=600, **kw)
+
+
+def test_exr_round_trip(tmp_path):
+    rng = np.random.default_rng(0)
+    imgs = rng.random((3, 5, 7)).astype(np.float32)
+    labels = rng.integers(-1, 3, (5, 7))
+    p = tmp_path / "s.exr"
+    write_series(p, imgs, ["a", "b+", "b-"], labels=labels, metadata={"spp": 3})
+    out, names, lab, meta = read_series(p)
+    assert names == ["a", "b+", "b-"] and meta["spp"] == 3
+    assert np.array_equal(out, imgs) and np.array_equal(lab, labels)
+    G, y, _ = series_matrix(p)
+    assert G.shape == (35, 3) and np.array_equal(G[:, 1], imgs[1].ravel())
+
+
+def test_corrupt_and_truncated_files(tmp_path):
+    p = tmp_path / "s.exr"
+    write_series(p, np.ones((2, 4, 4), np.float32), ["a", "b"])
+    data = p.read_bytes()
+    (tmp_path / "trunc.exr").write_bytes(data[: len(data) // 2])
+    (tmp_path / "junk.exr").write_bytes(b"not an exr at all")
+    for name in ("trunc.exr", "junk.exr", "missing.exr"):
+        with pytest.raises(SeriesFileError):
+            read_series(tmp_path / name)
+        r = cli("info", str(tmp_path / name))
+        assert r.returncode != 0 and "Traceback" not in r.stderr and "error" in r.stderr
+
+
+def test_render_info_and_load(tmp_path):
+    out = tmp_path / "s.exr"
+    r = cli("render", "--patterns", "basis:12", "--delta", "25", "--out", str(out), *FAST)
+    assert r.returncode == 0, r.stderr
+    G, y, meta = series_matrix(out)
+    assert G.shape == (24 * 24, 12) and y.shape == (24 * 24,)
+    assert meta["seed"] == 1 and meta["spp"] == 4 and meta["rung"] == "distant"
+    assert meta["device"]["focal_length_mm"] == 50.0 and "mitsuba" in meta["versions"]
+    assert len(meta["pattern_list"]) == 12 and np.all(G >= 0) and G.max() > 0
+    assert not os.path.exists(str(out) + ".parts")
+    info = cli("info", str(out))
+    assert info.returncode == 0 and "basis_011" in info.stdout and "label" in info.stdout
+
+
+def test_signed_weights_file_becomes_pairs(tmp_path):
+    w = np.zeros((2, 12))
+    w[0, [1, 2]] = [1.0, 0.5]
+    w[1, [3, 4]] = [2.0, -1.0]
+    np.save(tmp_path / "w.npy", w)
+    (tmp_path / "s.toml").write_text("[basis]\nm = 12\ndelta_deg = 25.0\n")
+    out = tmp_path / "w.exr"
+    r = cli("render", "--scene", str(tmp_path / "s.toml"), "--patterns", str(tmp_path / "w.npy"),
+            "--out", str(out), *FAST)
+    assert r.returncode == 0, r.stderr
+    _, names, _, meta = read_series(out)
+    assert names == ["w000", "w001+", "w001-"]
+    assert meta["patterns"]["pairs"][0]["scale_pos"] == 2.0
+
+
+def test_resume_after_sigkill_is_bit_identical(tmp_path):
+    args = ["render", "--patterns", "basis:30", "--delta", "20", "--res", "32", "--spp", "16",
+            "--seed", "5", "--quiet"]
+    ref = tmp_path / "ref.exr"
+    assert cli(*args, "--out", str(ref)).returncode == 0
+    out = tmp_path / "run.exr"
+    parts = str(out) + ".parts"
+    proc = subprocess.Popen([sys.executable, "-m", "catadioptric.cli", *args, "--out", str(out)],
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline:
+        if os.path.isdir(parts) and len([f for f in os.listdir(parts) if f.endswith(".npy")]) >= 8:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = len([f for f in os.listdir(parts) if f.endswith(".npy")])
+    assert 8 <= done < 30 and not out.exists()  # killed mid-run, no partial output
+    r = cli(*args, "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert out.read_bytes() == ref.read_bytes()
+    assert not os.path.exists(parts)
+
+
+@pytest.mark.parametrize("extra, word", [
+    (["--patterns", "basis:x"], "basis:N"),
+    (["--patterns", "nope.npy"], "no such file"),
+    (["--scene", "missing.toml"], "not found"),
+    (["--out", "s.png"], ".exr"),
+    (["--rung", "device"], "rung"),
+    (["--delta", "-4"], "delta_deg"),
+])
+def test_bad_input(tmp_path, extra, word):
+    args = ["render", "--out", str(tmp_path / "s.exr"), *FAST]
+    r = cli(*args, *extra)
+    assert r.returncode != 0 and word in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "s.exr").exists()
+
+
+@pytest.mark.parametrize("toml, word", [
+    ("[camera]\nresolutoin = 3\n", "resolutoin"),
+    ("[camera]\nresolution = 2\n", "resolution"),
+    ("[pcb]\nsize_mm = 1000\n", "size_mm"),
+    ("[lights]\n", "lights"),
+    ("[camera\n", "TOML"),
+])
+def test_bad_scene_config(tmp_path, toml, word):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(toml)
+    r = cli("render", "--scene", str(cfg), "--out", str(tmp_path / "s.exr"), *FAST)
+    assert r.returncode != 0 and word in r.stderr and "Traceback" not in r.stderr
+
+
+def test_existing_output_kept_on_bad_input(tmp_path):
+    out = tmp_path / "s.exr"
+    out.write_bytes(b"previous result")
+    r = cli("render", "--patterns", "nope.npy", "--out", str(out), *FAST)
+    assert r.returncode != 0 and out.read_bytes() == b"previous result"
+
+
+def test_channel_count_mismatch(tmp_path):
+    w = np.ones((2, 7))
+    np.save(tmp_path / "w.npy", w)
+    r = cli("render", "--patterns", str(tmp_path / "w.npy"), "--out", str(tmp_path / "s.exr"),
+            *FAST)
+    assert r.returncode != 0 and "(k, m = 60)" in r.stderr
