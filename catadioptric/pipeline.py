@@ -23,6 +23,7 @@ from simulator import __version__ as simulator_version
 from simulator.geometry import DeviceGeometry
 from simulator.io import write_json, write_npz
 from simulator.patterns import BasisPatterns, ProjectorRaster, basis_series, uniform_pattern
+from simulator.reflectance_field import OnePassRenderer
 from simulator.render import Renderer
 from simulator.scene import DistantScene
 
@@ -34,8 +35,10 @@ OPTICAL_TOLERANCE = 0.02
 class DemoConfig:
     resolution: int = 96
     spp: int = 64
+    series_spp: int = 1024
     series_emitter_samples: int = 16
-    optical_emitter_samples: int = 192
+    optical_emitter_samples: int = 128
+    one_pass: bool = True
     fda_shrinkage: float = 0.3
     seed: int = 1
     m: int = 60
@@ -85,6 +88,8 @@ def run_demo(out: str, config: DemoConfig = DemoConfig(), *, quiet: bool = False
         direct = c.max_depth == 2
         renderer = Renderer(scene, spp=c.spp * (1 if direct else c.series_emitter_samples),
                             seed=c.seed, emitter_samples=c.series_emitter_samples if direct else None)
+        series_renderer = (OnePassRenderer(scene, spp=c.series_spp, seed=c.seed)
+                           if c.one_pass and direct else renderer)
         optical_renderer = Renderer(
             scene, spp=c.spp * (1 if direct else c.optical_emitter_samples), seed=c.seed,
             emitter_samples=c.optical_emitter_samples if direct else None)
@@ -99,7 +104,11 @@ def run_demo(out: str, config: DemoConfig = DemoConfig(), *, quiet: bool = False
                file=sys.stderr)
     with timings.stage("render_series"):
         uniform = renderer.render([uniform_pattern()], progress=bar.update)[0]
-        series = renderer.render(basis_series(basis), progress=bar.update)  # (m, H, W)
+        if isinstance(series_renderer, OnePassRenderer):
+            series = series_renderer.render_basis()  # (m, H, W), all channels in one pass
+            bar.update(basis.m)
+        else:
+            series = renderer.render(basis_series(basis), progress=bar.update)
     G = series.reshape(basis.m, -1).T  # (n, m), eq. 9
     Gs = G[scored]
 
@@ -192,7 +201,8 @@ def run_demo(out: str, config: DemoConfig = DemoConfig(), *, quiet: bool = False
         "basis": basis.to_dict(),
         "scene": scene.describe(),
         "pcb": pcb.params.to_dict(),
-        "render": {"series": renderer.describe(), "optical": optical_renderer.describe(),
+        "render": {"uniform": renderer.describe(), "series": series_renderer.describe(),
+                   "optical": optical_renderer.describe(),
                    "mitsuba": renderer.describe()["mitsuba"]},
         "versions": {"catadioptric": simulator_version, "python": sys.version.split()[0]},
     }
