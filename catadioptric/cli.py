@@ -52,6 +52,19 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=_nonneg_int, default=0, help="render seed")
     r.add_argument("--out", required=True, help="output .exr (written atomically)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    cam = r.add_argument_group("camera and projector models (override [camera]/[projector])")
+    cam.add_argument("--exposure", type=float, help="gain radiance → signal (1 = full scale)")
+    cam.add_argument("--full-well", type=float, help="photo-electrons at full scale (shot noise)")
+    cam.add_argument("--read-noise", type=float, help="read noise std, full-scale units")
+    cam.add_argument("--bit-depth", type=int, help="ADC bits (0 = float)")
+    cam.add_argument("--hdr", help="comma-separated exposures merged into one HDR image")
+    cam.add_argument("--projector-gamma", type=float, help="native projector gamma")
+    cam.add_argument("--projector-bits", type=int, help="projector quantisation (0 = none)")
+
+    e = sub.add_parser("export", help="write the scene as plain Mitsuba XML + PLY meshes")
+    e.add_argument("--scene", default=None, help="TOML scene config")
+    e.add_argument("--out", required=True, help="output folder")
+    e.add_argument("--quiet", action="store_true")
 
     i = sub.add_parser("info", help="print the metadata and channels of a series file")
     i.add_argument("file")
@@ -69,6 +82,9 @@ def main(argv=None) -> int:
         elif args.command == "render":
             from .series_cmd import cmd_render
             return cmd_render(args)
+        elif args.command == "export":
+            from .series_cmd import cmd_export
+            return cmd_export(args)
         elif args.command == "info":
             from .series_cmd import cmd_info
             return cmd_info(args)

@@ -1,6 +1,8 @@
-"""``catadioptric render`` and ``catadioptric info``: illumination series as OpenEXR files."""
+"""``catadioptric render``, ``info`` and ``export``: illumination series as OpenEXR files, and
+the scene as plain Mitsuba (PLY + XML)."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
@@ -58,16 +60,76 @@ def parse_patterns(spec: str, basis):
                       "basis": basis.to_dict()}
 
 
-def cmd_render(args) -> int:
+def apply_overrides(cfg: dict, args) -> None:
+    """Command-line flags over the config file's [camera] and [projector] keys."""
+    from .config import _check
+    for flag, section, key in (("exposure", "camera", "exposure"),
+                               ("full_well", "camera", "full_well"),
+                               ("read_noise", "camera", "read_noise"),
+                               ("bit_depth", "camera", "bit_depth"),
+                               ("projector_gamma", "projector", "gamma"),
+                               ("projector_bits", "projector", "bits")):
+        v = getattr(args, flag, None)
+        if v is not None:
+            cfg[section][key] = v
+    if getattr(args, "hdr", None):
+        try:
+            cfg["camera"]["hdr_exposures"] = [float(x) for x in args.hdr.split(",")]
+        except ValueError:
+            raise ValueError(f"--hdr: expected comma-separated exposures, got {args.hdr!r}")
+    _check(cfg, "command line")
+
+
+def build_scene(cfg: dict):
+    """(geometry, basis, pcb, DistantScene) from a validated config."""
     from scenes.pcb import PCB, PCBParams
+    from simulator.camera import ProjectorModel
+    from simulator.geometry import DeviceGeometry
+    from simulator.patterns import BasisPatterns
+    from simulator.scene import DistantScene
+
+    geometry = DeviceGeometry(**cfg["device"])
+    basis = BasisPatterns.regular(geometry, m=cfg["basis"]["m"],
+                                  delta_deg=cfg["basis"]["delta_deg"])
+    projector = ProjectorModel(**cfg["projector"])
+    pcb = PCB(PCBParams.from_dict(cfg["pcb"]))
+    c, r = cfg["camera"], cfg["render"]
+    scene = DistantScene(pcb.mitsuba_shapes(), basis, resolution=c["resolution"],
+                         field_mm=c["field_mm"], envmap_width=r["envmap_width"],
+                         max_depth=r["max_depth"],
+                         projector=None if projector.bits == 0 else projector)
+    return geometry, basis, pcb, scene
+
+
+def cmd_export(args) -> int:
+    """Write DIR/scene.xml (plain Mitsuba 3), DIR/meshes/*.ply and DIR/textures/*.exr."""
+    from simulator.export import write_scene_xml
+    from simulator.patterns import uniform_pattern
+
+    cfg = load_scene_config(args.scene)
+    geometry, basis, pcb, scene = build_scene(cfg)
+    scene.set_pattern(uniform_pattern())
+    meshes = os.path.join(args.out, "meshes")
+    os.makedirs(meshes, exist_ok=True)
+    paths = pcb.export_ply(meshes)
+    bsdfs = pcb.bsdfs()
+    # face_normals: Mitsuba would otherwise compute smooth vertex normals for the boxes
+    shapes = {f"pcb_{m}": {"type": "ply", "filename": os.path.join("meshes", os.path.basename(p)),
+                           "face_normals": True,
+                           "bsdf": bsdfs[m]} for m, p in paths.items()}
+    write_scene_xml(os.path.join(args.out, "scene.xml"), scene.export_dict(shapes))
+    if not args.quiet:
+        print(f"wrote {args.out}/scene.xml and {len(paths)} PLY meshes (uniform pattern in the "
+              "envmap); render with: mitsuba -m llvm_ad_mono scene.xml", file=sys.stderr)
+    return 0
+
+
+def cmd_render(args) -> int:
     from simulator import __version__
     from simulator.camera import CameraModel, ProjectorModel
     from simulator.exr import write_series
-    from simulator.geometry import DeviceGeometry
-    from simulator.patterns import BasisPatterns
     from simulator.render import Renderer
     from simulator.runtime import dr, mi
-    from simulator.scene import DistantScene
     from simulator.series import SeriesParts, render_resumable
     from tqdm import tqdm
 
@@ -77,6 +139,7 @@ def cmd_render(args) -> int:
         raise ValueError(f"--rung {args.rung}: only the 'distant' rung is available so far "
                          "(the device rungs come with the device scene)")
     cfg = load_scene_config(args.scene)
+    apply_overrides(cfg, args)
     if args.res is not None:
         cfg["camera"]["resolution"] = args.res
     if args.spp is not None:
@@ -88,23 +151,17 @@ def cmd_render(args) -> int:
             cfg["basis"]["m"] = int(args.patterns.split(":", 1)[1])
         except ValueError:
             raise ValueError(f"--patterns {args.patterns}: expected basis:N with an integer N")
-    geometry = DeviceGeometry(**cfg["device"])
-    basis = BasisPatterns.regular(geometry, m=cfg["basis"]["m"], delta_deg=cfg["basis"]["delta_deg"])
+    geometry, basis, pcb, scene = build_scene(cfg)
     patterns, pattern_info = parse_patterns(args.patterns, basis)
     c, r = cfg["camera"], cfg["render"]
     camera = CameraModel(exposure=c["exposure"], full_well=c["full_well"],
                          read_noise=c["read_noise"], bit_depth=c["bit_depth"],
                          hdr_exposures=tuple(c["hdr_exposures"]))
     projector = ProjectorModel(**cfg["projector"])
-    pcb = PCB(PCBParams.from_dict(cfg["pcb"]))
 
     job = {"scene": cfg, "patterns": [p.to_dict() for p in patterns], "rung": args.rung,
            "seed": args.seed, "mitsuba": mi.__version__, "variant": mi.variant()}
     parts = SeriesParts(args.out + ".parts", job)
-    scene = DistantScene(pcb.mitsuba_shapes(), basis, resolution=c["resolution"],
-                         field_mm=c["field_mm"], envmap_width=r["envmap_width"],
-                         max_depth=r["max_depth"],
-                         projector=None if projector.bits == 0 else projector)
     direct = r["max_depth"] == 2
     renderer = Renderer(scene, spp=r["spp"] * (1 if direct else r["emitter_samples"]),
                         seed=args.seed, emitter_samples=r["emitter_samples"] if direct else None)
@@ -127,6 +184,7 @@ def cmd_render(args) -> int:
         "spp": r["spp"], "seed": args.seed, "scene_config": cfg,
         "scene_file": os.path.abspath(args.scene) if args.scene else None,
         "scene": scene.describe(), "render": renderer.describe(), "pcb": pcb.params.to_dict(),
+        "camera_model": dataclasses.asdict(camera), "projector_model": dataclasses.asdict(projector),
         "labels": {"-1": "mixed", "0": "substrate", "1": "silver", "2": "gold"},
         "units": "radiance [W/(sr·m²)], relative (pattern value 1 = full projector output)",
         "versions": {"catadioptric": __version__, "mitsuba": mi.__version__,
@@ -158,4 +216,4 @@ def cmd_info(args) -> int:
     return 0
 
 
-__all__ = ["cmd_render", "cmd_info", "ConfigError", "DEFAULT_SCENE", "RUNGS_PLANNED"]
+__all__ = ["cmd_render", "cmd_info", "cmd_export", "ConfigError", "DEFAULT_SCENE", "RUNGS_PLANNED"]

@@ -307,12 +307,17 @@ class PCB:
             out[f"pcb_{name}"] = m
         return out
 
-    def export_ply(self, directory) -> list[str]:
-        """Write one PLY per material into ``directory``; returns the paths."""
+    def export_ply(self, directory) -> dict[str, str]:
+        """Write one binary PLY per material (positions and the planar texture coordinates
+        used in Mitsuba, no normals) into ``directory``; returns {material: path}."""
         import os
-        paths = []
+
+        from simulator.export import write_ply
+        s = self.params.size_mm
+        paths = {}
         for name, mesh in self.meshes().items():
             path = os.path.join(directory, f"pcb_{name}.ply")
-            mesh.export(path)
-            paths.append(path)
+            v = np.asarray(mesh.vertices)
+            write_ply(path, v, mesh.faces, uv=np.clip((v[:, :2] + 0.5 * s) / s, 0, 1))
+            paths[name] = path
         return paths

@@ -72,6 +72,7 @@ class DistantScene:
             "emitter": {"type": "envmap", "to_world": mi.ScalarTransform4f(ENVMAP_TO_WORLD),
                         "bitmap": mi.Bitmap(self._envmap_data(uniform_pattern())[:, 1:-1])},
         }
+        self._base = dict(d)
         d.update(object_shapes)
         self.scene: mi.Scene = mi.load_dict(d)
         self.params = mi.traverse(self.scene)
@@ -96,6 +97,18 @@ class DistantScene:
         self.params[self._key] = mi.TensorXf(data)
         self.params.update()
         self.pattern = pattern
+
+    def export_dict(self, shapes: dict) -> dict:
+        """The scene as a plain dictionary (for :func:`simulator.export.write_scene_xml`):
+        camera, integrator and the envmap of the current pattern, plus ``shapes`` (which must
+        be file-based, e.g. ``ply``)."""
+        d = dict(self._base)
+        em = dict(d["emitter"])
+        em["bitmap"] = mi.Bitmap(self._envmap_data(self.pattern)[:, 1:-1])
+        em["to_world"] = ENVMAP_TO_WORLD
+        d["emitter"] = em
+        d.update(shapes)
+        return d
 
     @property
     def sensor(self):

@@ -29,7 +29,7 @@ def test_demo_end_to_end(tmp_path):
     assert s["timings_s"]["render_series"] > 0
     for png in ("pcb_uniform.png", "fda_scores.png", "fda_joint_histogram.png"):
         assert (out / png).stat().st_size > 1000
-    assert not [p for p in os.listdir(out) if p.endswith(".tmp")]  # atomic writes left no temp
+    assert not [p for p in os.listdir(out) if ".tmp" in p]  # atomic writes left no temp
     assert s["render"]["mitsuba"].startswith("3.9")
 
 

@@ -140,3 +140,41 @@ def test_channel_count_mismatch(tmp_path):
     r = cli("render", "--patterns", str(tmp_path / "w.npy"), "--out", str(tmp_path / "s.exr"),
             *FAST)
     assert r.returncode != 0 and "(k, m = 60)" in r.stderr
+
+
+def test_export_opens_in_plain_mitsuba(tmp_path):
+    """The exported XML loads with mi.load_file and renders what the in-memory scene renders."""
+    from simulator.runtime import mi
+    from catadioptric.config import load_scene_config
+    from catadioptric.series_cmd import build_scene
+    from simulator.patterns import uniform_pattern
+    from simulator.render import Renderer
+
+    toml = tmp_path / "s.toml"
+    toml.write_text("[camera]\nresolution = 24\n[pcb]\ntexture_res = 64\n")
+    r = cli("export", "--scene", str(toml), "--out", str(tmp_path / "x"), "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert sorted(os.listdir(tmp_path / "x" / "meshes")) == [
+        "pcb_gold.ply", "pcb_silver.ply", "pcb_substrate.ply"]
+    plain = mi.load_file(str(tmp_path / "x" / "scene.xml"))
+    imgs = [np.array(mi.render(plain, spp=64, seed=s))[..., 0] for s in (1, 2)]
+    *_, scene = build_scene(load_scene_config(str(toml)))
+    ours = Renderer(scene, spp=64, seed=3).render_one(uniform_pattern())
+    noise = np.sqrt(np.mean((imgs[0] - imgs[1]) ** 2) / 2)  # per-pixel noise of one render
+    # same scene: per-pixel difference consistent with the noise of two renders (×1.25, see
+    # test_optical.py); the mean within 4 standard errors
+    assert np.sqrt(np.mean((imgs[0] - ours) ** 2)) <= 1.25 * np.sqrt(2) * noise
+    assert abs(imgs[0].mean() - ours.mean()) <= 4 * np.sqrt(2) * noise / np.sqrt(ours.size)
+
+
+def test_camera_flags_quantise_the_series(tmp_path):
+    out = tmp_path / "q.exr"
+    r = cli("render", "--patterns", "uniform", "--exposure", "4", "--bit-depth", "8",
+            "--out", str(out), *FAST)
+    assert r.returncode == 0, r.stderr
+    imgs, _, _, meta = read_series(out)
+    codes = imgs * 4 * 255  # signal = radiance × exposure, on a 255-step scale
+    assert np.allclose(codes, np.round(codes), atol=1e-3)
+    assert meta["camera_model"]["bit_depth"] == 8 and meta["camera_model"]["exposure"] == 4.0
+    r = cli("render", "--patterns", "uniform", "--bit-depth", "99", "--out", str(out), *FAST)
+    assert r.returncode != 0 and "bit_depth" in r.stderr
