@@ -16,6 +16,7 @@ install: $(STAMP)
 
 demo: $(STAMP)
 	$(VENV)/bin/catadioptric demo --out out/demo
+	$(VENV)/bin/catadioptric report --out out/demo
 
 test: $(STAMP)
 	$(PY) -m pytest -q

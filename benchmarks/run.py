@@ -12,7 +12,7 @@ Writes ``OUT/bench.json`` and PNG charts:
     against the distant rung above it (relative RMS of the difference of high-spp images,
     with the noise part removed);
 (c) scaling of one-pass time with pixel count and with m;
-(d) the demo's time by stage (``make demo`` settings, read from its summary).
+(d) the time of ``make demo`` (demo + report) by stage, from its summary.
 
 Absolute times are figures for this machine; ratios are the claims. Medians of ``--repeat``
 runs are quoted for times.
@@ -62,7 +62,7 @@ def main(argv=None):
     p.add_argument("--out", default="out/bench")
     p.add_argument("--res", type=int, default=96)
     p.add_argument("--repeat", type=int, default=3)
-    p.add_argument("--skip-demo", action="store_true")
+    p.add_argument("--skip-demo", action="store_true", help="leave out (d), the demo's stages")
     a = p.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
     geometry = DeviceGeometry()
@@ -177,6 +177,8 @@ def main(argv=None):
     if not a.skip_demo:
         demo = os.path.join(a.out, "demo")
         subprocess.run([sys.executable, "-m", "catadioptric.cli", "demo", "--out", demo,
+                        "--quiet"], check=True)
+        subprocess.run([sys.executable, "-m", "catadioptric.cli", "report", "--out", demo,
                         "--quiet"], check=True)
         with open(os.path.join(demo, "summary.json")) as f:
             result["demo_timings_s"] = json.load(f)["timings_s"]

@@ -27,6 +27,9 @@ def _nonneg_int(s):
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="catadioptric", description=__doc__)
+    p.add_argument("--variant", choices=["llvm_ad_mono", "cuda_ad_mono"], default=None,
+                   help="Mitsuba variant (default: cuda_ad_mono where a CUDA GPU is present, "
+                        "else llvm_ad_mono)")
     sub = p.add_subparsers(dest="command", required=True)
     d = sub.add_parser("demo", help="run the vertical slice on the default PCB")
     d.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
@@ -39,6 +42,14 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--delta", type=float, default=15.0, help="cap diameter δ [deg]")
     d.add_argument("--max-depth", type=_positive_int, default=2, help="path depth (2 = direct)")
     d.add_argument("--quiet", action="store_true", help="no progress output")
+
+    rp = sub.add_parser("report", help="the paper's experiment in full + report.html "
+                                       "(reuses the demo's series in --out)")
+    rp.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
+    rp.add_argument("--fs-max", type=_positive_int, default=50, help="forward-selection steps")
+    rp.add_argument("--pca-max", type=_positive_int, default=25, help="PCA components")
+    rp.add_argument("--nmf-max", type=_positive_int, default=10, help="NMF components")
+    rp.add_argument("--quiet", action="store_true")
 
     r = sub.add_parser("render", help="render an illumination series into one OpenEXR file")
     r.add_argument("--scene", default=None,
@@ -73,12 +84,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if args.variant:
+        import os
+        os.environ["CATADIOPTRIC_VARIANT"] = args.variant  # read by simulator.runtime
     try:
         if args.command == "demo":
             from .pipeline import DemoConfig, run_demo
             cfg = DemoConfig(resolution=args.res, spp=args.spp, seed=args.seed, m=args.m,
                              delta_deg=args.delta, max_depth=args.max_depth)
             run_demo(args.out, cfg, quiet=args.quiet)
+        elif args.command == "report":
+            from .report import ReportConfig, run_report
+            run_report(args.out, cfg=ReportConfig(pca_max=args.pca_max, nmf_max=args.nmf_max,
+                                                  fs_max=args.fs_max), quiet=args.quiet)
         elif args.command == "render":
             from .series_cmd import cmd_render
             return cmd_render(args)

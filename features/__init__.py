@@ -5,6 +5,6 @@ scikit-learn transformers whose loadings W (m × l) become ± pattern pairs; :mo
 renders those pairs and compares optical with image-space scores; :mod:`.evaluation` does
 k-means classification and cross-validation.
 """
-from .linear import FDA, PCA
+from .linear import FDA, NMF, PCA
 
-__all__ = ["FDA", "PCA"]
+__all__ = ["FDA", "NMF", "PCA"]

@@ -68,3 +68,22 @@ def cross_validated_accuracy(X: np.ndarray, y: np.ndarray,
         clf = KMeansClassifier(k, seed=seed).fit(transform(X[train]), y[train])
         correct += int(np.sum(clf.predict(transform(X[test])) == y[test]))
     return correct / y.shape[0]
+
+
+def cross_validated_curve(X: np.ndarray, y: np.ndarray, features: Callable, levels,
+                          *, n_splits: int = 10, seed: int = 0) -> dict:
+    """Like :func:`cross_validated_accuracy` for *nested* features (PCA, FDA, a greedy
+    selection path): ``features(X_train, y_train)`` returns ``transform(Z, l)`` giving the
+    first l scores, so one fit per fold serves every level. Returns {l: pooled accuracy}."""
+    X = np.asarray(X, dtype=float)
+    y = np.asarray(y)
+    k = np.unique(y).size
+    levels = list(levels)
+    correct = dict.fromkeys(levels, 0)
+    folds = StratifiedKFold(n_splits=n_splits, shuffle=True, random_state=seed)
+    for train, test in folds.split(X, y):
+        transform = features(X[train], y[train])
+        for l in levels:
+            clf = KMeansClassifier(k, seed=seed).fit(transform(X[train], l), y[train])
+            correct[l] += int(np.sum(clf.predict(transform(X[test], l)) == y[test]))
+    return {l: correct[l] / y.shape[0] for l in levels}

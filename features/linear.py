@@ -114,3 +114,46 @@ class PCA(_Linear):
         self.loadings_ = _fix_signs(vt[:l].T.copy())
         self.n_features_in_ = m
         return self
+
+
+class NMF(_Linear):
+    """Non-negative matrix factorisation G ≈ H·Cᵀ (scikit-learn's ``NMF``); the non-negative
+    components C (m × l) are the loadings, so each is *one* emittable pattern (no ± pair).
+
+    The optical feature is the projection ``G·w_k`` (the image under L_k = Σ_j w_jk L_j),
+    not NMF's own non-negative least-squares coefficients, which no single capture gives.
+    Components are scaled to unit maximum (a pattern at full projector output). Fitted
+    attributes: ``loadings_``, ``reconstruction_err_``, ``n_iter_``, ``converged_``.
+    """
+
+    def __init__(self, n_components: int = 2, max_iter: int = 500, random_state: int = 0):
+        self.n_components = n_components
+        self.max_iter = max_iter
+        self.random_state = random_state
+
+    def fit(self, X, y=None):
+        from sklearn.decomposition import NMF as _SkNMF
+        X = check_array(X, dtype=np.float64)
+        if np.any(X < 0):
+            raise ValueError("NMF needs a non-negative illumination series")
+        n, m = X.shape
+        l = self.n_components
+        if not (isinstance(l, (int, np.integer)) and 1 <= l <= m):
+            raise ValueError(f"n_components must be in [1, {m}], got {l!r}")
+        import warnings
+
+        from sklearn.exceptions import ConvergenceWarning
+        scale = X.mean() or 1.0
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", ConvergenceWarning)
+            model = _SkNMF(n_components=l, init="nndsvda", max_iter=self.max_iter,
+                           random_state=self.random_state).fit(X / scale)
+        # not converged within max_iter: recorded, not fatal (the patterns are still usable)
+        self.converged_ = not any(issubclass(w.category, ConvergenceWarning) for w in caught)
+        self.n_iter_ = int(model.n_iter_)
+        c = model.components_.T  # (m, l)
+        c = c / np.maximum(c.max(axis=0, keepdims=True), 1e-300)
+        self.loadings_ = c
+        self.reconstruction_err_ = float(model.reconstruction_err_) * scale
+        self.n_features_in_ = m
+        return self

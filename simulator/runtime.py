@@ -46,7 +46,10 @@ def set_variant(name: str | None = None) -> str:
     if name not in SUPPORTED_VARIANTS:
         raise ValueError(f"variant must be one of {SUPPORTED_VARIANTS}, got {name!r}")
     if mi.variant() != name:
-        mi.set_variant(name)
+        try:
+            mi.set_variant(name)
+        except Exception as e:  # e.g. cuda_ad_mono without a CUDA driver
+            raise ValueError(f"cannot use Mitsuba variant {name!r}: {e}") from None
     return name
 
 

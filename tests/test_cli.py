@@ -32,6 +32,18 @@ def test_demo_end_to_end(tmp_path):
     assert not [p for p in os.listdir(out) if ".tmp" in p]  # atomic writes left no temp
     assert s["render"]["mitsuba"].startswith("3.9")
 
+    # the full experiment on the same series (reused, not re-rendered)
+    r = run("report", "--out", str(out), "--fs-max", "3", "--pca-max", "3", "--nmf-max", "2",
+            "--quiet")
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert set(s["accuracy"]) == {"uniform", "fda", "pca", "nmf", "fs"}
+    assert len(s["accuracy"]["fs"]) == 3 and len(s["accuracy"]["nmf"]) == 2
+    assert {c["claim"] for c in s["claims"]} >= {"optical and image-space scores agree"}
+    assert set(s["cross_board"]) >= {"fda", "pca", "fs", "uniform"}
+    page = (out / "report.html").read_text()
+    assert "data:image/png;base64," in page and "http://" not in page and "https://" not in page
+
 
 @pytest.mark.parametrize("args, word", [
     (("demo", "--res", "0"), "--res"),
