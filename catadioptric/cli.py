@@ -72,6 +72,15 @@ def build_parser() -> argparse.ArgumentParser:
     cam.add_argument("--projector-gamma", type=float, help="native projector gamma")
     cam.add_argument("--projector-bits", type=int, help="projector quantisation (0 = none)")
 
+    v = sub.add_parser("validate-geometry", help="check the device geometry by ray tracing")
+    v.add_argument("--out", default="out/geometry", help="output folder")
+    v.add_argument("--focal-length", type=float, default=50.0, help="mirror focal length f [mm]")
+    v.add_argument("--hole-radius", type=float, default=13.0, help="hole radius [mm]")
+    v.add_argument("--rings", type=_positive_int, default=160, help="mirror tessellation rings")
+    v.add_argument("--segments", type=_positive_int, default=256, help="mirror segments")
+    v.add_argument("--rays", type=_positive_int, default=20000, help="rays traced")
+    v.add_argument("--quiet", action="store_true")
+
     e = sub.add_parser("export", help="write the scene as plain Mitsuba XML + PLY meshes")
     e.add_argument("--scene", default=None, help="TOML scene config")
     e.add_argument("--out", required=True, help="output folder")
@@ -100,6 +109,9 @@ def main(argv=None) -> int:
         elif args.command == "render":
             from .series_cmd import cmd_render
             return cmd_render(args)
+        elif args.command == "validate-geometry":
+            from .geometry_cmd import cmd_validate_geometry
+            return cmd_validate_geometry(args)
         elif args.command == "export":
             from .series_cmd import cmd_export
             return cmd_export(args)

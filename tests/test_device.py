@@ -1,0 +1,55 @@
+"""The paraboloid mirror as a Mitsuba mesh reproduces Φ (eq. 5) for traced rays."""
+import math
+
+import numpy as np
+import pytest
+
+from simulator.device import paraboloid_mesh, trace_phi
+from simulator.geometry import DeviceGeometry
+
+GEOM = DeviceGeometry()
+
+
+def test_phi_against_traced_rays():
+    r = trace_phi(GEOM, n_rays=5000)
+    assert r["hit_fraction"] == 1.0
+    assert r["error_deg"].max() <= 0.05
+    assert r["theta"].min() >= GEOM.theta_min and r["theta"].max() <= math.radians(89)
+    assert r["miss_mm"].max() < 0.05  # the rays pass through F
+
+
+def test_tessellation_error_converges_quadratically():
+    coarse = trace_phi(GEOM, n_rays=3000, rings=40, segments=64)["error_deg"].max()
+    fine = trace_phi(GEOM, n_rays=3000, rings=80, segments=128)["error_deg"].max()
+    assert 2.5 < coarse / fine < 6  # ≈ 4 for second-order convergence
+
+
+def test_mesh_geometry():
+    m = paraboloid_mesh(GEOM, rings=20, segments=32)
+    v = np.asarray(m.vertices)
+    r = np.hypot(v[:, 0], v[:, 1])
+    np.testing.assert_allclose(v[:, 2], GEOM.mirror_z(r), atol=1e-9)
+    assert r.min() == pytest.approx(GEOM.hole_radius_mm) and r.max() == pytest.approx(GEOM.rim_radius_mm)
+    n = np.asarray(m.vertex_normals)
+    assert np.all(n[:, 2] < 0)  # normals face F (the reflecting side)
+    with pytest.raises(ValueError, match="rings"):
+        paraboloid_mesh(GEOM, rings=1)
+
+
+def test_validate_geometry_command(tmp_path):
+    import json
+    import subprocess
+    import sys
+    root = __import__("os").path.dirname(__import__("os").path.dirname(__file__))
+    r = subprocess.run([sys.executable, "-m", "catadioptric.cli", "validate-geometry", "--out",
+                        str(tmp_path), "--rays", "2000", "--quiet"], cwd=root or ".",
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    g = json.loads((tmp_path / "geometry.json").read_text())
+    assert g["phi_max_error_deg"] <= 0.05
+    assert g["theta_min_deg"] == pytest.approx(GEOM.theta_min_deg)
+    assert (tmp_path / "mirror.ply").stat().st_size > 10000 and (tmp_path / "phi_error.png").exists()
+    bad = subprocess.run([sys.executable, "-m", "catadioptric.cli", "validate-geometry", "--out",
+                          str(tmp_path), "--hole-radius", "500"], cwd=root or ".",
+                         capture_output=True, text=True, timeout=300)
+    assert bad.returncode != 0 and "hole_radius_mm" in bad.stderr and "Traceback" not in bad.stderr
