@@ -13,7 +13,7 @@ import os
 
 import numpy as np
 
-from .io import atomic_path
+from .io import _jsonable, atomic_path
 
 META_KEY = "catadioptric"
 LABEL_CHANNEL = "label"
@@ -47,14 +47,6 @@ def write_series(path, images: np.ndarray, names: list[str], *, labels=None,
     with atomic_path(path, suffix=".exr") as tmp:
         with OpenEXR.File(header, channels) as f:
             f.write(tmp)
-
-
-def _jsonable(x):
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
 
 
 def read_series(path):

@@ -210,10 +210,8 @@ class OnePassRenderer:
 
     def __init__(self, scene, *, spp: int = 64, seed: int = 0, cap_samples: int = 1,
                  bsdf_sampling: bool = False):
-        if not (isinstance(spp, int) and spp >= 1):
-            raise ValueError(f"spp must be an integer >= 1, got {spp!r}")
-        if not (isinstance(seed, int) and seed >= 0):
-            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        from .render import check_spp_seed
+        check_spp_seed(spp, seed)
         self.scene = scene
         self.spp = spp
         self.seed = seed

@@ -22,6 +22,14 @@ from .patterns import Pattern
 from .runtime import dr, mi
 
 
+def check_spp_seed(spp, seed) -> None:
+    """Validate the sample count and seed that every renderer takes."""
+    if not (isinstance(spp, int) and spp >= 1):
+        raise ValueError(f"spp must be an integer >= 1, got {spp!r}")
+    if not (isinstance(seed, int) and seed >= 0):
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+
+
 def pattern_seed(seed: int, name: str) -> int:
     """The 32-bit Mitsuba seed for one pattern of a render with ``seed``."""
     return (int(seed) * 0x9E3779B1 + zlib.crc32(name.encode())) % (2 ** 32)
@@ -54,10 +62,7 @@ class Renderer:
     """
 
     def __init__(self, scene, *, spp: int = 64, seed: int = 0, emitter_samples: int | None = None):
-        if not (isinstance(spp, int) and spp >= 1):
-            raise ValueError(f"spp must be an integer >= 1, got {spp!r}")
-        if not (isinstance(seed, int) and seed >= 0):
-            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        check_spp_seed(spp, seed)
         self.scene = scene
         self.spp = spp
         self.seed = seed
