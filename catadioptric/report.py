@@ -32,7 +32,7 @@ import numpy as np
 from features import FDA, NMF, PCA
 from features.evaluation import (KMeansClassifier, cross_validated_accuracy,
                                  cross_validated_curve)
-from features.optical import pattern_pairs
+from features.optical import optical_scores, pattern_pairs
 from features.selection import ForwardSelection
 from scenes.pcb import LABELS, PCB, PCBParams
 from simulator.geometry import DeviceGeometry
@@ -199,18 +199,38 @@ def _second_board(c, cfg, basis, X, y, U1, fda, pca, log):
         return float(np.mean(clf.predict(test_scores) == y2))
 
     out = {"uniform": {"1": inspect(U1[:, None], U2.ravel()[m2][:, None])}}
+    n_pca = min(10, pca.loadings_.shape[1])
     pairs_f = pattern_pairs(fda.loadings_, basis, prefix="f")
-    pairs_p = pattern_pairs(pca.loadings_, basis, prefix="p")
-    out["fda"] = {str(k_): inspect(X @ fda.loadings_[:, :l], X2 @ fda.loadings_[:, :l])
+    pairs_p = pattern_pairs(pca.loadings_[:, :n_pca], basis, prefix="p")
+    # board 2 is inspected *optically*: the board-1 patterns are projected onto it
+    rend2 = Renderer(scene2, spp=c.spp, seed=c.seed + 200,
+                     emitter_samples=c.series_emitter_samples)
+    log("projecting the first board's FDA and PCA patterns onto the second …")
+    opt_f = optical_scores(pairs_f, rend2).reshape(len(pairs_f), -1)[:, m2].T
+    opt_p = optical_scores(pairs_p, rend2).reshape(len(pairs_p), -1)[:, m2].T
+    out["fda"] = {str(k_): inspect(X @ fda.loadings_[:, :l], opt_f[:, :l])
                   for l, k_ in zip((1, 2), _counts(pairs_f))}
-    out["pca"] = {str(k_): inspect(X @ pca.loadings_[:, :l], X2 @ pca.loadings_[:, :l])
-                  for l, k_ in zip(range(1, min(10, pca.loadings_.shape[1]) + 1), _counts(pairs_p))}
+    out["pca"] = {str(k_): inspect(X @ pca.loadings_[:, :l], opt_p[:, :l])
+                  for l, k_ in zip(range(1, n_pca + 1), _counts(pairs_p))}
+    image_space = {
+        "fda": {str(k_): inspect(X @ fda.loadings_[:, :l], X2 @ fda.loadings_[:, :l])
+                for l, k_ in zip((1, 2), _counts(pairs_f))},
+        "pca": {str(k_): inspect(X @ pca.loadings_[:, :l], X2 @ pca.loadings_[:, :l])
+                for l, k_ in zip(range(1, n_pca + 1), _counts(pairs_p))}}
+    # forward selection picks basis patterns: their captures are board 2's basis images
     fs = ForwardSelection(n_features=10, random_state=c.seed).fit(X, y)
     out["fs"] = {str(l): inspect(X[:, fs.selected_[:l]], X2[:, fs.selected_[:l]])
                  for l in range(1, 11)}
     out["basis_all"] = {str(basis.m): inspect(X, X2)}
     out = {k_: {i: round(a, 4) for i, a in v.items()} for k_, v in out.items()}
+    out["image_space"] = {k_: {i: round(a, 4) for i, a in v.items()}
+                          for k_, v in image_space.items()}
     out["pixels"] = int(m2.sum())
+    out["protocol"] = ("patterns, k-means centres and cluster labels from all scored pixels of "
+                       "board 1; board 2 captured optically under the FDA and PCA patterns "
+                       f"(direct, {c.series_emitter_samples} emitter samples, spp {c.spp}); "
+                       "FS and the full basis use board 2's basis images; NMF is not inspected "
+                       "across boards; 'image_space' gives G₂·W for comparison")
     out["board"] = {"layout_seed": cfg.second_layout_seed, "texture_seed": cfg.second_texture_seed}
     log("second board:", json.dumps(out))
     return out
@@ -255,7 +275,8 @@ def _figures(out, acc, cross, fda_pairs, pca_pairs, X, y, basis, raster, figures
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
     for ax, data, title in ((axes[0], acc, "10-fold CV, one board"),
                             (axes[1], {k: v for k, v in cross.items() if isinstance(v, dict)
-                                       and k not in ("board",)}, "trained on board 1, inspecting board 2")):
+                                       and k not in ("board", "image_space")},
+                             "trained on board 1, inspecting board 2 (optical)")):
         colours = {"uniform": "k", "fda": "C1", "pca": "C2", "nmf": "C3", "fs": "C4",
                    "basis_all": "C5"}
         for name, curve in data.items():
