@@ -63,6 +63,7 @@ def main(argv=None):
     p.add_argument("--res", type=int, default=96)
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--skip-demo", action="store_true", help="leave out (d), the demo's stages")
+    p.add_argument("--demo", default="out/demo", help="a finished `make demo` output to read (d) from")
     a = p.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
     geometry = DeviceGeometry()
@@ -175,13 +176,18 @@ def main(argv=None):
 
     # (d) demo stages -------------------------------------------------------------------
     if not a.skip_demo:
-        demo = os.path.join(a.out, "demo")
-        subprocess.run([sys.executable, "-m", "catadioptric.cli", "demo", "--out", demo,
-                        "--quiet"], check=True)
-        subprocess.run([sys.executable, "-m", "catadioptric.cli", "report", "--out", demo,
-                        "--quiet"], check=True)
+        # reuse `make demo`'s output when it holds the report's stages, else run it here
+        demo = a.demo
+        path = os.path.join(demo, "summary.json")
+        done = os.path.isfile(path) and "report_cv_fs" in json.load(open(path))["timings_s"]
+        if not done:
+            demo = os.path.join(a.out, "demo")
+            for cmd in ("demo", "report"):
+                subprocess.run([sys.executable, "-m", "catadioptric.cli", cmd, "--out", demo,
+                                "--quiet"], check=True)
         with open(os.path.join(demo, "summary.json")) as f:
             result["demo_timings_s"] = json.load(f)["timings_s"]
+        result["demo_timings_source"] = os.path.abspath(demo)
     write_json(os.path.join(a.out, "bench.json"), result)
     charts(result, a.out)
     print(json.dumps({k: result[k] for k in ("onepass_speedup_equal_noise",

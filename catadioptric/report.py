@@ -51,7 +51,7 @@ class ReportConfig:
     second_texture_seed: int = 2
     second_spp: int = 256
     fs_pixels: int = 1000
-    nmf_pixels: int = 3000
+    nmf_pixels: int = 1500
 
 
 def _load_demo(out, demo_cfg, quiet):
@@ -68,6 +68,16 @@ def _load_demo(out, demo_cfg, quiet):
     demo_cfg = demo_cfg or DemoConfig()
     summary = run_demo(out, demo_cfg, quiet=quiet)
     return demo_cfg, summary, dict(np.load(path_npz))
+
+
+def _levels(l_max):
+    """Feature counts at which a curve is evaluated: every l up to 10, then every 5th."""
+    return sorted(set(range(1, min(10, l_max) + 1)) | set(range(15, l_max + 1, 5)) | {l_max})
+
+
+def _nmf_levels(l_max):
+    """NMF is refitted per level: 1, 2, 3, 4, then every 2nd component up to l_max."""
+    return sorted(set(range(1, min(4, l_max) + 1)) | set(range(6, l_max + 1, 2)) | {l_max})
 
 
 def _counts(pairs):
@@ -114,16 +124,16 @@ def run_report(out, demo_cfg: DemoConfig | None = None, cfg: ReportConfig = Repo
         acc["fda"] = {str(k): fda_curve[l] for l, k in zip((1, 2), _counts(fda_pairs))}
         pca_curve = cross_validated_curve(
             X, y, lambda A, b: (lambda Z, l, p=PCA(n_components=cfg.pca_max).fit(A):
-                                p.transform(Z)[:, :l]), range(1, cfg.pca_max + 1), **cv)
-        acc["pca"] = {str(k): pca_curve[l]
-                      for l, k in zip(range(1, cfg.pca_max + 1), _counts(pca_pairs))}
+                                p.transform(Z)[:, :l]), _levels(cfg.pca_max), **cv)
+        images = dict(zip(range(1, cfg.pca_max + 1), _counts(pca_pairs)))
+        acc["pca"] = {str(images[l]): pca_curve[l] for l in _levels(cfg.pca_max)}
     with timings.stage("cv_nmf"):
         # NMF is not nested: one fit per level and fold, on a stratified subsample of the
         # training fold (``nmf_pixels``) to bound the time
         acc["nmf"] = {str(l): cross_validated_accuracy(
             X, y, lambda A, b, l=l: NMF(n_components=l).fit(_subsample(A, b, cfg.nmf_pixels,
                                                                         seed)).transform, **cv)
-            for l in range(1, cfg.nmf_max + 1)}
+            for l in _nmf_levels(cfg.nmf_max)}
     with timings.stage("cv_fs"):
         acc["fs"] = _fs_curve(X, y, cfg.fs_max, c.n_splits, seed, cfg.fs_pixels)
     acc = {k: {i: round(a, 4) for i, a in v.items()} for k, v in acc.items()}
@@ -150,7 +160,8 @@ def run_report(out, demo_cfg: DemoConfig | None = None, cfg: ReportConfig = Repo
         " NMF: components as one non-negative pattern each, scores G·w. FS: greedy forward "
         "selection re-run inside every training fold (criterion: k-means accuracy on a "
         f"{cfg.fs_pixels}-pixel stratified subsample of the training fold); the curve follows "
-        f"each fold's greedy path. NMF is fitted on a {cfg.nmf_pixels}-pixel stratified "
+        "each fold's greedy path. PCA and FS curves are evaluated at l = 1..10, then every 5th "
+        f"feature. NMF is fitted on a {cfg.nmf_pixels}-pixel stratified "
         "subsample of each training fold.")
     write_json(os.path.join(out, "summary.json"), result)
     _write_html(os.path.join(out, "report.html"), result, figs)
@@ -172,7 +183,7 @@ def _fs_curve(X, y, l_max, n_splits, seed, max_pixels):
     def features(A, b):
         fs = ForwardSelection(n_features=l_max, max_pixels=max_pixels, random_state=seed).fit(A, b)
         return lambda Z, l: Z[:, fs.selected_[:l]]
-    curve = cross_validated_curve(X, y, features, range(1, l_max + 1), n_splits=n_splits, seed=seed)
+    curve = cross_validated_curve(X, y, features, _levels(l_max), n_splits=n_splits, seed=seed)
     return {str(l): float(a) for l, a in curve.items()}
 
 

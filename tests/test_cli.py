@@ -38,7 +38,7 @@ def test_demo_end_to_end(tmp_path):
     assert r.returncode == 0, r.stderr
     s = json.loads((out / "summary.json").read_text())
     assert set(s["accuracy"]) == {"uniform", "fda", "pca", "nmf", "fs"}
-    assert len(s["accuracy"]["fs"]) == 3 and len(s["accuracy"]["nmf"]) == 2
+    assert len(s["accuracy"]["fs"]) == 3 and len(s["accuracy"]["nmf"]) == 2  # l = 1..3, 1..2
     assert {c["claim"] for c in s["claims"]} >= {"optical and image-space scores agree"}
     assert set(s["cross_board"]) >= {"fda", "pca", "fs", "uniform"}
     page = (out / "report.html").read_text()
