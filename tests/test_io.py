@@ -31,3 +31,12 @@ def test_failed_write_leaves_old_file_and_no_temp(tmp_path):
             raise RuntimeError("interrupted")
     assert p.read_text() == "old"
     assert os.listdir(tmp_path) == ["keep.json"]
+
+
+def test_written_files_get_umask_permissions(tmp_path):
+    old = os.umask(0o022)
+    try:
+        write_json(tmp_path / "p.json", {})
+    finally:
+        os.umask(old)
+    assert (os.stat(tmp_path / "p.json").st_mode & 0o777) == 0o644
