@@ -39,7 +39,7 @@ def paraboloid_mesh(geometry: DeviceGeometry, *, rings: int = 160, segments: int
             a = i * segments + j
             b = i * segments + (j + 1) % segments
             c, d = a + segments, b + segments
-            faces += [[a, c, b], [b, c, d]]
+            faces += [[a, b, c], [b, d, c]]  # winding: geometric normal toward F too
     mesh = trimesh.Trimesh(verts, np.array(faces), vertex_normals=n, process=False)
     return mesh
 

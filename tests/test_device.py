@@ -32,6 +32,8 @@ def test_mesh_geometry():
     assert r.min() == pytest.approx(GEOM.hole_radius_mm) and r.max() == pytest.approx(GEOM.rim_radius_mm)
     n = np.asarray(m.vertex_normals)
     assert np.all(n[:, 2] < 0)  # normals face F (the reflecting side)
+    # and so does the winding: Mitsuba's one-sided conductors need the geometric normal there
+    assert np.all(np.asarray(m.face_normals)[:, 2] < 0)
     with pytest.raises(ValueError, match="rings"):
         paraboloid_mesh(GEOM, rings=1)
 
