@@ -15,9 +15,6 @@ DEFAULTS = {
     "render": {"spp": 64, "emitter_samples": 16, "max_depth": 2, "envmap_width": 512},
 }
 
-DEFAULT_SCENE = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                             "scenes", "pcb.toml")
-
 
 class ConfigError(ValueError):
     """A scene configuration is missing, unparsable, or has unknown or bad values."""

@@ -7,7 +7,6 @@ parallax and the radiometric calibration need the rough mirror and light tracing
 """
 from __future__ import annotations
 
-import math
 import os
 import sys
 

@@ -37,7 +37,7 @@ from features.selection import ForwardSelection
 from scenes.pcb import LABELS, PCB, PCBParams
 from simulator.geometry import DeviceGeometry
 from simulator.io import write_json
-from simulator.patterns import BasisPatterns, Pattern, ProjectorRaster, split_pattern
+from simulator.patterns import BasisPatterns, ProjectorRaster
 
 from .pipeline import DemoConfig, Timings, run_demo
 

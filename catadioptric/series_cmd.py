@@ -9,9 +9,8 @@ import sys
 
 import numpy as np
 
-from .config import DEFAULT_SCENE, ConfigError, load_scene_config
+from .config import load_scene_config
 
-RUNGS_PLANNED = ("distant", "collimated", "device")
 
 
 def parse_patterns(spec: str, basis):
@@ -216,4 +215,4 @@ def cmd_info(args) -> int:
     return 0
 
 
-__all__ = ["cmd_render", "cmd_info", "cmd_export", "ConfigError", "DEFAULT_SCENE", "RUNGS_PLANNED"]
+__all__ = ["cmd_render", "cmd_info", "cmd_export", "build_scene", "parse_patterns"]

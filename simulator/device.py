@@ -71,7 +71,7 @@ def trace_phi(geometry: DeviceGeometry, *, n_rays: int = 20000, theta_max_deg: f
     compared with Φ⁻¹(ρ, φ) = (2·atan(ρ/2f), φ) (eq. 5). Also returns how far the reflected
     rays pass from F [mm]. Returns arrays ``theta`` [rad], ``error_deg``, ``miss_mm``.
     """
-    from .runtime import dr, mi
+    from .runtime import mi
     rng = np.random.default_rng(seed)
     th = rng.uniform(geometry.theta_min + 1e-6, math.radians(theta_max_deg), n_rays)
     ph = rng.uniform(0, 2 * math.pi, n_rays)

@@ -12,9 +12,6 @@ import numpy as np
 from .patterns import ENVMAP_TO_WORLD, BasisPatterns, EnvmapRaster, Pattern, uniform_pattern
 from .runtime import mi
 
-RUNGS = ("distant",)
-
-
 class DistantScene:
     """Object + envmap emitter + orthographic camera, one ``mi.Scene`` built once.
 
