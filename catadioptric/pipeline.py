@@ -207,5 +207,6 @@ def run_demo(out: str, config: DemoConfig = DemoConfig(), *, quiet: bool = False
         "versions": {"catadioptric": simulator_version, "python": sys.version.split()[0]},
     }
     write_json(os.path.join(out, "summary.json"), summary)
+    write_json(os.path.join(out, "demo_summary.json"), summary)  # the report's input
     _log(f"wrote {out}/summary.json in {timings['total']:.1f} s", quiet)
     return summary

@@ -56,9 +56,12 @@ class ReportConfig:
 
 def _load_demo(out, demo_cfg, quiet):
     """The demo's summary and series in ``out``, made with ``demo_cfg`` (None: whatever
-    configuration the demo in ``out`` used); runs the demo when there is none to reuse."""
+    configuration the demo in ``out`` used); runs the demo when there is none to reuse.
+
+    The demo's own summary is read from ``demo_summary.json`` (which the demo writes beside
+    ``summary.json``), so a report never reads a previous report's output as its input."""
     path_npz = os.path.join(out, "series.npz")
-    path_json = os.path.join(out, "summary.json")
+    path_json = os.path.join(out, "demo_summary.json")
     if os.path.isfile(path_npz) and os.path.isfile(path_json):
         with open(path_json) as f:
             summary = json.load(f)
@@ -105,7 +108,6 @@ def run_report(out, demo_cfg: DemoConfig | None = None, cfg: ReportConfig = Repo
     X, y = G[mask], labels.ravel()[mask].astype(int)
     n = y.size
     seed = c.seed
-    checked = summary.get("optical_check_passed", {})
     cv = dict(n_splits=c.n_splits, seed=seed)
 
     # full-data patterns (for ± image counts, figures and the second board)
@@ -143,7 +145,7 @@ def run_report(out, demo_cfg: DemoConfig | None = None, cfg: ReportConfig = Repo
     with timings.stage("second_board"):
         cross = _second_board(c, cfg, basis, X, y, uniform.ravel()[mask], fda, pca, log)
 
-    claims = _claims(acc, n, summary, checked)
+    claims = _claims(acc, n, summary)
     with timings.stage("figures"):
         raster = ProjectorRaster(basis, geometry, resolution=128, supersample=4)
         figs = _figures(out, acc, cross, fda_pairs, pca_pairs, X, y, basis, raster, figures)
@@ -229,7 +231,7 @@ def _second_board(c, cfg, basis, X, y, U1, fda, pca, log):
         "pca": {str(k_): inspect(X @ pca.loadings_[:, :l], X2 @ pca.loadings_[:, :l])
                 for l, k_ in zip(range(1, n_pca + 1), _counts(pairs_p))}}
     # forward selection picks basis patterns: their captures are board 2's basis images
-    fs = ForwardSelection(n_features=10, random_state=c.seed).fit(X, y)
+    fs = ForwardSelection(n_features=10, max_pixels=cfg.fs_pixels, random_state=c.seed).fit(X, y)
     out["fs"] = {str(l): inspect(X[:, fs.selected_[:l]], X2[:, fs.selected_[:l]])
                  for l in range(1, 11)}
     out["basis_all"] = {str(basis.m): inspect(X, X2)}
@@ -247,22 +249,27 @@ def _second_board(c, cfg, basis, X, y, U1, fda, pca, log):
     return out
 
 
-def _claims(acc, n, summary, checked):
+def _claims(acc, n, summary):
     def best(method, max_images=None):
         items = [(int(k), v) for k, v in acc[method].items()
                  if max_images is None or int(k) <= max_images]
         return max(items, key=lambda t: t[1]) if items else (None, -1.0)
 
     se = lambda a: _se(a, n)  # noqa: E731
-    fda4 = acc["fda"].get("4", best("fda")[1])
+    fda4 = acc["fda"].get("4")
     others = {m: best(m) for m in acc if m != "fda"}
     top_other = max(others.items(), key=lambda t: t[1][1])
-    c1 = {"claim": "FDA patterns with 4 images give the best accuracy",
-          "fda_4": fda4, "best_other": {"method": top_other[0], "images": top_other[1][0],
-                                        "accuracy": top_other[1][1]},
-          "margin": round(fda4 - top_other[1][1], 4), "two_se": round(2 * se(fda4), 4)}
-    c1["holds"] = bool(c1["margin"] > -c1["two_se"])
-    c1["significant"] = bool(c1["margin"] > c1["two_se"])
+    c1 = {"claim": "FDA patterns with 4 images give the best accuracy", "fda_4": fda4,
+          "best_other": {"method": top_other[0], "images": top_other[1][0],
+                         "accuracy": top_other[1][1]}}
+    if fda4 is None:  # the two FDA pairs did not take 4 captures
+        c1.update(holds=False, note="n/a: FDA with 2 discriminants did not need 4 images")
+    else:
+        # standard error of the difference of two accuracies (treated as independent)
+        two_se = 2 * math.sqrt(se(fda4) ** 2 + se(top_other[1][1]) ** 2)
+        c1.update(margin=round(fda4 - top_other[1][1], 4), two_se=round(two_se, 4))
+        c1["holds"] = bool(c1["margin"] > 0)
+        c1["significant"] = bool(c1["margin"] > two_se)
     le2 = {m: best(m, 2) for m in acc}
     le2 = {m: v for m, v in le2.items() if v[0] is not None}
     top2 = max(le2.items(), key=lambda t: t[1][1])

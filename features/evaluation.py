@@ -21,7 +21,7 @@ from sklearn.model_selection import StratifiedKFold
 
 def match_clusters(clusters: np.ndarray, labels: np.ndarray, k: int) -> np.ndarray:
     """Map cluster index → label maximising agreement (Hungarian); returns an array (k,)."""
-    conf = np.zeros((k, k), dtype=np.int64)
+    conf = np.zeros((k, max(k, int(labels.max()) + 1)), dtype=np.int64)
     np.add.at(conf, (clusters, labels), 1)
     rows, cols = linear_sum_assignment(-conf)
     mapping = np.zeros(k, dtype=np.int64)
@@ -39,13 +39,20 @@ class KMeansClassifier:
 
     def fit(self, scores: np.ndarray, labels: np.ndarray) -> "KMeansClassifier":
         s = np.asarray(scores, dtype=float).reshape(len(labels), -1)
+        # labels of any values: work on their codes 0..c-1, map back in predict
+        self.classes_, codes = np.unique(labels, return_inverse=True)
+        k = max(self.k, self.classes_.size)
         self.km_ = KMeans(self.k, n_init=self.n_init, random_state=self.seed).fit(s)
-        self.mapping_ = match_clusters(self.km_.labels_, labels, self.k)
+        self.mapping_ = match_clusters(self.km_.labels_, codes, k)[: self.k]
         return self
 
     def predict(self, scores: np.ndarray) -> np.ndarray:
         s = np.asarray(scores, dtype=float).reshape(scores.shape[0], -1)
-        return self.mapping_[self.km_.predict(s)]
+        codes = self.mapping_[self.km_.predict(s)]
+        out = np.full(codes.shape, -1, dtype=self.classes_.dtype)  # -1: a cluster no class got
+        known = codes < self.classes_.size
+        out[known] = self.classes_[codes[known]]
+        return out
 
 
 def cross_validated_accuracy(X: np.ndarray, y: np.ndarray,

@@ -27,6 +27,11 @@ def atomic_path(path: str | os.PathLike, suffix: str = ""):
     try:
         yield tmp
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual permissions
+        fd = os.open(tmp, os.O_RDONLY)  # on disk before the rename (power loss, not only kill)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

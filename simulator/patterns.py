@@ -13,7 +13,7 @@ placed at the ring's solid-angle midpoint ``cos θ_k = (cos θ_lo + cos θ_hi)/2
 φ, odd rings offset by half a step. For m = 60 and θ_min ≈ 14.8° this gives rings of
 8, 14, 18 and 20 directions.
 
-Default cap diameter δ = 15°: the nearest neighbours of the m = 60 layout are ≥ 17.8° apart,
+Default cap diameter δ = 15°: the nearest neighbours of the m = 60 layout are ≥ 17.6° apart,
 so caps do not overlap (every direction is lit by at most one basis pattern, as in the paper's
 "impulse-like" Figure 2a) and every cap lies inside the band.
 """

@@ -1,14 +1,15 @@
 """One-pass reflectance-field renderer: all m basis images of the distant rung in one pass.
 
 Light transport is linear, so the m images g(L_j) of an illumination series can share their
-camera rays. For every camera sample (box-filtered; stratified on an s×s grid in its pixel when spp = s²) the
+camera rays. For every camera sample (box-filtered; positions stratified on an s×s grid in the pixel when spp = s²) the
 integrator finds the first surface hit x, then for every cap j:
 
 - *cap sampling*: K (``cap_samples``) directions ω per cap, *chord sampling*: z = cos θ
   uniform over the cap's range, φ uniform over the cap's chord at that z, density
-  p_c = 1/((z_hi − z_lo)·2Δ(z)); stratified over the pixel's samples (an s×s grid of cells
-  when spp = s², randomly rotated per pixel and cap). One sample dimension follows cos θ,
-  along which the integrand varies most;
+  p_c = 1/((z_hi − z_lo)·2Δ(z)); Latin-hypercube stratified over the pixel's samples when
+  spp is a power of two (each dimension on a random affine permutation per pixel and cap),
+  plain random otherwise. One sample dimension follows cos θ, along which the integrand
+  varies most;
 - *BSDF sampling* (optional, off by default): one BSDF sample ω_b per camera sample, shared
   by all caps, pdf p_b;
 

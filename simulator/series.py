@@ -31,10 +31,15 @@ class SeriesParts:
     """The on-disk store of finished pattern images of one job."""
 
     def __init__(self, folder: str, job: dict):
+        from . import __version__
+        job = {**job, "catadioptric": __version__}  # parts of another version are not reused
         self.folder = folder
         self.digest = job_digest(job)
         manifest = os.path.join(folder, "manifest.json")
-        if os.path.isdir(folder):
+        if os.path.isdir(folder) and not os.path.exists(manifest) and not any(
+                n.endswith(".npy") for n in os.listdir(folder)):
+            write_json(manifest, {"digest": self.digest, "job": job})  # died before the manifest
+        elif os.path.isdir(folder):
             try:
                 with open(manifest) as f:
                     old = json.load(f).get("digest")

@@ -67,3 +67,11 @@ def test_bad_parameters(est, kw):
     X, y = _three_classes()
     with pytest.raises(ValueError):
         est(**kw).fit(X, y)
+
+
+def test_classifier_handles_arbitrary_label_values():
+    from features.evaluation import KMeansClassifier
+    X, y = _three_classes()
+    labels = np.array([5, 7, 9])[y]
+    pred = KMeansClassifier(3, seed=0).fit(X[:, [2, 7]], labels).predict(X[:, [2, 7]])
+    assert set(np.unique(pred)) <= {5, 7, 9} and np.mean(pred == labels) > 0.95

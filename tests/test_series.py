@@ -178,3 +178,14 @@ def test_camera_flags_quantise_the_series(tmp_path):
     assert meta["camera_model"]["bit_depth"] == 8 and meta["camera_model"]["exposure"] == 4.0
     r = cli("render", "--patterns", "uniform", "--bit-depth", "99", "--out", str(out), *FAST)
     assert r.returncode != 0 and "bit_depth" in r.stderr
+
+
+def test_parts_folder_without_manifest_is_fresh(tmp_path):
+    from simulator.series import ResumeMismatchError, SeriesParts
+    folder = tmp_path / "x.exr.parts"
+    folder.mkdir()  # a run that died between mkdir and the manifest
+    parts = SeriesParts(str(folder), {"a": 1})
+    assert not parts.done(0)
+    SeriesParts(str(folder), {"a": 1})  # same job: reused
+    with pytest.raises(ResumeMismatchError):
+        SeriesParts(str(folder), {"a": 2})
