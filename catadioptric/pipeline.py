@@ -60,11 +60,6 @@ class Timings(dict):
         self[name] = round(self.get(name, 0.0) + time.perf_counter() - t0, 3)
 
 
-def pixel_labels(scene: DistantScene, pcb: PCB, supersample: int) -> np.ndarray:
-    """Ground-truth label per pixel; MIXED where the pixel's subsamples disagree."""
-    return pcb.pixel_labels(scene.pixel_points(supersample))
-
-
 def _log(msg, quiet):
     if not quiet:
         print(msg, file=sys.stderr, flush=True)
@@ -93,7 +88,7 @@ def run_demo(out: str, config: DemoConfig = DemoConfig(), *, quiet: bool = False
         optical_renderer = Renderer(
             scene, spp=c.spp * (1 if direct else c.optical_emitter_samples), seed=c.seed,
             emitter_samples=c.optical_emitter_samples if direct else None)
-        labels = pixel_labels(scene, pcb, c.label_supersample)
+        labels = pcb.pixel_labels(scene.pixel_points(c.label_supersample))
     scored = labels.ravel() >= 0
     y = labels.ravel()[scored].astype(int)
     _log(f"scene: {c.resolution}² px, {c.spp} spp, m = {basis.m} caps of δ = {c.delta_deg}°, "

@@ -148,7 +148,7 @@ def run_report(out, demo_cfg: DemoConfig | None = None, cfg: ReportConfig = Repo
     claims = _claims(acc, n, summary)
     with timings.stage("figures"):
         raster = ProjectorRaster(basis, geometry, resolution=128, supersample=4)
-        figs = _figures(out, acc, cross, fda_pairs, pca_pairs, X, y, basis, raster, figures)
+        figs = _figures(out, acc, cross, fda_pairs, pca_pairs, raster, figures)
     result = dict(summary)
     result["accuracy"] = acc
     result["accuracy_se"] = {k: {i: round(_se(a, n), 4) for i, a in v.items()}
@@ -286,7 +286,7 @@ def _claims(acc, n, summary):
     return [c1, c2, c3]
 
 
-def _figures(out, acc, cross, fda_pairs, pca_pairs, X, y, basis, raster, figures):
+def _figures(out, acc, cross, fda_pairs, pca_pairs, raster, figures):
     import matplotlib.pyplot as plt
     paths = {}
     p = os.path.join(out, "accuracy_all.png")

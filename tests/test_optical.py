@@ -26,12 +26,11 @@ FACTOR = 1.25
 
 @pytest.fixture(scope="module")
 def data():
-    from catadioptric.pipeline import pixel_labels
     basis = BasisPatterns.regular(DeviceGeometry(), m=30, delta_deg=20)
     pcb = PCB(PCBParams(texture_res=128))
     scene = DistantScene(pcb.mitsuba_shapes(), basis, resolution=32, max_depth=2,
                          envmap_width=256, sampler="multijitter")
-    labels = pixel_labels(scene, pcb, 4).ravel()
+    labels = pcb.pixel_labels(scene.pixel_points(4)).ravel()
     mask = labels >= 0
     # as in the demo: direct light, more emitter samples for the broad optical patterns
     g1, g2 = (Renderer(scene, spp=16, seed=s, emitter_samples=16) for s in (1, 2))
