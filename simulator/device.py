@@ -1,7 +1,10 @@
-"""The device's optics as meshes: the paraboloid mirror with centre hole and rim (eq. 3).
+"""The device's optics: the paraboloid mirror (eq. 3), its roughness, the lens and projector.
 
-(First part of the device rung: geometry and its validation by ray tracing through Mitsuba.
-The lens, projector emitter, rough mirror and light tracing come with the device scene.)
+:class:`DeviceOptics` holds what the parabolic projection (``DeviceGeometry``) does not: the
+Fresnel lens (focal length, plane, radius, ideal or faceted), the mirror's GGX roughness and
+metal, the projector's resolution (its field of view follows from the lens), and the camera
+distance. :func:`mirror_transfer` is the device's radiometric transfer at F, derived from the
+mirror BSDF itself (``simulator.calibration`` turns it into a calibration).
 
 The mirror ``z = f − r²/(4f)`` for r in [r_hole, r_rim] is tessellated on rings × segments
 with *analytic* vertex normals ``n ∝ −(x/2f, y/2f, 1)`` (pointing toward F, the reflecting
@@ -10,12 +13,117 @@ side), so Mitsuba interpolates the true normal field across each flat triangle. 
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import trimesh
 
 from .geometry import DeviceGeometry, direction
+
+
+LENS_KINDS = ("ideal", "faceted")
+
+
+@dataclasses.dataclass(frozen=True)
+class DeviceOptics:
+    """Optics of the device rung beyond the projection Φ (frozen, validated).
+
+    Parameters
+    ----------
+    lens_focal_length_mm:
+        Focal length f_L of the Fresnel lens [mm]; the projector's centre of projection sits
+        at its focal point, so a projector pixel at normalised image coordinate (u, v) leaves
+        the lens as an axial ray at (x, y) = f_L·(u, v). The projector's field of view covers
+        the rim: fov = 2·atan(r_rim / f_L) (36.9° for 100 mm / 300 mm, a throw ratio of 1.5,
+        typical of LCD projectors; a longer f_L bends rays less in the Fresnel lens).
+    lens_z_mm:
+        Plane of the lens [mm], below the mirror rim (z = 0) and the object.
+    lens_radius_mm:
+        Clear radius of the lens [mm]; must cover the rim radius.
+    lens:
+        ``"ideal"`` (thin lens, :mod:`simulator.lens`) or ``"faceted"`` (PMMA Fresnel mesh,
+        :mod:`simulator.fresnel_lens`).
+    lens_pitch_mm:
+        Groove pitch of the faceted lens [mm].
+    mirror_alpha:
+        GGX roughness α of the mirror (the paper's wax coating), [dimensionless]. It spreads
+        the focus over the object; chosen from the field-homogeneity chart of
+        ``catadioptric validate-geometry``.
+    mirror_material:
+        Conductor of the mirror (Mitsuba's named IOR data), ``"Al"``.
+    mirror_rings, mirror_segments:
+        Tessellation of the mirror (Φ error 0.0015° at 160 × 256).
+    projector_resolution:
+        Projector image [px], square, covering [−r_rim, r_rim]² in the lens plane.
+    camera_distance_mm:
+        Camera (pinhole, looking down −z through the hole) height above F [mm]; far enough
+        that its view angles over the field stay within ±0.5° of the axis (the distant rung's
+        camera is orthographic).
+    """
+
+    lens_focal_length_mm: float = 300.0
+    lens_z_mm: float = -20.0
+    lens_radius_mm: float = 105.0
+    lens: str = "ideal"
+    lens_pitch_mm: float = 0.5
+    mirror_alpha: float = 0.2
+    mirror_material: str = "Al"
+    mirror_rings: int = 160
+    mirror_segments: int = 256
+    projector_resolution: int = 512
+    camera_distance_mm: float = 1000.0
+
+    def __post_init__(self):
+        def positive(name):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a positive number, got {v!r}")
+        for name in ("lens_focal_length_mm", "lens_radius_mm", "lens_pitch_mm",
+                     "mirror_alpha", "camera_distance_mm"):
+            positive(name)
+        if not (isinstance(self.lens_z_mm, (int, float)) and self.lens_z_mm < 0):
+            raise ValueError(f"lens_z_mm must be below the rim plane z = 0 [mm], "
+                             f"got {self.lens_z_mm!r}")
+        if self.lens not in LENS_KINDS:
+            raise ValueError(f"lens must be one of {LENS_KINDS}, got {self.lens!r}")
+        if not 0.001 <= self.mirror_alpha <= 1.0:
+            raise ValueError(f"mirror_alpha must be in [0.001, 1], got {self.mirror_alpha!r}")
+        for name, lo in (("mirror_rings", 2), ("mirror_segments", 8),
+                         ("projector_resolution", 2)):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and v >= lo):
+                raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+
+    def check(self, geometry: DeviceGeometry) -> None:
+        """Raise ``ValueError`` where these optics do not fit ``geometry``."""
+        if self.lens_radius_mm < geometry.rim_radius_mm:
+            raise ValueError(f"lens_radius_mm = {self.lens_radius_mm:g} does not cover the "
+                             f"mirror rim ({geometry.rim_radius_mm:g} mm)")
+
+    def projector_fov_deg(self, geometry: DeviceGeometry) -> float:
+        """Horizontal field of view of the projector [deg]: its image spans ±r_rim."""
+        return math.degrees(2 * math.atan(geometry.rim_radius_mm / self.lens_focal_length_mm))
+
+    def projector_z_mm(self) -> float:
+        """Height of the projector's centre of projection (the lens's focal point) [mm]."""
+        return self.lens_z_mm - self.lens_focal_length_mm
+
+    def mirror_bsdf(self) -> dict:
+        """The mirror as a GGX rough conductor (the paper's wax-coated paraboloid)."""
+        return {"type": "roughconductor", "material": self.mirror_material,
+                "distribution": "ggx", "alpha": float(self.mirror_alpha)}
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "DeviceOptics":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise ValueError(f"unknown device optics keys: {sorted(unknown)}")
+        return cls(**d)
 
 
 def paraboloid_mesh(geometry: DeviceGeometry, *, rings: int = 160, segments: int = 256):
@@ -94,3 +202,34 @@ def trace_phi(geometry: DeviceGeometry, *, n_rays: int = 20000, theta_max_deg: f
     miss = np.linalg.norm(np.cross(p, refl), axis=1)
     return {"theta": th[hit], "error_deg": err[hit], "miss_mm": miss[hit],
             "hit_fraction": float(hit.mean())}
+
+
+def mirror_transfer(geometry: DeviceGeometry, optics: DeviceOptics, theta) -> np.ndarray:
+    """Radiance arriving at F from direction θ per unit collimated irradiance, K(θ) [1/sr].
+
+    A collimated beam of perpendicular irradiance E⊥ [W/m²] hits the mirror at R = Φ(ω)
+    (eq. 5) at incidence θ/2; the mirror sends L(R → F) = f_r(R; beam, R→F)·cos(θ/2)·E⊥
+    toward F. For the object point at F every mirror point is at its specular peak, so
+    L(ω) = K(θ)·E⊥·T(Φ(ω)) with T the projector image; for GGX,
+    K(θ) ≈ F_Al(θ/2)·G₂/(4π·α²·cos(θ/2)). K is evaluated here with Mitsuba's own BSDF of the
+    mirror (``mi.BSDF.eval`` returns f_r times the cosine of the light direction), so it is
+    the transfer the renderers see, Fresnel term and shadowing included.
+    """
+    from .runtime import dr, mi
+    th = np.atleast_1d(np.asarray(theta, dtype=np.float64))
+    f = geometry.focal_length_mm
+    rho = 2 * f * np.tan(th / 2)
+    z = geometry.mirror_z(rho)
+    p = np.stack([rho, np.zeros_like(rho), z], 0)
+    n = -np.stack([rho / (2 * f), np.zeros_like(rho), np.ones_like(rho)], 0)
+    n /= np.linalg.norm(n, axis=0)
+    to_f = -p / np.linalg.norm(p, axis=0)
+    bsdf = mi.load_dict(optics.mirror_bsdf())
+    si = dr.zeros(mi.SurfaceInteraction3f, th.size)
+    si.p = mi.Point3f(p.astype(np.float32))
+    si.n = mi.Normal3f(n.astype(np.float32))
+    si.sh_frame = mi.Frame3f(si.n)
+    si.wi = si.to_local(mi.Vector3f(to_f.astype(np.float32)))
+    wo = si.to_local(mi.Vector3f(0.0, 0.0, -1.0))
+    val = bsdf.eval(mi.BSDFContext(), si, wo)
+    return np.array(val, dtype=np.float64).reshape(-1)

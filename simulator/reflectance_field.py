@@ -52,6 +52,57 @@ def _power(a, b):
     return dr.select(a2 + b2 > 0, a2 / (a2 + b2), 0.0)
 
 
+def camera_samples(scene, sensor, seed, spp, r0, r1, w, h):
+    """Camera samples of rows [r0, r1): box-filtered, positions on an s×s grid in the pixel
+    when spp = s², first hits. Returns ``(si, ray, rng, pix, s_idx, valid, lhs)``; ``lhs``
+    says whether spp is a power of two (then :func:`stratified_pair` permutes exactly)."""
+    n_pix = (r1 - r0) * w
+    n = n_pix * spp
+    idx = dr.arange(mi.UInt32, n)
+    pix = idx // spp
+    s_idx = idx % spp
+    # decorrelated per-sample streams: TEA-hash (seed, block, sample index) into the PCG32
+    # state (PCG32 streams that differ only in `initseq` are strongly correlated)
+    v0, v1 = mi.sample_tea_32(mi.UInt32(zlib.crc32(f"{seed}:{r0}".encode())), idx)
+    rng = mi.PCG32(size=n, initstate=mi.UInt64(v0) | (mi.UInt64(v1) << 32))
+    q = int(round(math.sqrt(spp)))
+    square = q * q == spp
+    lhs = spp & (spp - 1) == 0  # a power of two: odd multipliers permute the samples
+    jx, jy = rng.next_float32(), rng.next_float32()
+    if square:  # stratified pixel positions: an s×s grid in the pixel
+        jx = (mi.Float(s_idx % q) + jx) / q
+        jy = (mi.Float(s_idx // q) + jy) / q
+    px = mi.Float(pix % w) + jx
+    py = mi.Float(pix // w + r0) + jy
+    ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(px / w, py / h), mi.Point2f(0.5))
+    si = scene.ray_intersect(ray)
+    valid = si.is_valid()
+    dr.eval(si, valid, s_idx)
+    return si, ray, rng, pix, s_idx, valid, lhs
+
+
+def stratified_pair(rng, pix, s_idx, spp, lhs, tag: str):
+    """Two uniform numbers per sample; Latin-hypercube stratified over a pixel's spp
+    samples when ``lhs``.
+
+    Stratified cells, permuted with a *random* affine permutation (a·s + r mod spp, a odd)
+    per pixel and ``tag`` (cap, repetition, seed, block), one per dimension. A fixed pairing
+    of pixel cell and direction cell would correlate the position in the pixel with the light
+    direction and bias each pixel (measured: 0.6 % RMS on a textured plane); a uniform random
+    permutation keeps each sample uniform and independent of its position.
+    """
+    key = mi.UInt32(zlib.crc32(tag.encode()))
+    dr.make_opaque(key)
+    u1, u2 = rng.next_float32(), rng.next_float32()
+    if lhs:
+        h1, h2 = mi.sample_tea_32(pix, key)
+        c1 = ((h1 | 1) * s_idx + (h1 >> 16)) % spp
+        c2 = ((h2 | 1) * s_idx + (h2 >> 16)) % spp
+        u1 = (mi.Float(c1) + u1) / spp
+        u2 = (mi.Float(c2) + u2) / spp
+    return u1, u2
+
+
 class ReflectanceFieldIntegrator(mi.SamplingIntegrator):
     """Mitsuba integrator returning the m basis images of the distant rung in one pass."""
 
@@ -93,27 +144,8 @@ class ReflectanceFieldIntegrator(mi.SamplingIntegrator):
 
     def _render_block(self, scene, sensor, seed, spp, r0, r1, w, h):
         b = self.basis
-        n_pix = (r1 - r0) * w
-        n = n_pix * spp
-        idx = dr.arange(mi.UInt32, n)
-        pix = idx // spp
-        s_idx = idx % spp
-        # decorrelated per-sample streams: TEA-hash (seed, block, sample index) into the PCG32
-        # state (PCG32 streams that differ only in `initseq` are strongly correlated)
-        v0, v1 = mi.sample_tea_32(mi.UInt32(zlib.crc32(f"{seed}:{r0}".encode())), idx)
-        rng = mi.PCG32(size=n, initstate=mi.UInt64(v0) | (mi.UInt64(v1) << 32))
-        q = int(round(math.sqrt(spp)))
-        square = q * q == spp
-        lhs = spp & (spp - 1) == 0  # a power of two: odd multipliers permute the samples
-        jx, jy = rng.next_float32(), rng.next_float32()
-        if square:  # stratified pixel positions: an s×s grid in the pixel
-            jx = (mi.Float(s_idx % q) + jx) / q
-            jy = (mi.Float(s_idx // q) + jy) / q
-        px = mi.Float(pix % w) + jx
-        py = mi.Float(pix // w + r0) + jy
-        ray, ray_w = sensor.sample_ray(0.0, 0.5, mi.Point2f(px / w, py / h), mi.Point2f(0.5))
-        si = scene.ray_intersect(ray)
-        valid = si.is_valid()
+        si, ray, rng, pix, s_idx, valid, lhs = camera_samples(scene, sensor, seed, spp,
+                                                               r0, r1, w, h)
         ctx = mi.BSDFContext()
         bsdf = si.bsdf(ray)
         cos_band_lo, cos_band_hi = math.cos(b.theta_max), math.cos(b.theta_min)
@@ -132,7 +164,6 @@ class ReflectanceFieldIntegrator(mi.SamplingIntegrator):
             val_b = dr.select(ok_b, bs_w[0], 0.0)
             pdf_b = dr.select(ok_b, bs.pdf, 0.0)
             dr.eval(d_b, val_b, pdf_b)
-        dr.eval(si, valid, s_idx)
 
         cos_a = math.cos(0.5 * b.delta)
         a = 0.5 * b.delta
@@ -151,22 +182,7 @@ class ReflectanceFieldIntegrator(mi.SamplingIntegrator):
             dr.make_opaque(centre, lo, span, phi0, ct, st)  # one kernel for all caps
             ch = mi.Float(0.0)
             for k in range(K):
-                # stratified cells, permuted with a *random* rotation per pixel, cap and k. A
-                # fixed pairing of pixel cell and direction cell would correlate the position
-                # in the pixel with the light direction and bias each pixel (measured: 0.6 %
-                # RMS on a textured plane); a uniform random rotation keeps each sample's
-                # direction uniform and independent of its position.
-                key = mi.UInt32(zlib.crc32(f"cap{j}:{k}:{seed}:{r0}".encode()))
-                dr.make_opaque(key)
-                u1, u2 = rng.next_float32(), rng.next_float32()
-                if lhs:
-                    # Latin hypercube over the pixel's spp samples: each dimension on its own
-                    # random affine permutation (a·s + r mod spp, a odd) per pixel, cap, k
-                    h1, h2 = mi.sample_tea_32(pix, key)
-                    c1 = ((h1 | 1) * s_idx + (h1 >> 16)) % spp
-                    c2 = ((h2 | 1) * s_idx + (h2 >> 16)) % spp
-                    u1 = (mi.Float(c1) + u1) / spp
-                    u2 = (mi.Float(c2) + u2) / spp
+                u1, u2 = stratified_pair(rng, pix, s_idx, spp, lhs, f"cap{j}:{k}:{seed}:{r0}")
                 cz = lo + u1 * span
                 sz = dr.safe_sqrt(1.0 - cz * cz)
                 cos_half = (cos_a - cz * ct) / dr.maximum(sz * st, 1e-12)

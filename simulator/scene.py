@@ -1,9 +1,18 @@
 """The scene: a thin wrapper over ``mi.Scene`` whose pattern is changed through ``mi.traverse``.
 
-Rung implemented here: *distant* — the object lit by an environment map holding L(ω)
-(the paper's eq. 2), seen by an orthographic camera looking down the optical axis (−z), as
-the device's camera does through the mirror hole. Lengths in [mm]; radiance in relative
-units [W/(sr·m²)] (a pattern value of 1 is the projector's full, calibrated output).
+Rungs (design notes, "fidelity ladder"):
+
+- :class:`DistantScene` — *distant*: the object lit by an environment map holding L(ω)
+  (the paper's eq. 2), seen by an orthographic camera looking down the optical axis (−z), as
+  the device's camera does through the mirror hole;
+- :class:`DeviceScene` — *device*: projector (texture = the projector image of L through Φ,
+  calibrated) + Fresnel lens (ideal or faceted) + rough paraboloid mirror with hole + pinhole
+  camera above the hole, rendered by light tracing (``ptracer``); and *collimated*: the
+  projector and lens replaced by a ``directionalarea`` emitter in the lens plane (what an
+  ideal lens produces).
+
+Lengths in [mm]; radiance in relative units [W/(sr·m²)] (a pattern value of 1 is the
+projector's full, calibrated output: on every rung it arrives at F as radiance 1).
 """
 from __future__ import annotations
 
@@ -11,6 +20,35 @@ import numpy as np
 
 from .patterns import ENVMAP_TO_WORLD, BasisPatterns, EnvmapRaster, Pattern, uniform_pattern
 from .runtime import mi
+
+
+def _pixel_points(sensor, resolution: int, supersample: int) -> np.ndarray:
+    """Where camera rays through an s×s grid in each pixel hit the plane z = 0 [mm]:
+    (H, W, s², 2) board coordinates (x, y), from the Mitsuba sensor itself so that labels
+    and images share one pixel mapping."""
+    n, s = resolution, supersample
+    g = (np.arange(s) + 0.5) / s
+    sub = np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)  # (s², [dy, dx])
+    rows, cols = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    px = (cols[..., None] + sub[None, None, :, 1]) / n
+    py = (rows[..., None] + sub[None, None, :, 0]) / n
+    pos = mi.Point2f(px.ravel().astype(np.float32), py.ravel().astype(np.float32))
+    ray, _ = sensor.sample_ray(0.0, 0.5, pos, mi.Point2f(0.5, 0.5))
+    o = np.array(ray.o)
+    dvec = np.array(ray.d)
+    t = -o[2] / dvec[2]
+    xy = (o[:2] + t * dvec[:2]).T
+    return xy.reshape(n, n, s * s, 2)
+
+
+def _check_common(resolution, field_mm, max_depth):
+    if not (isinstance(resolution, int) and 4 <= resolution <= 8192):
+        raise ValueError(f"resolution must be an integer in [4, 8192] px, got {resolution!r}")
+    if not (isinstance(field_mm, (int, float)) and field_mm > 0):
+        raise ValueError(f"field_mm must be a positive number [mm], got {field_mm!r}")
+    if not (isinstance(max_depth, int) and max_depth >= 2):
+        raise ValueError(f"max_depth must be an integer >= 2, got {max_depth!r}")
+
 
 class DistantScene:
     """Object + envmap emitter + orthographic camera, one ``mi.Scene`` built once.
@@ -40,12 +78,7 @@ class DistantScene:
     def __init__(self, object_shapes: dict, basis: BasisPatterns, *, resolution: int = 128,
                  field_mm: float = 18.0, envmap_width: int = 512, max_depth: int = 3,
                  sampler: str = "multijitter", projector=None):
-        if not (isinstance(resolution, int) and 4 <= resolution <= 8192):
-            raise ValueError(f"resolution must be an integer in [4, 8192] px, got {resolution!r}")
-        if not (isinstance(field_mm, (int, float)) and field_mm > 0):
-            raise ValueError(f"field_mm must be a positive number [mm], got {field_mm!r}")
-        if not (isinstance(max_depth, int) and max_depth >= 2):
-            raise ValueError(f"max_depth must be an integer >= 2, got {max_depth!r}")
+        _check_common(resolution, field_mm, max_depth)
         self.basis = basis
         self.resolution = resolution
         self.field_mm = float(field_mm)
@@ -112,26 +145,182 @@ class DistantScene:
         return self.scene.sensors()[0]
 
     def pixel_points(self, supersample: int = 4) -> np.ndarray:
-        """Where camera rays through an s×s grid in each pixel hit the plane z = 0 [mm].
-
-        Returns (H, W, s², 2) board coordinates (x, y), taken from the Mitsuba sensor itself so
-        that labels and images share one pixel mapping.
-        """
-        n, s = self.resolution, supersample
-        g = (np.arange(s) + 0.5) / s
-        sub = np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)  # (s², [dy, dx])
-        rows, cols = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-        px = (cols[..., None] + sub[None, None, :, 1]) / n
-        py = (rows[..., None] + sub[None, None, :, 0]) / n
-        pos = mi.Point2f(px.ravel().astype(np.float32), py.ravel().astype(np.float32))
-        ray, _ = self.sensor.sample_ray(0.0, 0.5, pos, mi.Point2f(0.5, 0.5))
-        o = np.array(ray.o)
-        dvec = np.array(ray.d)
-        t = -o[2] / dvec[2]
-        xy = (o[:2] + t * dvec[:2]).T
-        return xy.reshape(n, n, s * s, 2)
+        """(H, W, s², 2) board coordinates [mm] of an s×s grid in each pixel (z = 0)."""
+        return _pixel_points(self.sensor, self.resolution, supersample)
 
     def describe(self) -> dict:
         return {"rung": self.rung, "resolution": self.resolution, "field_mm": self.field_mm,
                 "envmap_shape": list(self.raster.shape), "max_depth": self.max_depth,
                 "integrator": "path", "camera": "orthographic, looking down -z, box filter"}
+
+
+class DeviceScene:
+    """The device (or collimated) rung as one ``mi.Scene``: projector, lens, mirror, camera.
+
+    Parameters
+    ----------
+    object_shapes:
+        ``{name: mi.Shape or dict}`` of the object at F.
+    basis:
+        The basis patterns that :meth:`set_pattern` rasterises into the projector image.
+    geometry, optics:
+        :class:`simulator.geometry.DeviceGeometry` (Φ, hole, rim) and
+        :class:`simulator.device.DeviceOptics` (lens, mirror roughness, projector, camera).
+    rung:
+        ``"device"``: ``projector`` emitter at the lens's focal point + lens (ideal thin lens
+        or faceted PMMA mesh); ``"collimated"``: a ``directionalarea`` emitter in the lens
+        plane emitting along +z with the projector image as its texture (what the ideal lens
+        produces: the two agree in expectation; the projector importance-samples its bright
+        pixels, ``directionalarea`` samples its area uniformly).
+    calibration:
+        :class:`simulator.calibration.Calibration`; default: derived from the mirror BSDF.
+        The projector image of a pattern is ``L(Φ⁻¹(p))·c(θ(p))`` with the beam irradiance
+        E⊥ = 1/K(θ_min), so that L arrives at F.
+    resolution, field_mm:
+        Image size [px] (square) and side of the field on the object plane z = 0 [mm]; the
+        pinhole camera sits ``optics.camera_distance_mm`` above F.
+    max_depth:
+        2 = direct light on the object (light paths projector → lens → mirror → object →
+        camera), 3 = one interreflection on the object, as for :class:`DistantScene`.
+    projector:
+        :class:`simulator.camera.ProjectorModel` (gamma, quantisation) or ``None`` (ideal).
+
+    Rendered with ``ptracer`` (light tracing): ``projector`` is a delta-position light that
+    camera paths never hit, and ``directionalarea`` renders correctly only with a particle
+    tracer. :mod:`simulator.device_field` renders the same scene from the camera side.
+    """
+
+    def __init__(self, object_shapes: dict, basis: BasisPatterns, *, geometry, optics=None,
+                 rung: str = "device", calibration=None, resolution: int = 64,
+                 field_mm: float = 18.0, max_depth: int = 2, projector=None,
+                 sampler: str = "independent"):
+        import math
+
+        from . import lens as lens_plugin
+        from .calibration import Calibration
+        from .device import DeviceOptics, mirror_shape
+        from .patterns import ProjectorRaster
+
+        _check_common(resolution, field_mm, max_depth)
+        if rung not in ("device", "collimated"):
+            raise ValueError(f"rung must be 'device' or 'collimated', got {rung!r}")
+        optics = DeviceOptics() if optics is None else optics
+        optics.check(geometry)
+        self.rung = rung
+        self.basis = basis
+        self.geometry = geometry
+        self.optics = optics
+        self.resolution = resolution
+        self.field_mm = float(field_mm)
+        self.max_depth = max_depth
+        self.projector = projector
+        self.calibration = calibration or Calibration.derive(geometry, optics)
+        self.raster = ProjectorRaster(basis, geometry, resolution=optics.projector_resolution)
+        n = optics.projector_resolution
+        c = -self.raster.half_width_mm + (np.arange(n) + 0.5) * self.raster.pixel_mm
+        yy, xx = np.meshgrid(c, c, indexing="ij")
+        theta, _ = geometry.phi_inverse(np.hypot(xx, yy), 0.0)
+        self.calibration_map = self.calibration.factor_at(theta).astype(np.float32)
+        fl, zl = optics.lens_focal_length_mm, optics.lens_z_mm
+        rim = geometry.rim_radius_mm
+        d_cam = optics.camera_distance_mm
+        depth = {"device": 4 if optics.lens == "ideal" else 5, "collimated": 3}[rung]
+        depth += max_depth - 2
+        tex = {"type": "bitmap", "bitmap": mi.Bitmap(np.zeros((n, n, 1), np.float32)),
+               "raw": True, "filter_type": "nearest", "wrap_mode": "clamp"}
+        e = self.calibration.beam_irradiance
+        d = {
+            "type": "scene",
+            "integrator": {"type": "ptracer", "max_depth": depth, "hide_emitters": True},
+            "sensor": {
+                "type": "perspective", "fov_axis": "x",
+                "fov": math.degrees(2 * math.atan(0.5 * self.field_mm / d_cam)),
+                "to_world": mi.ScalarTransform4f().look_at(origin=[0, 0, d_cam],
+                                                           target=[0, 0, 0], up=[0, 1, 0]),
+                "near_clip": 1.0, "far_clip": 10.0 * d_cam,
+                "sampler": {"type": sampler},
+                "film": {"type": "hdrfilm", "width": resolution, "height": resolution,
+                         "pixel_format": "luminance", "rfilter": {"type": "box"}},
+            },
+        }
+        self.mirror = mirror_shape(geometry, rings=optics.mirror_rings,
+                                   segments=optics.mirror_segments, bsdf=optics.mirror_bsdf())
+        d["mirror"] = self.mirror
+        if rung == "device":
+            if optics.lens == "ideal":
+                lens_plugin.register()
+                d["lens"] = {"type": "disk",
+                             "to_world": mi.ScalarTransform4f().translate([0, 0, zl])
+                             @ mi.ScalarTransform4f().scale(optics.lens_radius_mm),
+                             "bsdf": {"type": lens_plugin.PLUGIN, "focal_length": fl}}
+            else:
+                from .fresnel_lens import fresnel_lens_mesh, lens_shape
+                d["lens"] = lens_shape(fresnel_lens_mesh(
+                    focal_length_mm=fl, radius_mm=optics.lens_radius_mm,
+                    pitch_mm=optics.lens_pitch_mm, z_mm=zl))
+            # the irradiance on the projector's virtual image plane at z = 1 is π·T·scale,
+            # so the beam after the lens has E⊥ = π·T·scale/f_L²; up = −y puts image rows
+            # along +y and columns along +x in the lens plane, as ProjectorRaster lays them
+            d["projector"] = {
+                "type": "projector", "irradiance": tex, "scale": e * fl * fl / math.pi,
+                "fov": optics.projector_fov_deg(geometry), "fov_axis": "x",
+                "to_world": mi.ScalarTransform4f().look_at(
+                    origin=[0, 0, optics.projector_z_mm()], target=[0, 0, 0], up=[0, -1, 0])}
+            self._key = "projector.irradiance.data"
+        else:
+            # a rectangle's texture runs columns along +x and rows along +y (as the raster);
+            # directionalarea emits along the normal (+z) with E⊥ = the texture value
+            tex_e = dict(tex)
+            d["beam"] = {"type": "rectangle",
+                         "to_world": mi.ScalarTransform4f().translate([0, 0, zl])
+                         @ mi.ScalarTransform4f().scale([rim, rim, 1.0]),
+                         "emitter": {"type": "directionalarea", "radiance": tex_e},
+                         "bsdf": {"type": "null"}}
+            self._key = "beam.emitter.radiance.data"
+            self._beam_scale = e
+        d.update(object_shapes)
+        self.scene: mi.Scene = mi.load_dict(d)
+        self.params = mi.traverse(self.scene)
+        if self._key not in self.params:
+            raise RuntimeError(f"Mitsuba scene has no parameter {self._key!r}; "
+                               f"keys: {list(self.params.keys())[:20]}")
+        self.pattern: Pattern | None = None
+        self.set_pattern(uniform_pattern())
+
+    def projector_image(self, pattern: Pattern) -> np.ndarray:
+        """What the projector shows for ``pattern``: (N, N) float32 in [0, 1], the raster of
+        L through Φ times the calibration c(θ), then the projector model (if any)."""
+        img = self.raster.image(pattern) * self.calibration_map
+        if self.projector is not None:
+            img = self.projector.emitted(img)
+        return np.asarray(img, dtype=np.float32)
+
+    def set_pattern(self, pattern: Pattern) -> None:
+        """Show ``pattern`` (update the emitter texture through ``mi.traverse``; no rebuild)."""
+        if not isinstance(pattern, Pattern):
+            raise TypeError(f"expected a Pattern, got {type(pattern).__name__}")
+        img = self.projector_image(pattern)
+        if not np.any(img > 0):
+            raise ValueError(f"pattern {pattern.name!r} is zero everywhere: nothing to render")
+        if self.rung == "collimated":
+            img = img * np.float32(self._beam_scale)
+        self.params[self._key] = mi.TensorXf(np.ascontiguousarray(img[..., None]))
+        self.params.update()
+        self.pattern = pattern
+
+    @property
+    def sensor(self):
+        return self.scene.sensors()[0]
+
+    def pixel_points(self, supersample: int = 4) -> np.ndarray:
+        """(H, W, s², 2) board coordinates [mm] of an s×s grid in each pixel (z = 0)."""
+        return _pixel_points(self.sensor, self.resolution, supersample)
+
+    def describe(self) -> dict:
+        return {"rung": self.rung, "resolution": self.resolution, "field_mm": self.field_mm,
+                "max_depth": self.max_depth, "integrator": "ptracer",
+                "device": self.geometry.to_dict(), "optics": self.optics.to_dict(),
+                "calibration": {"beam_irradiance": self.calibration.beam_irradiance,
+                                "rim_factor": float(self.calibration.factor[-1])},
+                "camera": (f"perspective pinhole at z = {self.optics.camera_distance_mm:g} mm "
+                           "looking down -z, box filter")}

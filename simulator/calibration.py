@@ -1,0 +1,79 @@
+"""Radiometric calibration of the device: the projector image that makes L(ω) arrive at F.
+
+The radiance reaching the object point F from ω is L(ω) = K(θ)·E⊥·T(Φ(ω))
+(:func:`simulator.device.mirror_transfer`: mirror reflectance at incidence θ/2 and the GGX
+lobe's peak; the ideal lens transmits everything; the projector's pixel-to-ray mapping is
+exact). K grows with θ (≈ 1/cos(θ/2): +41 % from the axis to the horizon), so a flat
+projector image does not give a flat L. The calibration, like the paper's colorimeter
+linearisation, is
+
+    T(p) = L(Φ⁻¹(p)) · c(θ(p)),   c(θ) = K(θ_min) / K(θ) ∈ (0, 1],   E⊥ = 1 / K(θ_min),
+
+so the projected image stays within the projector's range [0, 1] and a requested radiance
+L ≤ 1 [W/(sr·m²), relative] arrives at F as L (the device's calibrated unit equals the
+distant rung's). Directions near the rim lose up to 1 − c(90°) of the projector's range.
+
+``Calibration.measured`` holds the check by rendering (``catadioptric validate-geometry``):
+per basis direction, the radiance of a Lambertian probe at F under the calibrated device
+divided by the distant rung's closed form ρ/π·∫_cap cos θ dω.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .device import DeviceOptics, mirror_transfer
+from .geometry import DeviceGeometry
+
+
+@dataclasses.dataclass
+class Calibration:
+    """Per-direction calibration c(θ) on a grid of θ [rad], and the beam irradiance E⊥."""
+
+    theta: np.ndarray
+    factor: np.ndarray
+    beam_irradiance: float
+    transfer: np.ndarray
+    measured: dict | None = None
+
+    @classmethod
+    def derive(cls, geometry: DeviceGeometry, optics: DeviceOptics, *,
+               samples: int = 256) -> "Calibration":
+        """The calibration from the mirror BSDF's transfer K(θ) (no rendering)."""
+        theta = np.linspace(geometry.theta_min, geometry.theta_max, samples)
+        k = mirror_transfer(geometry, optics, theta)
+        if not np.all(k > 0):
+            raise ValueError("the mirror transfer is not positive over the band")
+        kmin = float(k.min())
+        return cls(theta=theta, factor=kmin / k, beam_irradiance=1.0 / kmin, transfer=k)
+
+    def factor_at(self, theta) -> np.ndarray:
+        """c(θ), linear in θ between grid points, clamped at the band's ends."""
+        return np.interp(np.asarray(theta, dtype=float), self.theta, self.factor)
+
+    def to_dict(self) -> dict:
+        return {"theta_deg": np.degrees(self.theta).round(6).tolist(),
+                "factor": self.factor.round(7).tolist(),
+                "transfer_per_sr": self.transfer.round(6).tolist(),
+                "beam_irradiance": self.beam_irradiance,
+                "rim_factor": float(self.factor[-1]),
+                "model": "T = L·c(θ), c = K(θ_min)/K(θ), E⊥ = 1/K(θ_min); K from the mirror BSDF",
+                "measured": self.measured}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Calibration":
+        return cls(theta=np.radians(np.asarray(d["theta_deg"], float)),
+                   factor=np.asarray(d["factor"], float),
+                   beam_irradiance=float(d["beam_irradiance"]),
+                   transfer=np.asarray(d["transfer_per_sr"], float),
+                   measured=d.get("measured"))
+
+
+def lambertian_cap_radiance(basis, albedo: float) -> np.ndarray:
+    """The distant rung's radiance of a Lambertian probe at F under each unit cap,
+    ρ/π·∫_cap cos θ dω [W/(sr·m²)] (closed form, :func:`geometry.cap_cosine_integral`).
+    Caps must lie inside the band (the default basis does)."""
+    from .geometry import cap_cosine_integral
+    return albedo / math.pi * cap_cosine_integral(basis.theta, basis.delta)
