@@ -30,8 +30,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     d = sub.add_parser("demo", help="run the vertical slice on the default PCB")
     d.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
-    d.add_argument("--rung", default="distant", choices=["distant"],
-                   help="fidelity rung for all renders (default distant)")
+    d.add_argument("--rung", default="distant", choices=["distant", "device"],
+                   help="fidelity rung for all renders (default distant); device: projector "
+                        "+ lens + mirror, and the gap to a distant-rung series")
     d.add_argument("--res", type=_positive_int, default=96, help="image size [px]")
     d.add_argument("--spp", type=_positive_int, default=64, help="samples per pixel")
     d.add_argument("--seed", type=_nonneg_int, default=1, help="render seed")
@@ -54,7 +55,14 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--patterns", default="basis:60",
                    help="'basis:N', 'uniform', or a file of weights over the basis (k × m)")
     r.add_argument("--delta", type=float, default=None, help="cap diameter δ [deg]")
-    r.add_argument("--rung", default="distant", choices=["distant", "collimated", "device"])
+    r.add_argument("--rung", default="distant", choices=["distant", "collimated", "device"],
+                   help="distant: envmap (path/direct); device: projector + lens + mirror, "
+                        "light tracing (spp × emitter_samples light paths per pixel); "
+                        "collimated: directionalarea beam + mirror, light tracing")
+    r.add_argument("--camera-side", action="store_true",
+                   help="device/collimated rung with the ideal lens: render from the camera "
+                        "side (mirror connection; spp × emitter_samples samples), same "
+                        "physics, far less noise")
     r.add_argument("--res", type=_positive_int, default=None, help="image size [px]")
     r.add_argument("--spp", type=_positive_int, default=None, help="samples per pixel")
     r.add_argument("--seed", type=_nonneg_int, default=0, help="render seed")
@@ -76,6 +84,10 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--rings", type=_positive_int, default=160, help="mirror tessellation rings")
     v.add_argument("--segments", type=_positive_int, default=256, help="mirror segments")
     v.add_argument("--rays", type=_positive_int, default=20000, help="rays traced")
+    v.add_argument("--alpha", type=float, default=None,
+                   help="mirror GGX roughness α (default: DeviceOptics' 0.4)")
+    v.add_argument("--quick", action="store_true",
+                   help="fewer samples and chart points (for tests); the numbers are noisier")
     v.add_argument("--quiet", action="store_true")
 
     e = sub.add_parser("export", help="write the scene as plain Mitsuba XML + PLY meshes")
@@ -97,7 +109,7 @@ def main(argv=None) -> int:
         if args.command == "demo":
             from .pipeline import DemoConfig, run_demo
             cfg = DemoConfig(resolution=args.res, spp=args.spp, seed=args.seed, m=args.m,
-                             delta_deg=args.delta, max_depth=args.max_depth)
+                             delta_deg=args.delta, max_depth=args.max_depth, rung=args.rung)
             run_demo(args.out, cfg, quiet=args.quiet)
         elif args.command == "report":
             from .report import ReportConfig, run_report

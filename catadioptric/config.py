@@ -9,6 +9,7 @@ DEFAULTS = {
     "device": {"focal_length_mm": 50.0, "hole_radius_mm": 13.0, "rim_radius_mm": None},
     "basis": {"m": 60, "delta_deg": 15.0},
     "pcb": {},
+    "optics": {},
     "camera": {"resolution": 96, "field_mm": 18.0, "exposure": 1.0, "full_well": 0.0,
                "read_noise": 0.0, "bit_depth": 0, "hdr_exposures": []},
     "projector": {"gamma": 1.0, "bits": 0},
@@ -38,13 +39,17 @@ def load_scene_config(path: str | None = None) -> dict:
                               f"{sorted(cfg)}")
         if not isinstance(values, dict):
             raise ConfigError(f"{path}: [{section}] must be a table")
-        if section == "pcb":
-            from scenes.pcb import PCBParams
+        if section in ("pcb", "optics"):
+            # validated by the dataclass itself (device rungs: simulator.device.DeviceOptics)
+            if section == "pcb":
+                from scenes.pcb import PCBParams as cls
+            else:
+                from simulator.device import DeviceOptics as cls
             try:
-                PCBParams.from_dict(values)
+                cls.from_dict(values)
             except (ValueError, TypeError) as e:
-                raise ConfigError(f"{path}: [pcb] {e}") from None
-            cfg["pcb"] = dict(values)
+                raise ConfigError(f"{path}: [{section}] {e}") from None
+            cfg[section] = dict(values)
             continue
         for key, value in values.items():
             if key not in cfg[section]:

@@ -1,4 +1,4 @@
-"""The vertical slice, end to end on the distant rung:
+"""The vertical slice, end to end on the distant rung (or the device rung, ``rung="device"``):
 
 basis patterns → illumination series G (eq. 9) of the synthetic PCB → FDA/PCA loadings →
 ± pattern pairs rendered optically → optical vs image-space scores → k-means accuracy by
@@ -25,7 +25,7 @@ from simulator.io import write_json, write_npz
 from simulator.patterns import BasisPatterns, ProjectorRaster, basis_series, uniform_pattern
 from simulator.reflectance_field import OnePassRenderer
 from simulator.render import Renderer
-from simulator.scene import DistantScene
+from simulator.scene import DeviceScene, DistantScene
 
 #: Bound on the optical/image-space relative RMS difference that the demo must meet.
 OPTICAL_TOLERANCE = 0.02
@@ -50,6 +50,7 @@ class DemoConfig:
     n_splits: int = 10
     label_supersample: int = 4
     layout_seed: int = 0
+    rung: str = "distant"
 
 
 class Timings(dict):
@@ -76,18 +77,35 @@ def run_demo(out: str, config: DemoConfig = DemoConfig(), *, quiet: bool = False
         geometry = DeviceGeometry()
         basis = BasisPatterns.regular(geometry, m=c.m, delta_deg=c.delta_deg)
         pcb = PCB(PCBParams(layout_seed=c.layout_seed))
-        scene = DistantScene(pcb.mitsuba_shapes(), basis, resolution=c.resolution,
-                             field_mm=c.field_mm, max_depth=c.max_depth, sampler=c.sampler)
-        # direct-only rendering (max_depth 2) uses the `direct` integrator with several emitter
-        # samples; deeper paths use the scene's `path` integrator with spp scaled alike
+        if c.rung not in ("distant", "device"):
+            raise ValueError(f"rung must be 'distant' or 'device', got {c.rung!r}")
         direct = c.max_depth == 2
-        renderer = Renderer(scene, spp=c.spp * (1 if direct else c.series_emitter_samples),
-                            seed=c.seed, emitter_samples=c.series_emitter_samples if direct else None)
-        series_renderer = (OnePassRenderer(scene, spp=c.series_spp, seed=c.seed)
-                           if c.one_pass and direct else renderer)
-        optical_renderer = Renderer(
-            scene, spp=c.spp * (1 if direct else c.optical_emitter_samples), seed=c.seed,
-            emitter_samples=c.optical_emitter_samples if direct else None)
+        if c.rung == "device":
+            # projector + ideal lens + GGX mirror, rendered from the camera side (the light
+            # tracer agrees within noise: validate-geometry, tests/test_device_rung.py)
+            from simulator.device_field import DeviceConnectionRenderer, DeviceFieldRenderer
+            if not direct:
+                raise ValueError("the device rung's demo renders direct light (max_depth 2)")
+            scene = DeviceScene(pcb.mitsuba_shapes(), basis, geometry=geometry,
+                                resolution=c.resolution, field_mm=c.field_mm)
+            renderer = DeviceConnectionRenderer(scene, spp=c.spp, seed=c.seed,
+                                                samples=c.series_emitter_samples)
+            series_renderer = DeviceFieldRenderer(scene, spp=c.series_spp, seed=c.seed)
+            optical_renderer = DeviceConnectionRenderer(scene, spp=c.spp, seed=c.seed,
+                                                        samples=c.optical_emitter_samples)
+        else:
+            scene = DistantScene(pcb.mitsuba_shapes(), basis, resolution=c.resolution,
+                                 field_mm=c.field_mm, max_depth=c.max_depth, sampler=c.sampler)
+            # direct-only rendering (max_depth 2) uses the `direct` integrator with several
+            # emitter samples; deeper paths use the scene's `path` integrator, spp scaled alike
+            renderer = Renderer(scene, spp=c.spp * (1 if direct else c.series_emitter_samples),
+                                seed=c.seed,
+                                emitter_samples=c.series_emitter_samples if direct else None)
+            series_renderer = (OnePassRenderer(scene, spp=c.series_spp, seed=c.seed)
+                               if c.one_pass and direct else renderer)
+            optical_renderer = Renderer(
+                scene, spp=c.spp * (1 if direct else c.optical_emitter_samples), seed=c.seed,
+                emitter_samples=c.optical_emitter_samples if direct else None)
         labels = pcb.pixel_labels(scene.pixel_points(c.label_supersample))
     scored = labels.ravel() >= 0
     y = labels.ravel()[scored].astype(int)
@@ -99,7 +117,7 @@ def run_demo(out: str, config: DemoConfig = DemoConfig(), *, quiet: bool = False
                file=sys.stderr)
     with timings.stage("render_series"):
         uniform = renderer.render([uniform_pattern()], progress=bar.update)[0]
-        if isinstance(series_renderer, OnePassRenderer):
+        if hasattr(series_renderer, "render_basis"):
             series = series_renderer.render_basis()  # (m, H, W), all channels in one pass
             bar.update(basis.m)
         else:
@@ -167,6 +185,13 @@ def run_demo(out: str, config: DemoConfig = DemoConfig(), *, quiet: bool = False
                              field_mm=c.field_mm)
         figures.accuracy_chart(os.path.join(out, "accuracy.png"), accuracy)
 
+    gap = None
+    if c.rung == "device":
+        with timings.stage("distant_series"):
+            gap = _gap_to_distant(c, pcb, basis, G, scored, y, fda, pca)
+            gap["accuracy_fda_4_images"]["device"] = accuracy["fda"].get("4")
+        _log(f"device vs distant series: relative RMS {gap['series_relative_rms']:.4f}; "
+             f"FDA-4 accuracy {gap['accuracy_fda_4_images']}", quiet)
     write_npz(os.path.join(out, "series.npz"), series=series, uniform=uniform, labels=labels,
               fda_optical=fda_opt, pca_optical=pca_opt)
     timings["total"] = round(sum(v for k, v in timings.items()), 3)
@@ -186,6 +211,7 @@ def run_demo(out: str, config: DemoConfig = DemoConfig(), *, quiet: bool = False
                f"; it FAILED for {[k for k, v in checked.items() if not v]}, so their accuracy "
                "is image-space only") + "."),
         "optical_check_passed": checked,
+        "gap_to_distant": gap,
         "timings_s": timings,
         "pixels": {"scored": int(scored.sum()), "mixed": int((~scored).sum()),
                    "per_class": dict(zip(LABELS, np.bincount(y, minlength=3).tolist()))},
@@ -202,6 +228,45 @@ def run_demo(out: str, config: DemoConfig = DemoConfig(), *, quiet: bool = False
         "versions": {"catadioptric": simulator_version, "python": sys.version.split()[0]},
     }
     write_json(os.path.join(out, "summary.json"), summary)
-    write_json(os.path.join(out, "demo_summary.json"), summary)  # the report's input
+    if c.rung == "distant":
+        write_json(os.path.join(out, "demo_summary.json"), summary)  # the report's input
     _log(f"wrote {out}/summary.json in {timings['total']:.1f} s", quiet)
     return summary
+
+
+def _gap_to_distant(c: DemoConfig, pcb, basis, G, scored, y, fda, pca) -> dict:
+    """The device-rung series against a distant-rung series of the same board and pixels:
+    per basis image and overall (relative RMS over the scored pixels), the FDA/PCA scores of
+    the device loadings on both, and the accuracy of FDA with 4 images on each rung."""
+    scene = DistantScene(pcb.mitsuba_shapes(), basis, resolution=c.resolution,
+                         field_mm=c.field_mm, max_depth=2, sampler=c.sampler)
+    Gd = OnePassRenderer(scene, spp=c.series_spp, seed=c.seed).render_basis()
+    Gd = Gd.reshape(basis.m, -1).T
+    a, b = G[scored], Gd[scored]
+    per = np.sqrt(np.mean((a - b) ** 2, 0) / np.mean(b ** 2, 0))
+    ratio = a.mean(0) / b.mean(0)
+    # per pixel and image: |device − distant| / distant, robust to the glints off F (a point
+    # x ≠ F sees the hole's edge at smaller θ than θ_min, and smooth metal there can mirror
+    # it into the camera: light that the distant rung never provides)
+    rel = np.abs(a - b) / np.maximum(b, 1e-3 * b.mean())
+    rings = np.unique(basis.theta)
+    out = {"series_relative_rms": float(np.sqrt(np.mean((a - b) ** 2) / np.mean(b ** 2))),
+           "per_basis_relative_rms": {"median": float(np.median(per)), "max": float(per.max())},
+           "per_basis_mean_ratio": {"min": float(ratio.min()), "max": float(ratio.max()),
+                                    "by_theta_deg": {f"{np.degrees(t):.1f}": float(
+                                        ratio[basis.theta == t].mean()) for t in rings}},
+           "per_pixel_relative_difference": {
+               "median": float(np.median(rel)), "p90": float(np.percentile(rel, 90)),
+               "p99": float(np.percentile(rel, 99)),
+               "by_class_median": {n: float(np.median(rel[y == k])) for k, n in
+                                   enumerate(LABELS)}}}
+    for name, est in (("fda", fda), ("pca", pca)):
+        sa, sb = a @ est.loadings_, b @ est.loadings_
+        out[f"{name}_scores_relative_rms"] = [
+            float(np.sqrt(np.mean((sa[:, k] - sb[:, k]) ** 2)) / sb[:, k].std())
+            for k in range(sa.shape[1])]
+    acc = cross_validated_accuracy(
+        b, y, lambda X, yy: FDA(n_components=2, shrinkage=c.fda_shrinkage).fit(X, yy).transform,
+        n_splits=c.n_splits, seed=c.seed)
+    out["accuracy_fda_4_images"] = {"distant": round(acc, 4)}
+    return out

@@ -79,13 +79,15 @@ def apply_overrides(cfg: dict, args) -> None:
     _check(cfg, "command line")
 
 
-def build_scene(cfg: dict):
-    """(geometry, basis, pcb, DistantScene) from a validated config."""
+def build_scene(cfg: dict, rung: str = "distant"):
+    """(geometry, basis, pcb, scene) from a validated config: a DistantScene, or a
+    DeviceScene for the ``device`` and ``collimated`` rungs (optics from ``[optics]``)."""
     from scenes.pcb import PCB, PCBParams
     from simulator.camera import ProjectorModel
+    from simulator.device import DeviceOptics
     from simulator.geometry import DeviceGeometry
     from simulator.patterns import BasisPatterns
-    from simulator.scene import DistantScene
+    from simulator.scene import DeviceScene, DistantScene
 
     geometry = DeviceGeometry(**cfg["device"])
     basis = BasisPatterns.regular(geometry, m=cfg["basis"]["m"],
@@ -93,6 +95,15 @@ def build_scene(cfg: dict):
     projector = ProjectorModel(**cfg["projector"])
     pcb = PCB(PCBParams.from_dict(cfg["pcb"]))
     c, r = cfg["camera"], cfg["render"]
+    if rung in ("device", "collimated"):
+        scene = DeviceScene(pcb.mitsuba_shapes(), basis, geometry=geometry,
+                            optics=DeviceOptics.from_dict(cfg.get("optics", {})), rung=rung,
+                            resolution=c["resolution"], field_mm=c["field_mm"],
+                            max_depth=r["max_depth"],
+                            projector=None if projector.bits == 0 else projector)
+        return geometry, basis, pcb, scene
+    if rung != "distant":
+        raise ValueError(f"unknown rung {rung!r}; expected distant, collimated or device")
     scene = DistantScene(pcb.mitsuba_shapes(), basis, resolution=c["resolution"],
                          field_mm=c["field_mm"], envmap_width=r["envmap_width"],
                          max_depth=r["max_depth"],
@@ -134,9 +145,6 @@ def cmd_render(args) -> int:
 
     if not args.out.endswith(".exr"):
         raise ValueError(f"--out must name a .exr file, got {args.out!r}")
-    if args.rung != "distant":
-        raise ValueError(f"--rung {args.rung}: only the 'distant' rung is available so far "
-                         "(the device rungs come with the device scene)")
     cfg = load_scene_config(args.scene)
     apply_overrides(cfg, args)
     if args.res is not None:
@@ -150,7 +158,7 @@ def cmd_render(args) -> int:
             cfg["basis"]["m"] = int(args.patterns.split(":", 1)[1])
         except ValueError:
             raise ValueError(f"--patterns {args.patterns}: expected basis:N with an integer N")
-    geometry, basis, pcb, scene = build_scene(cfg)
+    geometry, basis, pcb, scene = build_scene(cfg, args.rung)
     patterns, pattern_info = parse_patterns(args.patterns, basis)
     c, r = cfg["camera"], cfg["render"]
     camera = CameraModel(exposure=c["exposure"], full_well=c["full_well"],
@@ -159,11 +167,20 @@ def cmd_render(args) -> int:
     projector = ProjectorModel(**cfg["projector"])
 
     job = {"scene": cfg, "patterns": [p.to_dict() for p in patterns], "rung": args.rung,
+           "camera_side": bool(getattr(args, "camera_side", False)),
            "seed": args.seed, "mitsuba": mi.__version__, "variant": mi.variant()}
     parts = SeriesParts(args.out + ".parts", job)
     direct = r["max_depth"] == 2
-    renderer = Renderer(scene, spp=r["spp"] * (1 if direct else r["emitter_samples"]),
-                        seed=args.seed, emitter_samples=r["emitter_samples"] if direct else None)
+    if args.rung == "distant":
+        renderer = Renderer(scene, spp=r["spp"] * (1 if direct else r["emitter_samples"]),
+                            seed=args.seed,
+                            emitter_samples=r["emitter_samples"] if direct else None)
+    elif getattr(args, "camera_side", False):
+        from simulator.device_field import DeviceConnectionRenderer
+        renderer = DeviceConnectionRenderer(scene, spp=r["spp"], seed=args.seed,
+                                            samples=r["emitter_samples"])
+    else:  # light tracing through projector, lens and mirror: spp light paths per pixel
+        renderer = Renderer(scene, spp=r["spp"] * r["emitter_samples"], seed=args.seed)
     bar = tqdm(total=len(patterns), desc="rendering", unit="pattern", disable=args.quiet,
                file=sys.stderr)
     images = render_resumable(renderer, patterns, parts, progress=bar.update)

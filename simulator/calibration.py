@@ -3,7 +3,7 @@
 The radiance reaching the object point F from ω is L(ω) = K(θ)·E⊥·T(Φ(ω))
 (:func:`simulator.device.mirror_transfer`: mirror reflectance at incidence θ/2 and the GGX
 lobe's peak; the ideal lens transmits everything; the projector's pixel-to-ray mapping is
-exact). K grows with θ (≈ 1/cos(θ/2): +41 % from the axis to the horizon), so a flat
+exact; the faceted lens adds its transmittance, :func:`lens_transmittance`). K grows with θ (≈ 1/cos(θ/2): +41 % from the axis to the horizon), so a flat
 projector image does not give a flat L. The calibration, like the paper's colorimeter
 linearisation, is
 
@@ -44,6 +44,8 @@ class Calibration:
         """The calibration from the mirror BSDF's transfer K(θ) (no rendering)."""
         theta = np.linspace(geometry.theta_min, geometry.theta_max, samples)
         k = mirror_transfer(geometry, optics, theta)
+        if optics.lens == "faceted":
+            k = k * lens_transmittance(geometry, optics, theta)
         if not np.all(k > 0):
             raise ValueError("the mirror transfer is not positive over the band")
         kmin = float(k.min())
@@ -69,6 +71,28 @@ class Calibration:
                    beam_irradiance=float(d["beam_irradiance"]),
                    transfer=np.asarray(d["transfer_per_sr"], float),
                    measured=d.get("measured"))
+
+
+def lens_transmittance(geometry: DeviceGeometry, optics: DeviceOptics, theta, *,
+                       n_rays: int = 40000, bins: int = 20) -> np.ndarray:
+    """Power transmittance of the faceted Fresnel lens for the ray that reaches the mirror
+    at Φ(θ): two Fresnel interfaces times the fraction of rays that leave through their
+    facet (not a draft wall), traced through the lens mesh in bins of radius
+    (:func:`simulator.fresnel_lens.trace_lens`). 1 for the ideal lens."""
+    theta = np.asarray(theta, dtype=float)
+    if optics.lens == "ideal":
+        return np.ones_like(theta)
+    from .fresnel_lens import trace_lens
+    res = trace_lens(n_rays=n_rays, aperture_mm=geometry.rim_radius_mm, bins=bins,
+                     focal_length_mm=optics.lens_focal_length_mm,
+                     radius_mm=optics.lens_radius_mm, pitch_mm=optics.lens_pitch_mm,
+                     z_mm=optics.lens_z_mm)
+    edges = np.linspace(0.0, geometry.rim_radius_mm, bins + 1)
+    b = np.clip(np.digitize(res["radius_mm"], edges) - 1, 0, bins - 1)
+    t = np.where(res["intended"], res["transmittance"], 0.0)
+    per_bin = np.array([t[b == j].mean() for j in range(bins)])
+    rho = 2 * geometry.focal_length_mm * np.tan(theta / 2)
+    return np.interp(rho, 0.5 * (edges[:-1] + edges[1:]), per_bin)
 
 
 def lambertian_cap_radiance(basis, albedo: float) -> np.ndarray:

@@ -48,8 +48,11 @@ class DeviceOptics:
         Groove pitch of the faceted lens [mm].
     mirror_alpha:
         GGX roughness α of the mirror (the paper's wax coating), [dimensionless]. It spreads
-        the focus over the object; chosen from the field-homogeneity chart of
-        ``catadioptric validate-geometry``.
+        the focus over the object. Default 0.45: the smallest α on the chart of
+        ``catadioptric validate-geometry`` (steps of 0.05) for which the calibrated field is
+        within 5 % of its centre value over the 20 mm object (E(10 mm)/E(0) = 0.963; 0.948 at
+        α = 0.4, 0.90 at 0.3, 0.78 at 0.2), at the cost of light: about 1.2 % of the
+        projector's power reaches the object (1.5 % at 0.4, 2.7 % at 0.3, 5.7 % at 0.2).
     mirror_material:
         Conductor of the mirror (Mitsuba's named IOR data), ``"Al"``.
     mirror_rings, mirror_segments:
@@ -67,7 +70,7 @@ class DeviceOptics:
     lens_radius_mm: float = 105.0
     lens: str = "ideal"
     lens_pitch_mm: float = 0.5
-    mirror_alpha: float = 0.2
+    mirror_alpha: float = 0.45
     mirror_material: str = "Al"
     mirror_rings: int = 160
     mirror_segments: int = 256

@@ -205,14 +205,33 @@ class DeviceConnectionRenderer:
         self.spp = spp
         self.seed = seed
         self.samples = samples
+        from .render import RenderStats
+        self.stats = RenderStats()
+        self._tex = None
 
     def render_one(self, pattern) -> np.ndarray:
+        """Image (H, W) float32 [W/(sr·m²)] of the scene under one pattern."""
+        import time
+        t0 = time.perf_counter()
+        img = self._render(pattern)
+        self.stats.images += 1
+        self.stats.seconds += time.perf_counter() - t0
+        return img
+
+    def _render(self, pattern) -> np.ndarray:
         dev = self.scene
         img = dev.projector_image(pattern)
         if not np.any(img > 0):
             raise ValueError(f"pattern {pattern.name!r} is zero everywhere: nothing to render")
-        tex = mi.load_dict({"type": "bitmap", "bitmap": mi.Bitmap(img[..., None]),
-                            "raw": True, "filter_type": "nearest", "wrap_mode": "clamp"})
+        if self._tex is None:
+            self._tex = mi.load_dict({"type": "bitmap", "bitmap": mi.Bitmap(img[..., None]),
+                                      "raw": True, "filter_type": "nearest",
+                                      "wrap_mode": "clamp"})
+            self._tex_params = mi.traverse(self._tex)
+        else:  # update in place: the compiled kernels are reused across patterns
+            self._tex_params["data"] = mi.TensorXf(np.ascontiguousarray(img[..., None]))
+            self._tex_params.update()
+        tex = self._tex
         seed = pattern_seed(self.seed, pattern.name)
         sensor = dev.sensor
         w, h = (int(v) for v in sensor.film().crop_size())

@@ -53,7 +53,8 @@ class Renderer:
     seed:
         Base seed (>= 0).
     emitter_samples:
-        ``None``: the scene's own integrator (``path``). An integer N: Mitsuba's ``direct``
+        ``None``: the scene's own integrator (``path``; ``ptracer`` for a
+        :class:`simulator.scene.DeviceScene`, where spp counts light paths per pixel). An integer N: Mitsuba's ``direct``
         integrator (direct illumination only) with N emitter samples and one BSDF sample per
         camera sample, combined by MIS. Light sampling dominates the noise under cap patterns,
         so N > 1 buys noise more cheaply than spp (≈ 2× faster at equal noise on the PCB).
@@ -69,6 +70,9 @@ class Renderer:
         self.emitter_samples = emitter_samples
         self.integrator = None
         if emitter_samples is not None:
+            if getattr(scene, "rung", "distant") != "distant":
+                raise ValueError("emitter_samples (Mitsuba's direct integrator) applies to the "
+                                 "distant rung; the device rungs are light-traced")
             if not (isinstance(emitter_samples, int) and emitter_samples >= 1):
                 raise ValueError(f"emitter_samples must be an integer >= 1, got {emitter_samples!r}")
             self.integrator = mi.load_dict({"type": "direct", "emitter_samples": emitter_samples,
@@ -102,7 +106,7 @@ class Renderer:
         return out
 
     def describe(self) -> dict:
-        integ = "scene's path" if self.integrator is None else (
+        integ = f"scene's {self.scene.describe()['integrator']}" if self.integrator is None else (
             f"direct (emitter_samples={self.emitter_samples}, bsdf_samples=1)")
         return {"spp": self.spp, "seed": self.seed, "integrator": integ, "variant": mi.variant(),
                 "mitsuba": mi.__version__, "drjit": dr.__version__}

@@ -45,6 +45,22 @@ def test_demo_end_to_end(tmp_path):
     assert "data:image/png;base64," in page and "http://" not in page and "https://" not in page
 
 
+def test_demo_device_rung(tmp_path):
+    """The slice on the device rung: series and optical images through projector, lens and
+    mirror (camera side), with the gap to a distant-rung series beside them."""
+    out = tmp_path / "dev"
+    r = run("demo", "--rung", "device", "--out", str(out), "--res", "24", "--spp", "16",
+            "--m", "12", "--delta", "25", "--quiet")
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["rung"] == "device" and s["scene"]["optics"]["mirror_alpha"] == 0.45
+    assert set(s["optical_vs_digital"]) >= {"fda_1", "fda_2", "pca_1"}
+    gap = s["gap_to_distant"]
+    assert gap["series_relative_rms"] > 0 and 0.5 < gap["per_basis_mean_ratio"]["min"]
+    assert set(gap["accuracy_fda_4_images"]) == {"device", "distant"}
+    assert not (out / "demo_summary.json").exists()  # the report works on the distant rung
+
+
 @pytest.mark.parametrize("args, word", [
     (("demo", "--res", "0"), "--res"),
     (("demo", "--spp", "many"), "--spp"),

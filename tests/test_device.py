@@ -44,13 +44,24 @@ def test_validate_geometry_command(tmp_path):
     import sys
     root = __import__("os").path.dirname(__import__("os").path.dirname(__file__))
     r = subprocess.run([sys.executable, "-m", "catadioptric.cli", "validate-geometry", "--out",
-                        str(tmp_path), "--rays", "2000", "--quiet"], cwd=root or ".",
+                        str(tmp_path), "--rays", "2000", "--quick", "--quiet"], cwd=root or ".",
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     g = json.loads((tmp_path / "geometry.json").read_text())
-    assert g["phi_max_error_deg"] <= 0.05
+    assert g["passed"] and g["phi_max_error_deg"] <= 0.05
+    assert g["calibrated_device_vs_distant_max"] <= 0.05
+    assert len(g["calibrated_device_vs_distant"]) == 60
     assert g["theta_min_deg"] == pytest.approx(GEOM.theta_min_deg)
-    assert (tmp_path / "mirror.ply").stat().st_size > 10000 and (tmp_path / "phi_error.png").exists()
+    fh = g["field_homogeneity"]["by_alpha"]
+    assert fh["0.1"]["relative_at_object_edge"] < fh["0.45"]["relative_at_object_edge"]
+    assert fh["0.1"]["efficiency"] > fh["0.45"]["efficiency"]  # homogeneity costs light
+    par = g["angular_error"]["parallax_by_focal_length_mm"]["50"]
+    assert par["max_deg"][0] < 1e-3 and 8 < par["max_deg"][-1] < 15  # ≈ r/|RF| at 10 mm
+    cal = json.loads((tmp_path / "calibration.json").read_text())
+    assert cal["factor"][0] == pytest.approx(1.0) and cal["optics"]["mirror_alpha"] == 0.45
+    for name in ("mirror.ply", "phi_error.png", "field.png", "angular_error.png",
+                 "calibration.png"):
+        assert (tmp_path / name).stat().st_size > 5000, name
     bad = subprocess.run([sys.executable, "-m", "catadioptric.cli", "validate-geometry", "--out",
                           str(tmp_path), "--hole-radius", "500"], cwd=root or ".",
                          capture_output=True, text=True, timeout=300)

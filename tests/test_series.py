@@ -103,7 +103,7 @@ def test_resume_after_sigkill_is_bit_identical(tmp_path):
     (["--patterns", "nope.npy"], "no such file"),
     (["--scene", "missing.toml"], "not found"),
     (["--out", "s.png"], ".exr"),
-    (["--rung", "device"], "rung"),
+    (["--rung", "telescope"], "rung"),
     (["--delta", "-4"], "delta_deg"),
 ])
 def test_bad_input(tmp_path, extra, word):
@@ -118,6 +118,8 @@ def test_bad_input(tmp_path, extra, word):
     ("[camera]\nresolution = 2\n", "resolution"),
     ("[pcb]\nsize_mm = 1000\n", "size_mm"),
     ("[lights]\n", "lights"),
+    ("[optics]\nmirror_alpha = 5.0\n", "mirror_alpha"),
+    ("[optics]\nlens_colour = 1\n", "lens_colour"),
     ("[camera\n", "TOML"),
 ])
 def test_bad_scene_config(tmp_path, toml, word):
@@ -125,6 +127,24 @@ def test_bad_scene_config(tmp_path, toml, word):
     cfg.write_text(toml)
     r = cli("render", "--scene", str(cfg), "--out", str(tmp_path / "s.exr"), *FAST)
     assert r.returncode != 0 and word in r.stderr and "Traceback" not in r.stderr
+
+
+def test_device_rungs_render(tmp_path):
+    """The device rung from the camera side and the collimated rung by light tracing, through
+    the same CLI and file format; the faceted lens cannot be rendered from the camera side."""
+    for extra in (["--rung", "device", "--camera-side"], ["--rung", "collimated"]):
+        out = tmp_path / f"{extra[1]}.exr"
+        r = cli("render", "--patterns", "basis:12", "--delta", "25", "--out", str(out),
+                "--res", "16", "--spp", "4", "--seed", "1", "--quiet", *extra)
+        assert r.returncode == 0, r.stderr
+        G, y, meta = series_matrix(out)
+        assert meta["rung"] == extra[1] and meta["scene"]["optics"]["mirror_alpha"] == 0.45
+        assert G.shape == (256, 12) and G.max() > 0 and np.all(G >= 0)
+    cfg = tmp_path / "faceted.toml"
+    cfg.write_text('[optics]\nlens = "faceted"\n')
+    r = cli("render", "--scene", str(cfg), "--rung", "device", "--camera-side", "--out",
+            str(tmp_path / "f.exr"), *FAST)
+    assert r.returncode != 0 and "ideal lens" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_existing_output_kept_on_bad_input(tmp_path):

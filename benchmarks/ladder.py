@@ -1,0 +1,131 @@
+"""The fidelity ladder, time against error on the PCB: ``make bench`` (after ``run.py``).
+
+Rungs (design notes): *device* (projector + ideal lens + GGX mirror, light-traced with
+``ptracer``, and the same scene from the camera side: per pattern and one pass),
+*collimated* (``directionalarea`` beam + mirror, ``ptracer``), *distant* (envmap: Mitsuba
+``direct`` per pattern, and the one-pass reflectance field). For each, the series time (60
+images; per-pattern renderers timed on the caps in ``CAPS`` and scaled to 60) and the
+relative RMS error of the images against the top rung's reference — the device rung's
+camera-side renderer at a high sample count, which the tests show equals the light tracer in
+expectation. Each renderer runs twice with independent seeds: ``noise`` is the part of the
+error that is sampling noise, ``excess`` what remains in quadrature (for the distant rungs,
+the physical gap: parallax, the mirror lobe off F, glints from the hole's edge).
+
+Writes ``OUT/ladder.json`` and ``OUT/ladder.png``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+from scenes.pcb import PCB
+from simulator.device_field import DeviceConnectionRenderer, DeviceFieldRenderer
+from simulator.geometry import DeviceGeometry
+from simulator.io import atomic_path, write_json
+from simulator.patterns import BasisPatterns, basis_series
+from simulator.reflectance_field import OnePassRenderer
+from simulator.render import Renderer
+from simulator.runtime import mi
+from simulator.scene import DeviceScene, DistantScene
+
+CAPS = [0, 1, 20, 21, 50, 51]
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--out", default="out/bench")
+    p.add_argument("--res", type=int, default=48)
+    a = p.parse_args(argv)
+    os.makedirs(a.out, exist_ok=True)
+    log = lambda *x: print(*x, file=sys.stderr, flush=True)  # noqa: E731
+    g = DeviceGeometry()
+    basis = BasisPatterns.regular(g)
+    pcb = PCB()
+    shapes = pcb.mitsuba_shapes()
+    dev = DeviceScene(shapes, basis, geometry=g, resolution=a.res)
+    col = DeviceScene(shapes, basis, geometry=g, rung="collimated", resolution=a.res)
+    dis = DistantScene(shapes, basis, resolution=a.res, max_depth=2)
+    mask = pcb.pixel_labels(dev.pixel_points(4)) >= 0
+    series = [basis_series(basis)[j] for j in CAPS]
+    scale = len(basis.theta) / len(CAPS)
+
+    def per_pattern(make):
+        def run(seed):
+            r = make(seed)
+            r.render(series[:1])  # compile
+            t0 = time.perf_counter()
+            imgs = r.render(series)
+            return imgs, (time.perf_counter() - t0) * scale
+        return run
+
+    def one_pass(make):
+        def run(seed):
+            make(seed + 100).render_basis()  # compile
+            t0 = time.perf_counter()
+            imgs = make(seed).render_basis()[CAPS]
+            return imgs, time.perf_counter() - t0
+        return run
+
+    t0 = time.perf_counter()
+    ref = DeviceConnectionRenderer(dev, spp=1024, seed=7, samples=16).render(series)
+    ref2 = DeviceConnectionRenderer(dev, spp=1024, seed=8, samples=16).render(series)
+    t_ref = time.perf_counter() - t0
+    ref_noise = float(np.sqrt(np.mean(((ref - ref2)[:, mask]) ** 2) / 2)
+                      / np.sqrt(np.mean(ref[:, mask] ** 2)))
+    log(f"reference: {t_ref:.0f} s, noise {ref_noise:.4f}")
+    rungs = {
+        "device / ptracer": [(f"spp {s}", per_pattern(lambda seed, s=s: Renderer(
+            dev, spp=s, seed=seed))) for s in (256, 1024, 4096)],
+        "collimated / ptracer": [(f"spp {s}", per_pattern(lambda seed, s=s: Renderer(
+            col, spp=s, seed=seed))) for s in (256, 1024, 4096)],
+        "device / camera side": [(f"spp {s} × 4", per_pattern(
+            lambda seed, s=s: DeviceConnectionRenderer(dev, spp=s, seed=seed, samples=4)))
+            for s in (16, 64)],
+        "device / one pass": [(f"spp {s}", one_pass(lambda seed, s=s: DeviceFieldRenderer(
+            dev, spp=s, seed=seed))) for s in (64, 256, 1024)],
+        "distant / direct": [(f"spp 64 × es {e}", per_pattern(lambda seed, e=e: Renderer(
+            dis, spp=64, seed=seed, emitter_samples=e))) for e in (4, 16)],
+        "distant / one pass": [(f"spp {s}", one_pass(lambda seed, s=s: OnePassRenderer(
+            dis, spp=s, seed=seed))) for s in (256, 1024)],
+    }
+    norm = np.sqrt(np.mean(ref[:, mask] ** 2))
+    result = {"res": a.res, "caps": CAPS, "reference": {
+        "renderer": "device, camera side, spp 1024 × 16", "seconds_6_caps": t_ref,
+        "relative_noise": ref_noise}, "rungs": {}, "machine": {"cpus": os.cpu_count(),
+                                                             "variant": mi.variant()}}
+    for rung, configs in rungs.items():
+        rows = []
+        for label, run in configs:
+            (i1, t), (i2, _) = run(1), run(2)
+            err = float(np.sqrt(np.mean(((i1 - ref)[:, mask]) ** 2)) / norm)
+            noise = float(np.sqrt(np.mean(((i1 - i2)[:, mask]) ** 2) / 2) / norm)
+            excess = float(np.sqrt(max(0.0, err ** 2 - noise ** 2 - ref_noise ** 2)))
+            rows.append({"config": label, "series_seconds": t, "relative_rms_error": err,
+                         "noise": noise, "excess": excess})
+            log(rung, rows[-1])
+        result["rungs"][rung] = rows
+    write_json(os.path.join(a.out, "ladder.json"), result)
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(7, 5))
+    for rung, rows in result["rungs"].items():
+        ax.loglog([r["series_seconds"] for r in rows], [r["relative_rms_error"] for r in rows],
+                  "o-", label=rung)
+    ax.set(xlabel="time for the 60-image series [s]",
+           ylabel="relative RMS error vs the device reference",
+           title=f"fidelity ladder on the PCB ({a.res}² px)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    with atomic_path(os.path.join(a.out, "ladder.png"), suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=100, bbox_inches="tight", format="png")
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,210 @@
+"""The device rung: projector → lens → rough mirror → object → camera, its calibration, and
+its camera-side renderers against the light tracer.
+
+Noise bounds: every comparison renders each side with two seeds; half the mean squared
+difference of the two runs estimates a side's noise variance (per pixel, or of a region's
+mean). Two renderers that agree in expectation differ by about √(σ²_a + σ²_b); the bounds
+allow 4 standard deviations for single numbers and, for per-pixel RMS over ≥ 500 pixels,
+the factor 1.25 of tests/test_reflectance_field.py (≈ 5 standard errors of an RMS estimate).
+"""
+import math
+
+import numpy as np
+import pytest
+
+from scenes.pcb import PCB, PCBParams
+from simulator.calibration import Calibration, lambertian_cap_radiance
+from simulator.device import DeviceOptics, mirror_transfer
+from simulator.device_field import (DeviceConnectionRenderer, DeviceFieldIntegrator,
+                                    DeviceFieldRenderer)
+from simulator.geometry import DeviceGeometry
+from simulator.patterns import BasisPatterns, Pattern, basis_series, uniform_pattern
+from simulator.render import Renderer
+from simulator.runtime import mi
+from simulator.scene import DeviceScene
+from simulator.validation import (calibration_check, lit_side, probe_shapes,
+                                  trace_projector_rays)
+
+GEOM = DeviceGeometry()
+OPTICS = DeviceOptics()
+BASIS = BasisPatterns.regular(GEOM)
+
+
+def test_phi_through_projector_lens_and_mirror():
+    r = trace_projector_rays(GEOM, OPTICS, n_rays=5000)
+    assert r["hit_fraction"] == 1.0
+    assert r["error_deg"].max() <= 0.05  # issue 3's bound
+    assert r["axial_error_deg"].max() < 1e-3  # the ideal lens collimates
+    assert r["miss_mm"].max() < 0.05
+
+
+def test_optics_validation():
+    with pytest.raises(ValueError, match="mirror_alpha"):
+        DeviceOptics(mirror_alpha=2.0)
+    with pytest.raises(ValueError, match="lens must be"):
+        DeviceOptics(lens="plastic")
+    with pytest.raises(ValueError, match="lens_z_mm"):
+        DeviceOptics(lens_z_mm=5.0)
+    with pytest.raises(ValueError, match="does not cover"):
+        DeviceOptics(lens_radius_mm=50.0).check(GEOM)
+    with pytest.raises(ValueError, match="unknown device optics"):
+        DeviceOptics.from_dict({"colour": 1})
+    with pytest.raises(ValueError, match="rung"):
+        DeviceScene({}, BASIS, geometry=GEOM, rung="telescope")
+
+
+def test_transfer_is_the_ggx_peak():
+    """K(θ) from Mitsuba's BSDF = F(θ/2)·G₂/(4πα²·cos(θ/2)) at the specular peak
+    (D(h = n) = 1/(πα²)). Dividing out the derived factors and Smith's G₁² leaves the
+    Fresnel reflectance of aluminium, which varies by < 2 % between 7° and 45° incidence."""
+    th = np.radians(np.linspace(GEOM.theta_min_deg, 89.0, 12))
+    for a in (0.1, 0.45):
+        k = mirror_transfer(GEOM, DeviceOptics(mirror_alpha=a), th)
+        t = np.tan(th / 2)
+        g1 = 2 / (1 + np.sqrt(1 + a * a * t * t))
+        fres = k * 4 * math.pi * a * a * np.cos(th / 2) / g1 ** 2
+        assert 0.85 < fres.min() and fres.max() < 0.95
+        assert fres.max() / fres.min() < 1.02
+    cal = Calibration.derive(GEOM, OPTICS)
+    assert cal.factor.max() == pytest.approx(1.0) and cal.factor.min() > 0.6
+    assert np.all(np.diff(cal.factor) < 0)  # K grows with θ (≈ 1/cos(θ/2))
+    assert cal.factor_at(GEOM.theta_max) == pytest.approx(cal.factor[-1])
+    back = Calibration.from_dict(cal.to_dict())
+    np.testing.assert_allclose(back.factor_at(1.0), cal.factor_at(1.0), rtol=1e-5)
+
+
+@pytest.mark.parametrize("method", ["camera", "ptracer"])
+def test_orientation_cap_at_phi0_lights_from_plus_x(method):
+    """A probe tilted 30° toward +x: the outer-ring cap nearest φ = 0 lights it, the one
+    nearest φ = 180° (θ + 30° > 90°) reaches only its back."""
+    r = lit_side(GEOM, OPTICS, BASIS, method=method, spp=64 if method == "camera" else 4096)
+    assert r["phi0_cap"]["phi_deg"] < 20 and 160 < r["phi180_cap"]["phi_deg"] < 200
+    assert r["phi0"] > 0.005 and r["phi180"] < 0.05 * r["phi0"]
+
+
+def test_calibrated_device_equals_distant_at_F():
+    """Radiance of a Lambertian probe at F under calibrated caps on every ring, against the
+    distant rung's closed form ρ/π·∫cos θ dω (issue 3 asks for ≤ 5 %).
+
+    Bound = noise + deterministic discretisation. Noise: 16 seeds give each cap's standard
+    error (15 degrees of freedom, P(|t| > 4.5) ≈ 4e-4 per cap; SE 0.006–0.08 %).
+    Discretisation, each part ≤ 1.5e-4: the mirror mesh moves Φ by ≤ 0.0015° (2.6e-5 rad;
+    ×tan θ ≤ 6 on the outer ring); the 0.5 mm probe sits ≤ 0.5 mm from F where the field
+    falls by ≈ 3.7e-4·r² (field chart at α = 0.45); the projector raster's cap coverage is
+    removed by comparing with the raster's own irradiance (``relative_difference_vs_raster``,
+    its difference to the closed form, ≤ 0.05 %, checked separately). Allowance: 5e-4, a
+    hundredth of the requirement; measured residuals are ≤ 0.04 %."""
+    caps = [0, 3, 8, 15, 22, 31, 40, 50]
+    c = calibration_check(GEOM, OPTICS, BASIS, method="camera", spp=16, caps=caps,
+                          seeds=range(1, 17))
+    se = np.array(c["se"])
+    assert c["se_pooled"] < 0.002
+    diff = np.abs(np.array(c["relative_difference_vs_raster"]))
+    assert np.all(diff <= 4.5 * se + 5e-4), (diff, se)
+    assert np.all(np.abs(c["raster_vs_closed_form"]) <= 5e-4)
+    assert c["max_abs_relative_difference"] <= 0.05
+    # without the calibration the outer ring would be ≈ K(80.7°)/K(θ_min) − 1 ≈ +30 % off
+    flat = Calibration.derive(GEOM, OPTICS)
+    flat.factor = np.ones_like(flat.factor)
+    u = calibration_check(GEOM, OPTICS, BASIS, method="camera", spp=16, caps=[50],
+                          calibration=flat)
+    assert u["relative_difference"][0] > 0.2
+
+
+@pytest.fixture(scope="module")
+def probe_renders():
+    """A 6 mm Lambertian probe: light tracer (spp 8192 paths per pixel, 16² px) and the
+    camera-side renderer, two seeds each, under the uniform pattern and three caps."""
+    scene = DeviceScene(probe_shapes(6.0), BASIS, geometry=GEOM, resolution=16, field_mm=12.0)
+    pats = [uniform_pattern()] + [basis_series(BASIS)[j] for j in (0, 22, 50)]
+    pts = scene.pixel_points(1)[:, :, 0, :]
+    inside = np.hypot(pts[..., 0], pts[..., 1]) + math.sqrt(0.5) * 12.0 / 16 <= 6.0
+    light = [np.array([Renderer(scene, spp=8192, seed=s).render_one(p)[inside].mean()
+                       for p in pats]) for s in (1, 2)]
+    cam = [np.array([DeviceConnectionRenderer(scene, spp=64, seed=s, samples=2)
+                     .render_one(p)[inside].mean() for p in pats]) for s in (1, 2)]
+    return pats, light, cam
+
+
+def test_camera_side_equals_light_tracer(probe_renders):
+    pats, light, cam = probe_renders
+    var_l = (light[0] - light[1]) ** 2 / 2  # per pattern, from the two seeds
+    var_c = (cam[0] - cam[1]) ** 2 / 2
+    # pool the relative noise over the patterns (each single estimate has 1 degree of freedom)
+    rel_var = np.mean((var_l + var_c) / cam[0] ** 2)
+    se = math.sqrt(rel_var / 2)  # of the two-seed means
+    ratio = (light[0] + light[1]) / (cam[0] + cam[1])
+    assert se < 0.01
+    assert np.all(np.abs(ratio - 1) <= 4 * se), (ratio, se)
+
+
+def test_collimated_rung_equals_device():
+    """directionalarea in the lens plane = projector + ideal lens (mean over the probe,
+    uniform pattern: ``directionalarea`` samples its area uniformly, so a small cap would
+    leave almost all its light paths dark). Four seeds per rung give the standard errors."""
+    out = {}
+    for rung in ("device", "collimated"):
+        scene = DeviceScene(probe_shapes(6.0), BASIS, geometry=GEOM, rung=rung, resolution=8,
+                            field_mm=8.0)
+        out[rung] = np.array([Renderer(scene, spp=32768, seed=s).render_one(
+            uniform_pattern()).mean() for s in range(1, 5)])
+    d, c = out["device"], out["collimated"]
+    se = math.sqrt(d.var(ddof=1) / d.size + c.var(ddof=1) / c.size)
+    # 2 M light paths per render, ≈ 1 % of them reach the probe at α = 0.45: SE ≈ 0.8 %
+    assert se < 0.015 * d.mean()
+    assert abs(d.mean() - c.mean()) <= 4 * se, (d, c)
+
+
+@pytest.fixture(scope="module")
+def pcb_renders():
+    basis = BasisPatterns.regular(GEOM, m=12, delta_deg=25)
+    pcb = PCB(PCBParams(texture_res=128))
+    scene = DeviceScene(pcb.mitsuba_shapes(), basis, geometry=GEOM, resolution=32)
+    mask = pcb.pixel_labels(scene.pixel_points(8)) >= 0
+    caps = [0, 5, 11]
+    one = [DeviceFieldRenderer(scene, spp=256, seed=s).render_basis()[caps] for s in (1, 2)]
+    per = [DeviceConnectionRenderer(scene, spp=64, seed=s, samples=4)
+           .render([basis_series(basis)[j] for j in caps]) for s in (1, 2)]
+    return mask, one, per
+
+
+@pytest.mark.parametrize("i", range(3))
+def test_device_one_pass_equals_per_pattern(pcb_renders, i):
+    """Continuous caps through Φ (one pass) = the projector raster sampled per pattern."""
+    mask, one, per = pcb_renders
+    a1, a2, b1, b2 = (x[i][mask] for x in (one[0], one[1], per[0], per[1]))
+    var_a = np.mean((a1 - a2) ** 2) / 2
+    var_b = np.mean((b1 - b2) ** 2) / 2
+    bound = 1.25 * np.sqrt(var_a + var_b)
+    assert np.sqrt(np.mean((a1 - b1) ** 2)) <= bound
+    assert a1.std() > 3 * bound
+    assert abs(a1.mean() - b1.mean()) <= 4 * np.sqrt((var_a + var_b) / a1.size)
+
+
+def test_device_field_integrator_registered_and_checked():
+    integ = mi.load_dict({"type": "device_field"})
+    scene = DeviceScene(probe_shapes(4.0), BASIS, geometry=GEOM, resolution=4, field_mm=4.0)
+    integ.set_device(scene)
+    assert integ.aov_names()[:2] == ["basis_000", "basis_001"]
+    t = np.array(mi.render(scene.scene, integrator=integ, spp=4, seed=1))
+    assert t.shape == (4, 4, BASIS.m) and np.all(t >= 0) and t.sum() > 0
+    with pytest.raises(TypeError, match="DeviceScene"):
+        DeviceFieldIntegrator().set_device(object())
+    with pytest.raises(ValueError, match="direct"):
+        DeviceConnectionRenderer(DeviceScene(probe_shapes(4.0), BASIS, geometry=GEOM,
+                                             resolution=4, max_depth=3))
+    with pytest.raises(ValueError, match="zero everywhere"):
+        scene.set_pattern(Pattern("none", np.zeros(BASIS.m)))
+
+
+def test_traverse_updates_are_stateless():
+    """The projector image changes through mi.traverse: rendering p, then q, then p again
+    gives p's image bit for bit, and q's differs."""
+    p, q = basis_series(BASIS)[5], basis_series(BASIS)[30]
+    a = DeviceScene(probe_shapes(4.0), BASIS, geometry=GEOM, resolution=8, field_mm=8.0)
+    imgs = []
+    for pat in (p, q, p):
+        a.set_pattern(pat)
+        imgs.append(np.array(mi.render(a.scene, spp=256, seed=3)))
+    np.testing.assert_array_equal(imgs[0], imgs[2])
+    assert not np.array_equal(imgs[0], imgs[1])
