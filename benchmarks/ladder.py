@@ -6,7 +6,8 @@ Rungs (design notes): *device* (projector + ideal lens + GGX mirror, light-trace
 ``direct`` per pattern, and the one-pass reflectance field). For each, the series time (60
 images; per-pattern renderers timed on the caps in ``CAPS`` and scaled to 60) and the
 relative RMS error of the images against the top rung's reference — the device rung's
-camera-side renderer at a high sample count, which the tests show equals the light tracer in
+camera-side renderer at a high sample count with the light tracer's 3 scattering events
+(mirror interreflection included), which the tests show equals the light tracer in
 expectation. Each renderer runs twice with independent seeds: ``noise`` is the part of the
 error that is sampling noise, ``excess`` what remains in quadrature (for the distant rungs,
 the physical gap: parallax, the mirror lobe off F, glints from the hole's edge).
@@ -71,8 +72,8 @@ def main(argv=None):
         return run
 
     t0 = time.perf_counter()
-    ref = DeviceConnectionRenderer(dev, spp=1024, seed=7, samples=16).render(series)
-    ref2 = DeviceConnectionRenderer(dev, spp=1024, seed=8, samples=16).render(series)
+    ref = DeviceConnectionRenderer(dev, spp=512, seed=7, samples=16).render(series)
+    ref2 = DeviceConnectionRenderer(dev, spp=512, seed=8, samples=16).render(series)
     t_ref = time.perf_counter() - t0
     ref_noise = float(np.sqrt(np.mean(((ref - ref2)[:, mask]) ** 2) / 2)
                       / np.sqrt(np.mean(ref[:, mask] ** 2)))
@@ -94,7 +95,8 @@ def main(argv=None):
     }
     norm = np.sqrt(np.mean(ref[:, mask] ** 2))
     result = {"res": a.res, "caps": CAPS, "reference": {
-        "renderer": "device, camera side, spp 1024 × 16", "seconds_6_caps": t_ref,
+        "renderer": "device, camera side, spp 512 × 16, 3 scattering events",
+        "seconds_6_caps": t_ref,
         "relative_noise": ref_noise}, "rungs": {}, "machine": {"cpus": os.cpu_count(),
                                                              "variant": mi.variant()}}
     for rung, configs in rungs.items():

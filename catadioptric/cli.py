@@ -85,7 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--segments", type=_positive_int, default=256, help="mirror segments")
     v.add_argument("--rays", type=_positive_int, default=20000, help="rays traced")
     v.add_argument("--alpha", type=float, default=None,
-                   help="mirror GGX roughness α (default: DeviceOptics' 0.4)")
+                   help="mirror GGX roughness α (default: DeviceOptics' 0.2)")
     v.add_argument("--quick", action="store_true",
                    help="fewer samples and chart points (for tests); the numbers are noisier")
     v.add_argument("--quiet", action="store_true")

@@ -6,14 +6,18 @@ Writes ``DIR/geometry.json`` and PNG charts:
   the mirror mesh (direction at F against Φ⁻¹), and the mirror's tessellation convergence;
 - ``field.png`` — the focus spot / field homogeneity (irradiance on a white disk at F under
   the calibrated uniform pattern against r) for a range of mirror roughness α and focal
-  length f, with the light efficiency; the default α is the smallest that keeps the 20 mm
-  object within the stated tolerance;
+  length f, with the light efficiency, and the crosstalk at F from light scattered more than
+  once (mirror → mirror, object → mirror → object) against α; the default α is the largest
+  whose crosstalk keeps every calibrated basis direction within the tolerance (roughness buys
+  homogeneity);
 - ``angular_error.png`` — parallax (direction error against the requested ω) against the
   field position, for each f; the ideal lens adds no blur, the faceted lens's beam error
   adds ≈ its exit-angle error times the path to the mirror, converted to angle at F;
 - ``calibration.png`` — the derived transfer K(θ), the calibration factor c(θ), and
-  ``calibrated_device_vs_distant`` per basis direction (camera-side renderer at F, and the
-  light tracer through projector, lens and mirror on a probe disk);
+  ``calibrated_device_vs_distant`` per basis direction with the full light transport:
+  a Lambertian probe at F under each of the 60 calibrated caps, camera side with the full
+  transport (``mirror_bounces`` scattering events; the light tracer through projector, lens
+  and mirror agrees on a 6 mm probe) and with a single mirror scatter;
 - the faceted Fresnel lens against the ideal one (exit-angle error, loss, transmittance, and
   the device rendered through it).
 """
@@ -86,12 +90,37 @@ def cmd_validate_geometry(args) -> int:
     for f in ((g.focal_length_mm,) if quick else FOCAL_LENGTHS):
         gf = DeviceGeometry(focal_length_mm=f, hole_radius_mm=g.hole_radius_mm)
         by_f[f"{f:g}"] = val.field_profile(gf, val.scaled_optics(optics, gf), **fp_kw)
-    ok_alpha = [float(a) for a, p in by_alpha.items()
-                if min(p["min_relative_within_object"], p["relative_at_object_edge"])
-                >= 1 - HOMOGENEITY_TOLERANCE]
+    homogeneous = [float(a) for a, p in by_alpha.items()
+                   if min(p["min_relative_within_object"], p["relative_at_object_edge"])
+                   >= 1 - HOMOGENEITY_TOLERANCE]
     timings["field"] = time.perf_counter() - t0
     log("field: E(10 mm)/E(0) " + ", ".join(f"α={a}: {p['relative_at_object_edge']:.3f}"
                                              for a, p in by_alpha.items()))
+
+    # 2b. crosstalk: light the mirror scatters more than once, against α (camera side at F:
+    # full transport over single scatter, one cap per ring)
+    t0 = time.perf_counter()
+    xt_caps = [0, 8, 22, 50]
+    xt_alphas = (optics.mirror_alpha,) if quick else (0.1, 0.2, 0.3, 0.45)
+    by_alpha_xt = {}
+    for a in xt_alphas:
+        oa = dataclasses.replace(optics, mirror_alpha=a)
+        kw = dict(method="camera", caps=xt_caps, spp=16 if quick else 64)
+        one = val.calibration_check(g, oa, basis, mirror_scatters=1, **kw)
+        many = val.calibration_check(g, oa, basis, **kw)
+        r1, rn = np.array(one["ratio"]), np.array(many["ratio"])
+        by_alpha_xt[f"{a:g}"] = {
+            "caps": xt_caps, "theta_deg": many["theta_deg"],
+            "extra": (rn / r1 - 1).round(6).tolist(),
+            "se": (rn / r1 * np.hypot(np.array(one["se"]) / r1,
+                                      np.array(many["se"]) / rn)).round(6).tolist(),
+            "calibrated_vs_distant": many["relative_difference"]}
+    low_crosstalk = [float(a) for a, x in by_alpha_xt.items()
+                     if max(abs(e) + 2 * s for e, s in zip(x["calibrated_vs_distant"], x["se"]))
+                     <= CALIBRATION_TOLERANCE]
+    timings["crosstalk"] = time.perf_counter() - t0
+    log("crosstalk (outer-ring cap): " + ", ".join(f"α={a}: {x['extra'][-1]:+.3f}"
+                                                   for a, x in by_alpha_xt.items()))
 
     # 3. angular error: parallax against field position for each f; lens blur
     par = {f"{f:g}": val.parallax(DeviceGeometry(focal_length_mm=f,
@@ -101,20 +130,25 @@ def cmd_validate_geometry(args) -> int:
     # 4. calibration: derived, then measured against the distant rung
     t0 = time.perf_counter()
     cal = Calibration.derive(g, optics)
+    # full transport (optics.mirror_bounces scatters) and single scatter, 60 caps, at F
+    seeds = (1, 2) if quick else (1, 2, 3, 4)
     cam = val.calibration_check(g, optics, basis, method="camera",
-                                spp=16 if quick else 64, seeds=(1, 2, 3, 4))
+                                spp=16 if quick else 64, seeds=seeds)
+    cam1 = val.calibration_check(g, optics, basis, method="camera", mirror_scatters=1,
+                                 spp=16 if quick else 64, seeds=seeds)
+    # the light tracer against the camera side, same transport, on a 6 mm probe
     pt_caps = [0, 8] if quick else [0, 4, 8, 15, 22, 31, 40, 50]
     pt = val.calibration_check(g, optics, basis, method="ptracer", probe_radius_mm=6.0,
                                resolution=16, spp=1024 if quick else 16384, caps=pt_caps)
     pt_cam = val.calibration_check(g, optics, basis, method="camera", probe_radius_mm=6.0,
                                    resolution=16, spp=64, caps=pt_caps)
     pt_vs_cam = (np.array(pt["ratio"]) / np.array(pt_cam["ratio"]) - 1)
-    cal.measured = {"camera_side_at_F": cam, "ptracer_probe_6mm": pt,
-                    "camera_side_probe_6mm": pt_cam}
-    timings["calibration"] = time.perf_counter() - t0
+    cal.measured = {"camera_side_at_F": cam, "camera_side_at_F_single_scatter": cam1,
+                    "ptracer_probe_6mm": pt, "camera_side_probe_6mm": pt_cam}
     log(f"calibration: max |device/distant − 1| = {cam['max_abs_relative_difference']:.4f} "
-        f"(camera side at F), light tracer vs camera side on a 6 mm probe: "
-        f"{np.abs(pt_vs_cam).max():.4f} (SE {pt['se_pooled']:.4f})")
+        f"(single scatter {cam1['max_abs_relative_difference']:.4f}); light tracer vs camera "
+        f"side (6 mm probe): {np.abs(pt_vs_cam).max():.4f} (SE {pt['se_pooled']:.4f})")
+    timings["calibration"] = time.perf_counter() - t0
 
     # 5. the faceted Fresnel lens against the ideal one
     t0 = time.perf_counter()
@@ -155,8 +189,7 @@ def cmd_validate_geometry(args) -> int:
         "field_homogeneity": {
             "tolerance": HOMOGENEITY_TOLERANCE, "object_radius_mm": 10.0,
             "by_alpha": by_alpha, "by_focal_length_mm": by_f,
-            "alphas_within_tolerance": ok_alpha,
-            "recommended_alpha": min(ok_alpha) if ok_alpha else None,
+            "alphas_within_tolerance": homogeneous,
             "default_alpha": optics.mirror_alpha,
             "method": "white Lambertian disk at F (radius = hole radius: no beam shadow), "
                       "calibrated uniform pattern, camera-side device renderer"},
@@ -168,10 +201,23 @@ def cmd_validate_geometry(args) -> int:
                                       "p90": blur_p90.round(4).tolist()},
             "note": "each projector point lights x from one mirror point: roughness weights "
                     "directions (the field chart) but does not blur them"},
+        "crosstalk": {
+            "by_alpha": by_alpha_xt, "tolerance": CALIBRATION_TOLERANCE,
+            "alphas_within_tolerance": low_crosstalk,
+            "recommended_alpha": max(low_crosstalk) if low_crosstalk else None,
+            "rule": "the largest α whose crosstalk (+2 SE) keeps the caps on every ring "
+                    "within the calibration tolerance: roughness buys homogeneity, "
+                    "interreflection limits it"},
         "calibration": cal.to_dict(),
         "calibrated_device_vs_distant": cam["relative_difference"],
         "calibrated_device_vs_distant_max": cam["max_abs_relative_difference"],
-        "calibrated_device_vs_distant_se": cam["se_pooled"],
+        "calibrated_device_vs_distant_se": cam["se"],
+        "calibrated_device_vs_distant_method": (
+            "Lambertian probe (0.5 mm) at F, camera-side renderer with "
+            f"{optics.mirror_bounces} scattering events (agrees with the light tracer: "
+            "ptracer_vs_camera_side_probe_6mm), 4 seeds, against ρ/π·∫cos θ dω"),
+        "calibrated_device_vs_distant_single_scatter": cam1["relative_difference"],
+        "calibrated_device_vs_distant_single_scatter_max": cam1["max_abs_relative_difference"],
         "ptracer_vs_camera_side_probe_6mm": pt_vs_cam.round(5).tolist(),
         "faceted_lens": {
             "summary": ls,
@@ -205,6 +251,7 @@ def cmd_validate_geometry(args) -> int:
     fig, axes = plt.subplots(1, 3, figsize=(16, 4.2))
     for a, p in by_alpha.items():
         axes[0].plot(p["r_mm"], p["relative"], label=f"α = {a} ({100 * p['efficiency']:.1f} %)")
+    xa = [float(a) for a in by_alpha_xt]
     for f, p in by_f.items():
         axes[1].plot(p["r_mm"], p["relative"], label=f"f = {f} mm ({100 * p['efficiency']:.1f} %)")
     for ax, t in ((axes[0], f"f = {g.focal_length_mm:g} mm"),
@@ -219,6 +266,10 @@ def cmd_validate_geometry(args) -> int:
                  label="E(10 mm)/E(0)")
     axes[2].plot(aa, [10 * p["efficiency"] for p in by_alpha.values()], "s-",
                  label="10 × fraction of power on object")
+    for k, th_k in enumerate(by_alpha_xt[next(iter(by_alpha_xt))]["theta_deg"]):
+        axes[2].errorbar(xa, [1 + x["extra"][k] for x in by_alpha_xt.values()],
+                         yerr=[x["se"][k] for x in by_alpha_xt.values()], fmt="^--", ms=4,
+                         label=f"1 + crosstalk at F, cap at θ = {th_k:.0f}°")
     axes[2].axvline(optics.mirror_alpha, color="r", ls="--", label="default α")
     axes[2].set(xlabel="GGX α", title="homogeneity vs light")
     axes[2].legend(fontsize=8)
@@ -246,8 +297,12 @@ def cmd_validate_geometry(args) -> int:
     axes[0].plot(np.degrees(cal.theta), cal.factor, label="calibration c(θ)")
     axes[0].set(xlabel="θ [deg]", title=f"derived transfer (α = {optics.mirror_alpha:g}, Al)")
     axes[0].legend()
-    axes[1].errorbar(cam["theta_deg"], cam["relative_difference"], yerr=cam["se_pooled"],
-                     fmt="o", ms=3, label="camera side at F")
+    axes[1].errorbar(cam1["theta_deg"], cam1["relative_difference"], yerr=cam1["se"],
+                     fmt="o", ms=3, label="single mirror scatter (what c(θ) corrects)")
+    axes[1].errorbar(np.array(cam["theta_deg"]) + 0.8, cam["relative_difference"],
+                     yerr=cam["se"], fmt="D", ms=3,
+                     label=f"{optics.mirror_bounces} scatters (interreflection)")
+    axes[1].axhline(CALIBRATION_TOLERANCE, color="r", ls=":", lw=1)
     axes[1].errorbar(pt["theta_deg"], pt_vs_cam, yerr=pt["se_pooled"], fmt="s", ms=4,
                      label="light tracer / camera side, 6 mm probe")
     axes[1].axhline(0, color="k", lw=1)

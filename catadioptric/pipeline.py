@@ -51,6 +51,9 @@ class DemoConfig:
     label_supersample: int = 4
     layout_seed: int = 0
     rung: str = "distant"
+    #: device rung: scattering events followed (optics.mirror_bounces is 3); the third adds
+    #: ≤ 0.6 % of the light at α = 0.2 but doubles the variance of the camera-side estimate
+    mirror_scatters: int = 2
 
 
 class Timings(dict):
@@ -88,11 +91,15 @@ def run_demo(out: str, config: DemoConfig = DemoConfig(), *, quiet: bool = False
                 raise ValueError("the device rung's demo renders direct light (max_depth 2)")
             scene = DeviceScene(pcb.mitsuba_shapes(), basis, geometry=geometry,
                                 resolution=c.resolution, field_mm=c.field_mm)
+            n = c.mirror_scatters
             renderer = DeviceConnectionRenderer(scene, spp=c.spp, seed=c.seed,
-                                                samples=c.series_emitter_samples)
-            series_renderer = DeviceFieldRenderer(scene, spp=c.series_spp, seed=c.seed)
+                                                samples=c.series_emitter_samples,
+                                                mirror_scatters=n)
+            series_renderer = DeviceFieldRenderer(scene, spp=c.series_spp, seed=c.seed,
+                                                  mirror_scatters=n)
             optical_renderer = DeviceConnectionRenderer(scene, spp=c.spp, seed=c.seed,
-                                                        samples=c.optical_emitter_samples)
+                                                        samples=c.optical_emitter_samples,
+                                                        mirror_scatters=n)
         else:
             scene = DistantScene(pcb.mitsuba_shapes(), basis, resolution=c.resolution,
                                  field_mm=c.field_mm, max_depth=c.max_depth, sampler=c.sampler)

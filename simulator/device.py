@@ -48,11 +48,23 @@ class DeviceOptics:
         Groove pitch of the faceted lens [mm].
     mirror_alpha:
         GGX roughness α of the mirror (the paper's wax coating), [dimensionless]. It spreads
-        the focus over the object. Default 0.45: the smallest α on the chart of
-        ``catadioptric validate-geometry`` (steps of 0.05) for which the calibrated field is
-        within 5 % of its centre value over the 20 mm object (E(10 mm)/E(0) = 0.963; 0.948 at
-        α = 0.4, 0.90 at 0.3, 0.78 at 0.2), at the cost of light: about 1.2 % of the
-        projector's power reaches the object (1.5 % at 0.4, 2.7 % at 0.3, 5.7 % at 0.2).
+        the focus over the object, and it scatters light from one mirror point onto others:
+        the concave mirror then lights the object a second time from other directions
+        (crosstalk that no per-direction calibration removes). Default 0.2, from the charts of
+        ``catadioptric validate-geometry``: the largest α whose crosstalk keeps every
+        calibrated basis direction within 5 % of the distant rung (outer ring at F: +2.7 % at
+        α = 0.2, +11.6 % at 0.3, +29.8 % at 0.45); the field then falls to 0.78 of its centre
+        value at 10 mm (within 5 % up to r ≈ 5 mm; 0.90 at α = 0.3, 0.97 at 0.45), and 5.9 %
+        of the projector's power reaches the 20 mm object (1.3 % at 0.45).
+    mirror_bounces:
+        Scattering events on the way from the beam to the object point the camera sees:
+        1 = beam → mirror → object, the single-scatter transport that the calibration
+        corrects; the default 3 adds two more anywhere (mirror → mirror, object → mirror →
+        object). The light tracer (ptracer depth) and the camera-side renderers
+        (:mod:`simulator.device_field`) follow the same number. Each further event adds
+        less: at α = 0.45 the second adds 5.6 % under the uniform pattern, the third
+        0.7 %; at α = 0.2 all extra light at F is 0.04–0.35 % on the inner rings and 2.7 %
+        on the outer one.
     mirror_material:
         Conductor of the mirror (Mitsuba's named IOR data), ``"Al"``.
     mirror_rings, mirror_segments:
@@ -70,7 +82,8 @@ class DeviceOptics:
     lens_radius_mm: float = 105.0
     lens: str = "ideal"
     lens_pitch_mm: float = 0.5
-    mirror_alpha: float = 0.45
+    mirror_alpha: float = 0.2
+    mirror_bounces: int = 3
     mirror_material: str = "Al"
     mirror_rings: int = 160
     mirror_segments: int = 256
@@ -93,7 +106,7 @@ class DeviceOptics:
         if not 0.001 <= self.mirror_alpha <= 1.0:
             raise ValueError(f"mirror_alpha must be in [0.001, 1], got {self.mirror_alpha!r}")
         for name, lo in (("mirror_rings", 2), ("mirror_segments", 8),
-                         ("projector_resolution", 2)):
+                         ("projector_resolution", 2), ("mirror_bounces", 1)):
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= lo):
                 raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")

@@ -31,7 +31,17 @@ mirror lobe off F are in it by construction.
   image itself (``mi.Texture.sample_position``), what the projector emits.
 
 Valid for the ideal lens (or the ``collimated`` rung); the faceted Fresnel lens bends rays
-off the axis and needs the light tracer. Units: radiance [W/(sr·m²)] relative, as the
+off the axis and needs the light tracer.
+
+*Multiple scattering* (``mirror_scatters``, default ``optics.mirror_bounces`` = 3, the light
+tracer's path length): the rough concave mirror also scatters light onto itself, and from
+there to the object — from other directions than the pattern's (crosstalk; at α = 0.2 the
+second mirror scatter adds ≈ 0.7 % under the uniform pattern and ≈ 2.6 % under an
+outer-ring cap), and light the object sends up comes partly back (object → mirror → object:
+≈ 0.5 % for a white probe). Per camera sample a random walk object → x1 → x2 … of BSDF
+samples over any surface is drawn once, and every vertex x_k is connected to the beam like
+the object: beam → R(p) → x_k → … → object, with the same p (estimator
+``w_k·[f(x_k)·cos]·M(R)·|n·d|/(|R − x_k|²·|n·z|)·E⊥·T/q``, w_k the walk's sample weights). Units: radiance [W/(sr·m²)] relative, as the
 distant rung: calibrated unit radiance arrives at F as 1.
 """
 from __future__ import annotations
@@ -65,8 +75,39 @@ def _connect(scene, si, bsdf, ctx, valid, px, py, *, f: float, z_lens: float, mi
     return dr.select(ok, f_obj * m_val * geo, 0.0)
 
 
+def _scatter_chain(scene, si, bsdf, ctx, valid, rng, n: int, first=None):
+    """For multiple scattering: n − 1 BSDF samples from the object onward (a random walk over
+    any surface: mirror or object). Returns ``[(x_k, bsdf_k, w_k, ok_k)]`` for k = 1 … n − 1:
+    the k-th vertex (its ``wi`` points back along the chain), its BSDF, the product of the
+    sample weights f·cos/pdf up to it, and its mask. Each vertex is then connected to the
+    beam like the object is (:func:`_connect`), which gives the path space of the light
+    tracer at ptracer depth 3 + n (ideal lens). ``first``: the 2-D sample of the first step
+    (stratified over the pixel's samples by the caller), else random."""
+    chain = []
+    cur_si, cur_bsdf, w, ok = si, bsdf, mi.Float(1.0), valid
+    for k in range(n - 1):
+        u = first if (k == 0 and first is not None) else mi.Point2f(rng.next_float32(),
+                                                                     rng.next_float32())
+        bs, bw = cur_bsdf.sample(ctx, cur_si, rng.next_float32(), u, ok)
+        ok = ok & (bs.pdf > 0) & mi.has_flag(bs.sampled_type, mi.BSDFFlags.Smooth)
+        nxt = scene.ray_intersect(cur_si.spawn_ray(cur_si.to_world(bs.wo)), ok)
+        ok &= nxt.is_valid()
+        w = dr.select(ok, w * bw[0], 0.0)
+        dr.eval(nxt, ok, w)
+        cur_si, cur_bsdf = nxt, nxt.bsdf()
+        chain.append((cur_si, cur_bsdf, w, ok))
+    return chain
+
+
+def _check_scatters(n):
+    if not (isinstance(n, int) and 1 <= n <= 8):
+        raise ValueError(f"mirror_scatters must be an integer in [1, 8], got {n!r}")
+
+
 def _check_device_scene(scene):
     if getattr(scene, "rung", None) not in ("device", "collimated"):
+        raise TypeError("expected a simulator.scene.DeviceScene")
+    if not hasattr(scene, "mirror"):
         raise TypeError("expected a simulator.scene.DeviceScene")
     if scene.rung == "device" and scene.optics.lens != "ideal":
         raise ValueError("the camera-side device renderer assumes the ideal lens; the faceted "
@@ -82,9 +123,17 @@ class DeviceFieldIntegrator(mi.SamplingIntegrator):
         super().__init__(props if props is not None else mi.Properties())
         self.device = None
         self.cap_samples = 1
+        self.mirror_scatters = 1
 
-    def set_device(self, device_scene, *, cap_samples: int = 1):
+    def set_device(self, device_scene, *, cap_samples: int = 1, mirror_scatters=None):
         _check_device_scene(device_scene)
+        if mirror_scatters is None:
+            mirror_scatters = device_scene.optics.mirror_bounces
+        _check_scatters(mirror_scatters)
+        self.mirror_scatters = mirror_scatters
+        if device_scene.projector is not None:
+            raise ValueError("the one-pass device renderer models an ideal projector; with a "
+                             "projector model (gamma, quantisation) render per pattern")
         if not (isinstance(cap_samples, int) and cap_samples >= 1):
             raise ValueError(f"cap_samples must be an integer >= 1, got {cap_samples!r}")
         self.device = device_scene
@@ -101,6 +150,8 @@ class DeviceFieldIntegrator(mi.SamplingIntegrator):
     def render(self, scene, sensor=0, seed=0, spp=0, develop=True, evaluate=True):
         if self.device is None:
             raise RuntimeError("DeviceFieldIntegrator: call set_device(device_scene) first")
+        if scene is not self.device.scene:
+            raise ValueError("DeviceFieldIntegrator renders the mi.Scene of its DeviceScene")
         if isinstance(sensor, int):
             sensor = scene.sensors()[sensor]
         spp = spp or sensor.sampler().sample_count()
@@ -126,12 +177,16 @@ class DeviceFieldIntegrator(mi.SamplingIntegrator):
         e = float(cal.beam_irradiance)
         r_lo, r_hi = g.hole_radius_mm, min(g.rim_radius_mm, 2 * f * math.tan(b.theta_max / 2))
         mirror_ptr = mi.ShapePtr(dev.mirror)
+        # the walk object → x1 → … is sampled once per camera sample and shared by all caps
+        chain = _scatter_chain(scene, si, bsdf, ctx, valid, rng, self.mirror_scatters,
+                               first=mi.Point2f(*stratified_pair(rng, pix, s_idx, spp, lhs,
+                                                                 f"walk:{seed}:{r0}")))
         a = 0.5 * b.delta
         K = self.cap_samples
         channels = []
         for j in range(b.m):
             tj, pj = float(b.theta[j]), float(b.phi[j])
-            rho1 = 2 * f * math.tan(max(tj - a, 0.0) / 2)
+            rho1 = 2 * f * math.tan((tj - a) / 2)  # signed: a cap over the axis is a disk too
             rho2 = 2 * f * math.tan(min(tj + a, math.pi - 1e-6) / 2)
             rc, rad = 0.5 * (rho1 + rho2), 0.5 * (rho2 - rho1)
             cx, cy, radius, area = (mi.Float(v) for v in (rc * math.cos(pj), rc * math.sin(pj),
@@ -152,6 +207,9 @@ class DeviceFieldIntegrator(mi.SamplingIntegrator):
                      + dr.gather(mi.Float, cal_c, dr.minimum(i0 + 1, nc - 1)) * fr)
                 val = _connect(scene, si, bsdf, ctx, ok, px, py, f=f,
                                z_lens=dev.optics.lens_z_mm, mirror_ptr=mirror_ptr)
+                for si_k, bsdf_k, w_k, ok_k in chain:  # beam → R(p) → x_k → … → object
+                    val += w_k * _connect(scene, si_k, bsdf_k, ctx, ok & ok_k, px, py, f=f,
+                                          z_lens=dev.optics.lens_z_mm, mirror_ptr=mirror_ptr)
                 val = val * (c * e * area / K)
                 ch = ch + dr.block_sum(val, spp) / spp
                 dr.eval(ch, rng)
@@ -167,12 +225,14 @@ class DeviceFieldRenderer:
     """The basis series of a :class:`simulator.scene.DeviceScene` in one camera pass
     (the device rung's counterpart of :class:`simulator.reflectance_field.OnePassRenderer`)."""
 
-    def __init__(self, scene, *, spp: int = 64, seed: int = 0, cap_samples: int = 1):
+    def __init__(self, scene, *, spp: int = 64, seed: int = 0, cap_samples: int = 1,
+                 mirror_scatters=None):
         check_spp_seed(spp, seed)
         self.scene = scene
         self.spp = spp
         self.seed = seed
-        self.integrator = DeviceFieldIntegrator().set_device(scene, cap_samples=cap_samples)
+        self.integrator = DeviceFieldIntegrator().set_device(
+            scene, cap_samples=cap_samples, mirror_scatters=mirror_scatters)
 
     def render_basis(self) -> np.ndarray:
         """The m basis images, (m, H, W) float32 [W/(sr·m²)] per unit calibrated cap radiance."""
@@ -182,6 +242,7 @@ class DeviceFieldRenderer:
 
     def describe(self) -> dict:
         return {"renderer": "device field (camera side, mirror connection, one pass)",
+                "mirror_scatters": self.integrator.mirror_scatters,
                 "spp": self.spp, "seed": self.seed,
                 "cap_samples": self.integrator.cap_samples, "variant": mi.variant(),
                 "mitsuba": mi.__version__, "drjit": dr.__version__}
@@ -196,9 +257,14 @@ class DeviceConnectionRenderer:
     :class:`simulator.render.Renderer`.
     """
 
-    def __init__(self, scene, *, spp: int = 64, seed: int = 0, samples: int = 1):
+    def __init__(self, scene, *, spp: int = 64, seed: int = 0, samples: int = 1,
+                 mirror_scatters=None):
         check_spp_seed(spp, seed)
         _check_device_scene(scene)
+        if mirror_scatters is None:
+            mirror_scatters = scene.optics.mirror_bounces
+        _check_scatters(mirror_scatters)
+        self.mirror_scatters = mirror_scatters
         if not (isinstance(samples, int) and samples >= 1):
             raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
         self.scene = scene
@@ -251,6 +317,10 @@ class DeviceConnectionRenderer:
             bsdf = si.bsdf(ray)
             acc = mi.Float(0.0)
             for k in range(self.samples):
+                chain = _scatter_chain(
+                    dev.scene, si, bsdf, ctx, valid, rng, self.mirror_scatters,
+                    first=mi.Point2f(*stratified_pair(rng, pix, s_idx, spp, lhs,
+                                                      f"walk:{k}:{seed}:{r0}")))
                 u1, u2 = stratified_pair(rng, pix, s_idx, spp, lhs, f"pat:{k}:{seed}:{r0}")
                 uv, pdf_uv = tex.sample_position(mi.Point2f(u1, u2), valid)
                 q = mi.SurfaceInteraction3f()
@@ -261,6 +331,10 @@ class DeviceConnectionRenderer:
                 pdf_p = pdf_uv / (2 * half) ** 2
                 val = _connect(dev.scene, si, bsdf, ctx, valid & (pdf_p > 0), px, py, f=f,
                                z_lens=dev.optics.lens_z_mm, mirror_ptr=mirror_ptr)
+                for si_k, bsdf_k, w_k, ok_k in chain:  # beam → R(p) → x_k → … → object
+                    val += w_k * _connect(dev.scene, si_k, bsdf_k, ctx, ok_k & (pdf_p > 0),
+                                          px, py, f=f, z_lens=dev.optics.lens_z_mm,
+                                          mirror_ptr=mirror_ptr)
                 val = dr.select(pdf_p > 0, val * e * t_val / pdf_p, 0.0) / self.samples
                 acc = acc + dr.block_sum(val, spp) / spp
                 dr.eval(acc, rng)
@@ -281,5 +355,6 @@ class DeviceConnectionRenderer:
 
     def describe(self) -> dict:
         return {"renderer": "device connection (camera side, projector image sampled)",
+                "mirror_scatters": self.mirror_scatters,
                 "spp": self.spp, "seed": self.seed, "samples": self.samples,
                 "variant": mi.variant(), "mitsuba": mi.__version__, "drjit": dr.__version__}

@@ -180,8 +180,10 @@ class DeviceScene:
         Image size [px] (square) and side of the field on the object plane z = 0 [mm]; the
         pinhole camera sits ``optics.camera_distance_mm`` above F.
     max_depth:
-        2 = direct light on the object (light paths projector → lens → mirror → object →
-        camera), 3 = one interreflection on the object, as for :class:`DistantScene`.
+        2 = direct light on the object, 3 = one interreflection on the object, as for
+        :class:`DistantScene`. The light tracer follows up to ``optics.mirror_bounces`` mirror
+        scatters on top (the rough concave mirror re-scatters its own light: +3.3 % on the
+        outer ring at α = 0.2).
     projector:
         :class:`simulator.camera.ProjectorModel` (gamma, quantisation) or ``None`` (ideal).
 
@@ -194,6 +196,7 @@ class DeviceScene:
                  rung: str = "device", calibration=None, resolution: int = 64,
                  field_mm: float = 18.0, max_depth: int = 2, projector=None,
                  sampler: str = "independent"):
+        import dataclasses
         import math
 
         from . import lens as lens_plugin
@@ -214,7 +217,12 @@ class DeviceScene:
         self.field_mm = float(field_mm)
         self.max_depth = max_depth
         self.projector = projector
-        self.calibration = calibration or Calibration.derive(geometry, optics)
+        if calibration is None:
+            # the collimated rung has no lens: its beam needs no lens-transmission term
+            calibration = Calibration.derive(
+                geometry, optics if rung == "device" else dataclasses.replace(optics,
+                                                                              lens="ideal"))
+        self.calibration = calibration
         self.raster = ProjectorRaster(basis, geometry, resolution=optics.projector_resolution)
         n = optics.projector_resolution
         c = -self.raster.half_width_mm + (np.arange(n) + 0.5) * self.raster.pixel_mm
@@ -224,8 +232,9 @@ class DeviceScene:
         fl, zl = optics.lens_focal_length_mm, optics.lens_z_mm
         rim = geometry.rim_radius_mm
         d_cam = optics.camera_distance_mm
+        # ptracer depth: lens interfaces + mirror scatters + the object (+ its interreflection)
         depth = {"device": 4 if optics.lens == "ideal" else 5, "collimated": 3}[rung]
-        depth += max_depth - 2
+        depth += (optics.mirror_bounces - 1) + (max_depth - 2)
         tex = {"type": "bitmap", "bitmap": mi.Bitmap(np.zeros((n, n, 1), np.float32)),
                "raw": True, "filter_type": "nearest", "wrap_mode": "clamp"}
         e = self.calibration.beam_irradiance

@@ -86,7 +86,8 @@ def field_profile(geometry: DeviceGeometry, optics: DeviceOptics, *, radius_mm: 
     The disk's radius is ``radius_mm`` ≤ the hole radius, so it casts no shadow on the beam.
     Returns ``r_mm`` (bin centres, 0.5 mm bins), ``relative`` E(r)/E(0), ``spot_fwhm_mm``
     (diameter where E falls to half, or None if it does not within ``radius_mm``),
-    ``relative_at_object_edge`` (at ``object_radius_mm``; E(0) is the mean within 1.5 mm), and ``efficiency`` — the fraction
+    ``relative_at_object_edge`` (at ``object_radius_mm``; E(0) from a quadratic fit within
+    3 mm), and ``efficiency`` — the fraction
     of the projector's power that lands within ``object_radius_mm`` of F.
     """
     from .device_field import DeviceConnectionRenderer
@@ -105,7 +106,11 @@ def field_profile(geometry: DeviceGeometry, optics: DeviceOptics, *, radius_mm: 
     irr = math.pi * img  # white Lambertian: E = π·L
     edges = np.arange(0.0, radius_mm + 1e-9, 0.5)
     prof = np.array([irr[(r >= a) & (r < b)].mean() for a, b in zip(edges[:-1], edges[1:])])
-    centre = float(irr[r < 1.5].mean())  # fall-off < 0.5 % within 1.5 mm; ~40 px of noise
+    # E(0) from a fit E0 + c·r² over r < 3 mm (the fall-off is quadratic near F; a plain
+    # mean over a small disk would be biased at small α and noisy at large)
+    near = r < 3.0
+    A = np.stack([np.ones(near.sum()), r[near] ** 2], 1)
+    centre = float(np.linalg.lstsq(A, irr[near], rcond=None)[0][0])
     rel = prof / centre
     pix_area = (2 * radius_mm / resolution) ** 2
     proj = scene.projector_image(uniform_pattern())
@@ -184,12 +189,14 @@ def raster_cap_radiance(scene, patterns, albedo: float = 1.0) -> np.ndarray:
 def calibration_check(geometry: DeviceGeometry, optics: DeviceOptics, basis: BasisPatterns, *,
                       method: str = "camera", probe_radius_mm: float = 0.5,
                       resolution: int = 8, spp: int = 256, seeds=(1, 2),
-                      caps=None, calibration=None) -> dict:
+                      caps=None, calibration=None, mirror_scatters=None) -> dict:
     """Radiance of a Lambertian probe at F under each calibrated basis cap on the device rung,
     divided by the distant rung's ρ/π·∫_cap cos θ dω (closed form; the distant renderers
     match it, ``tests/test_lambert.py``). ``method``: ``"camera"`` (camera-side renderer)
     or ``"ptracer"`` (light tracing through projector, lens and mirror; spp = light paths
-    per pixel). The seeds (≥ 2) give the noise: ``se`` is the standard error of the mean
+    per pixel). Both follow ``optics.mirror_bounces`` scattering events (``mirror_scatters``
+    overrides it for the camera side: 1 = single mirror scatter, what the calibration
+    corrects; more adds the mirror's interreflection, which it cannot). The seeds (≥ 2) give the noise: ``se`` is the standard error of the mean
     ratio per cap (n − 1 degrees of freedom), ``se_pooled`` its RMS over the caps (outer
     caps are noisier than inner ones). The probe radius is small so that the field fall-off
     (second order in r; parallax cancels to first order on a disk centred at F) stays below
@@ -213,7 +220,8 @@ def calibration_check(geometry: DeviceGeometry, optics: DeviceOptics, basis: Bas
     ratios = []
     for s in seeds:
         if method == "camera":
-            r = DeviceConnectionRenderer(scene, spp=spp, seed=s, samples=4)
+            r = DeviceConnectionRenderer(scene, spp=spp, seed=s, samples=4,
+                                         mirror_scatters=mirror_scatters)
         else:
             r = Renderer(scene, spp=spp, seed=s)
         ratios.append(_probe_means(scene, r.render_one, pats, probe_radius_mm) / ref)
@@ -228,6 +236,8 @@ def calibration_check(geometry: DeviceGeometry, optics: DeviceOptics, basis: Bas
             "raster_vs_closed_form": (ref_raster / ref - 1).round(6).tolist(),
             "se": se.round(7).tolist(), "se_pooled": pooled, "probe_radius_mm": probe_radius_mm, "spp": spp,
             "resolution": resolution, "seeds": list(seeds),
+            "mirror_scatters": (mirror_scatters or optics.mirror_bounces) if method == "camera"
+            else optics.mirror_bounces,
             "theta_deg": np.degrees(basis.theta[caps]).round(3).tolist()}
 
 

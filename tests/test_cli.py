@@ -53,7 +53,7 @@ def test_demo_device_rung(tmp_path):
             "--m", "12", "--delta", "25", "--quiet")
     assert r.returncode == 0, r.stderr
     s = json.loads((out / "summary.json").read_text())
-    assert s["rung"] == "device" and s["scene"]["optics"]["mirror_alpha"] == 0.45
+    assert s["rung"] == "device" and s["scene"]["optics"]["mirror_alpha"] == 0.2
     assert set(s["optical_vs_digital"]) >= {"fda_1", "fda_2", "pca_1"}
     gap = s["gap_to_distant"]
     assert gap["series_relative_rms"] > 0 and 0.5 < gap["per_basis_mean_ratio"]["min"]

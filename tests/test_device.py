@@ -53,12 +53,13 @@ def test_validate_geometry_command(tmp_path):
     assert len(g["calibrated_device_vs_distant"]) == 60
     assert g["theta_min_deg"] == pytest.approx(GEOM.theta_min_deg)
     fh = g["field_homogeneity"]["by_alpha"]
-    assert fh["0.1"]["relative_at_object_edge"] < fh["0.45"]["relative_at_object_edge"]
-    assert fh["0.1"]["efficiency"] > fh["0.45"]["efficiency"]  # homogeneity costs light
+    assert fh["0.1"]["relative_at_object_edge"] < fh["0.2"]["relative_at_object_edge"]
+    assert fh["0.1"]["efficiency"] > fh["0.2"]["efficiency"]  # homogeneity costs light
+    assert g["crosstalk"]["by_alpha"]["0.2"]["extra"][-1] > 0  # light re-scattered by the mirror
     par = g["angular_error"]["parallax_by_focal_length_mm"]["50"]
     assert par["max_deg"][0] < 1e-3 and 8 < par["max_deg"][-1] < 15  # ≈ r/|RF| at 10 mm
     cal = json.loads((tmp_path / "calibration.json").read_text())
-    assert cal["factor"][0] == pytest.approx(1.0) and cal["optics"]["mirror_alpha"] == 0.45
+    assert cal["factor"][0] == pytest.approx(1.0) and cal["optics"]["mirror_alpha"] == 0.2
     for name in ("mirror.ply", "phi_error.png", "field.png", "angular_error.png",
                  "calibration.png"):
         assert (tmp_path / name).stat().st_size > 5000, name

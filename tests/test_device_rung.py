@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from scenes.pcb import PCB, PCBParams
-from simulator.calibration import Calibration, lambertian_cap_radiance
+from simulator.calibration import Calibration
 from simulator.device import DeviceOptics, mirror_transfer
 from simulator.device_field import (DeviceConnectionRenderer, DeviceFieldIntegrator,
                                     DeviceFieldRenderer)
@@ -76,8 +76,10 @@ def test_transfer_is_the_ggx_peak():
 @pytest.mark.parametrize("method", ["camera", "ptracer"])
 def test_orientation_cap_at_phi0_lights_from_plus_x(method):
     """A probe tilted 30° toward +x: the outer-ring cap nearest φ = 0 lights it, the one
-    nearest φ = 180° (θ + 30° > 90°) reaches only its back."""
-    r = lit_side(GEOM, OPTICS, BASIS, method=method, spp=64 if method == "camera" else 4096)
+    nearest φ = 180° (θ + 30° > 90°) reaches only its back (single scatter: the mirror's
+    interreflection would light it a little from elsewhere)."""
+    r = lit_side(GEOM, DeviceOptics(mirror_bounces=1), BASIS, method=method,
+                 spp=64 if method == "camera" else 4096)
     assert r["phi0_cap"]["phi_deg"] < 20 and 160 < r["phi180_cap"]["phi_deg"] < 200
     assert r["phi0"] > 0.005 and r["phi180"] < 0.05 * r["phi0"]
 
@@ -89,14 +91,14 @@ def test_calibrated_device_equals_distant_at_F():
     Bound = noise + deterministic discretisation. Noise: 16 seeds give each cap's standard
     error (15 degrees of freedom, P(|t| > 4.5) ≈ 4e-4 per cap; SE 0.006–0.08 %).
     Discretisation, each part ≤ 1.5e-4: the mirror mesh moves Φ by ≤ 0.0015° (2.6e-5 rad;
-    ×tan θ ≤ 6 on the outer ring); the 0.5 mm probe sits ≤ 0.5 mm from F where the field
-    falls by ≈ 3.7e-4·r² (field chart at α = 0.45); the projector raster's cap coverage is
+    ×tan θ ≤ 6 on the outer ring); the 0.25 mm probe sits ≤ 0.25 mm from F where the field
+    falls by ≈ 2.2e-3·r² (field chart at α = 0.2: ≤ 1.4e-4); the projector raster's cap coverage is
     removed by comparing with the raster's own irradiance (``relative_difference_vs_raster``,
     its difference to the closed form, ≤ 0.05 %, checked separately). Allowance: 5e-4, a
     hundredth of the requirement; measured residuals are ≤ 0.04 %."""
     caps = [0, 3, 8, 15, 22, 31, 40, 50]
     c = calibration_check(GEOM, OPTICS, BASIS, method="camera", spp=16, caps=caps,
-                          seeds=range(1, 17))
+                          seeds=range(1, 17), probe_radius_mm=0.25, mirror_scatters=1)
     se = np.array(c["se"])
     assert c["se_pooled"] < 0.002
     diff = np.abs(np.array(c["relative_difference_vs_raster"]))
@@ -107,35 +109,60 @@ def test_calibrated_device_equals_distant_at_F():
     flat = Calibration.derive(GEOM, OPTICS)
     flat.factor = np.ones_like(flat.factor)
     u = calibration_check(GEOM, OPTICS, BASIS, method="camera", spp=16, caps=[50],
-                          calibration=flat)
+                          calibration=flat, mirror_scatters=1)
     assert u["relative_difference"][0] > 0.2
 
 
 @pytest.fixture(scope="module")
 def probe_renders():
-    """A 6 mm Lambertian probe: light tracer (spp 8192 paths per pixel, 16² px) and the
-    camera-side renderer, two seeds each, under the uniform pattern and three caps."""
+    """A 6 mm Lambertian probe: the light tracer (spp 8192 paths per pixel, 16² px) and the
+    camera-side renderer with the same transport (3 scattering events: mirror
+    interreflection and object → mirror → object included), 8 seeds each, under the uniform
+    pattern and three caps."""
     scene = DeviceScene(probe_shapes(6.0), BASIS, geometry=GEOM, resolution=16, field_mm=12.0)
     pats = [uniform_pattern()] + [basis_series(BASIS)[j] for j in (0, 22, 50)]
     pts = scene.pixel_points(1)[:, :, 0, :]
     inside = np.hypot(pts[..., 0], pts[..., 1]) + math.sqrt(0.5) * 12.0 / 16 <= 6.0
-    light = [np.array([Renderer(scene, spp=8192, seed=s).render_one(p)[inside].mean()
-                       for p in pats]) for s in (1, 2)]
-    cam = [np.array([DeviceConnectionRenderer(scene, spp=64, seed=s, samples=2)
-                     .render_one(p)[inside].mean() for p in pats]) for s in (1, 2)]
+    seeds = range(1, 9)
+    light = np.array([[Renderer(scene, spp=8192, seed=s).render_one(p)[inside].mean()
+                       for p in pats] for s in seeds])
+    cam = np.array([[DeviceConnectionRenderer(scene, spp=32, seed=s, samples=2)
+                     .render_one(p)[inside].mean() for p in pats] for s in seeds])
     return pats, light, cam
 
 
 def test_camera_side_equals_light_tracer(probe_renders):
+    """Per pattern, the two means agree within 4.5 standard errors (from the 8 seeds of each
+    side: 7 degrees of freedom, P(|t| > 4.5) ≈ 3e-3 per pattern); the light tracer's noise
+    differs between patterns (≈ 0.3–1.2 % per render here), so nothing is pooled."""
     pats, light, cam = probe_renders
-    var_l = (light[0] - light[1]) ** 2 / 2  # per pattern, from the two seeds
-    var_c = (cam[0] - cam[1]) ** 2 / 2
-    # pool the relative noise over the patterns (each single estimate has 1 degree of freedom)
-    rel_var = np.mean((var_l + var_c) / cam[0] ** 2)
-    se = math.sqrt(rel_var / 2)  # of the two-seed means
-    ratio = (light[0] + light[1]) / (cam[0] + cam[1])
-    assert se < 0.01
-    assert np.all(np.abs(ratio - 1) <= 4 * se), (ratio, se)
+    n = light.shape[0]
+    se = np.sqrt(light.var(0, ddof=1) / n + cam.var(0, ddof=1) / n)
+    diff = light.mean(0) - cam.mean(0)
+    rel_se = se / cam.mean(0)
+    assert np.all(rel_se < 0.01), rel_se
+    assert np.all(np.abs(diff) <= 4.5 * se), (diff / cam.mean(0), rel_se)
+
+
+def test_interreflection_within_the_calibration_tolerance():
+    """The rough concave mirror re-scatters its own light onto the object from other
+    directions (crosstalk, which no per-direction calibration removes). With the default
+    3 scattering events at α = 0.2, the calibrated outer-ring cap — the worst case, its own
+    irradiance has cos θ = 0.16 — stays within issue 3's 5 % of the distant rung including
+    3 SE of noise (8 seeds); with a single scatter it is back within the calibration's
+    accuracy, and at α = 0.45 the same cap gains > 15 % (28 % measured), so the test can
+    tell."""
+    kw = dict(method="camera", spp=16, caps=[50], seeds=range(1, 9))
+    full = calibration_check(GEOM, OPTICS, BASIS, **kw)
+    single = calibration_check(GEOM, OPTICS, BASIS, mirror_scatters=1, **kw)
+    d, se = full["relative_difference"][0], full["se"][0]
+    assert se < 0.005
+    assert d > 4 * se  # the interreflection is there and measured
+    assert abs(d) + 3 * se <= 0.05, (d, se)
+    assert abs(single["relative_difference"][0]) <= 4.5 * single["se"][0] + 5e-4
+    rough = calibration_check(GEOM, DeviceOptics(mirror_alpha=0.45), BASIS,
+                              **dict(kw, seeds=(1, 2)))
+    assert rough["relative_difference"][0] > 0.15
 
 
 def test_collimated_rung_equals_device():
@@ -150,7 +177,7 @@ def test_collimated_rung_equals_device():
             uniform_pattern()).mean() for s in range(1, 5)])
     d, c = out["device"], out["collimated"]
     se = math.sqrt(d.var(ddof=1) / d.size + c.var(ddof=1) / c.size)
-    # 2 M light paths per render, ≈ 1 % of them reach the probe at α = 0.45: SE ≈ 0.8 %
+    # 2 M light paths per render, a few % of them reach the probe: SE ≲ 1 %
     assert se < 0.015 * d.mean()
     assert abs(d.mean() - c.mean()) <= 4 * se, (d, c)
 

@@ -138,7 +138,7 @@ def test_device_rungs_render(tmp_path):
                 "--res", "16", "--spp", "4", "--seed", "1", "--quiet", *extra)
         assert r.returncode == 0, r.stderr
         G, y, meta = series_matrix(out)
-        assert meta["rung"] == extra[1] and meta["scene"]["optics"]["mirror_alpha"] == 0.45
+        assert meta["rung"] == extra[1] and meta["scene"]["optics"]["mirror_alpha"] == 0.2
         assert G.shape == (256, 12) and G.max() > 0 and np.all(G >= 0)
     cfg = tmp_path / "faceted.toml"
     cfg.write_text('[optics]\nlens = "faceted"\n')
