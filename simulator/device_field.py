@@ -41,7 +41,8 @@ outer-ring cap), and light the object sends up comes partly back (object → mir
 ≈ 0.5 % for a white probe). Per camera sample a random walk object → x1 → x2 … of BSDF
 samples over any surface is drawn once, and every vertex x_k is connected to the beam like
 the object: beam → R(p) → x_k → … → object, with the same p (estimator
-``w_k·[f(x_k)·cos]·M(R)·|n·d|/(|R − x_k|²·|n·z|)·E⊥·T/q``, w_k the walk's sample weights). Units: radiance [W/(sr·m²)] relative, as the
+``w_k·[f(x_k)·cos]·M(R)·|n·d|/(|R − x_k|²·|n·z|)·E⊥·T/q``, w_k the walk's sample weights).
+Units: radiance [W/(sr·m²)] relative, as the
 distant rung: calibrated unit radiance arrives at F as 1.
 """
 from __future__ import annotations
@@ -50,8 +51,8 @@ import math
 
 import numpy as np
 
-from .reflectance_field import BLOCK_SAMPLES, camera_samples, stratified_pair
-from .render import check_spp_seed, pattern_seed
+from .reflectance_field import camera_samples, render_in_blocks, stratified_pair
+from .render import check_spp_seed, pattern_seed, render_patterns
 from .runtime import dr, mi
 
 
@@ -73,6 +74,17 @@ def _connect(scene, si, bsdf, ctx, valid, px, py, *, f: float, z_lens: float, mi
     m_val = si_m.bsdf().eval(ctx, si_m, si_m.to_local(down), ok)[0]
     geo = dr.abs(dr.dot(n_m, d)) / (dr.square(si_m.t) * dr.maximum(dr.abs(n_m.z), 1e-6))
     return dr.select(ok, f_obj * m_val * geo, 0.0)
+
+
+def _transport(scene, si, bsdf, ctx, ok, chain, px, py, **kw):
+    """Light from projector-plane points (px, py) reaching the object point ``si``: directly
+    (beam → R(p) → object) and through each vertex of the walk ``chain`` (beam → R(p) → x_k →
+    … → object), without E⊥·T/q. ``kw``: ``f``, ``z_lens``, ``mirror_ptr`` of
+    :func:`_connect`."""
+    val = _connect(scene, si, bsdf, ctx, ok, px, py, **kw)
+    for si_k, bsdf_k, w_k, ok_k in chain:
+        val += w_k * _connect(scene, si_k, bsdf_k, ctx, ok & ok_k, px, py, **kw)
+    return val
 
 
 def _scatter_chain(scene, si, bsdf, ctx, valid, rng, n: int, first=None):
@@ -152,16 +164,8 @@ class DeviceFieldIntegrator(mi.SamplingIntegrator):
             raise RuntimeError("DeviceFieldIntegrator: call set_device(device_scene) first")
         if scene is not self.device.scene:
             raise ValueError("DeviceFieldIntegrator renders the mi.Scene of its DeviceScene")
-        if isinstance(sensor, int):
-            sensor = scene.sensors()[sensor]
-        spp = spp or sensor.sampler().sample_count()
-        w, h = (int(v) for v in sensor.film().crop_size())
-        out = np.zeros((h, w, self.device.basis.m), np.float32)
-        rows = max(1, min(h, BLOCK_SAMPLES // max(1, w * spp)))
-        for r0 in range(0, h, rows):
-            r1 = min(h, r0 + rows)
-            out[r0:r1] = self._render_block(scene, sensor, seed, spp, r0, r1, w, h)
-        return mi.TensorXf(out)
+        return render_in_blocks(self._render_block, scene, sensor, seed, spp,
+                                self.device.basis.m)
 
     def _render_block(self, scene, sensor, seed, spp, r0, r1, w, h):
         dev = self.device
@@ -205,11 +209,8 @@ class DeviceFieldIntegrator(mi.SamplingIntegrator):
                 fr = x - mi.Float(i0)
                 c = (dr.gather(mi.Float, cal_c, i0) * (1 - fr)
                      + dr.gather(mi.Float, cal_c, dr.minimum(i0 + 1, nc - 1)) * fr)
-                val = _connect(scene, si, bsdf, ctx, ok, px, py, f=f,
-                               z_lens=dev.optics.lens_z_mm, mirror_ptr=mirror_ptr)
-                for si_k, bsdf_k, w_k, ok_k in chain:  # beam → R(p) → x_k → … → object
-                    val += w_k * _connect(scene, si_k, bsdf_k, ctx, ok & ok_k, px, py, f=f,
-                                          z_lens=dev.optics.lens_z_mm, mirror_ptr=mirror_ptr)
+                val = _transport(scene, si, bsdf, ctx, ok, chain, px, py, f=f,
+                                 z_lens=dev.optics.lens_z_mm, mirror_ptr=mirror_ptr)
                 val = val * (c * e * area / K)
                 ch = ch + dr.block_sum(val, spp) / spp
                 dr.eval(ch, rng)
@@ -298,27 +299,21 @@ class DeviceConnectionRenderer:
             self._tex_params["data"] = mi.TensorXf(np.ascontiguousarray(img[..., None]))
             self._tex_params.update()
         tex = self._tex
-        seed = pattern_seed(self.seed, pattern.name)
-        sensor = dev.sensor
-        w, h = (int(v) for v in sensor.film().crop_size())
-        spp = self.spp
-        out = np.zeros((h, w), np.float32)
-        rows = max(1, min(h, BLOCK_SAMPLES // max(1, w * spp)))
         g = dev.geometry
         f = g.focal_length_mm
         half = dev.raster.half_width_mm
         e = float(dev.calibration.beam_irradiance)
         mirror_ptr = mi.ShapePtr(dev.mirror)
-        for r0 in range(0, h, rows):
-            r1 = min(h, r0 + rows)
-            si, ray, rng, pix, s_idx, valid, lhs = camera_samples(dev.scene, sensor, seed, spp,
+
+        def block(scene, sensor, seed, spp, r0, r1, w, h):
+            si, ray, rng, pix, s_idx, valid, lhs = camera_samples(scene, sensor, seed, spp,
                                                                    r0, r1, w, h)
             ctx = mi.BSDFContext()
             bsdf = si.bsdf(ray)
             acc = mi.Float(0.0)
             for k in range(self.samples):
                 chain = _scatter_chain(
-                    dev.scene, si, bsdf, ctx, valid, rng, self.mirror_scatters,
+                    scene, si, bsdf, ctx, valid, rng, self.mirror_scatters,
                     first=mi.Point2f(*stratified_pair(rng, pix, s_idx, spp, lhs,
                                                       f"walk:{k}:{seed}:{r0}")))
                 u1, u2 = stratified_pair(rng, pix, s_idx, spp, lhs, f"pat:{k}:{seed}:{r0}")
@@ -329,29 +324,20 @@ class DeviceConnectionRenderer:
                 px = -half + 2 * half * uv.x
                 py = -half + 2 * half * uv.y
                 pdf_p = pdf_uv / (2 * half) ** 2
-                val = _connect(dev.scene, si, bsdf, ctx, valid & (pdf_p > 0), px, py, f=f,
-                               z_lens=dev.optics.lens_z_mm, mirror_ptr=mirror_ptr)
-                for si_k, bsdf_k, w_k, ok_k in chain:  # beam → R(p) → x_k → … → object
-                    val += w_k * _connect(dev.scene, si_k, bsdf_k, ctx, ok_k & (pdf_p > 0),
-                                          px, py, f=f, z_lens=dev.optics.lens_z_mm,
-                                          mirror_ptr=mirror_ptr)
+                val = _transport(scene, si, bsdf, ctx, valid & (pdf_p > 0), chain, px, py,
+                                 f=f, z_lens=dev.optics.lens_z_mm, mirror_ptr=mirror_ptr)
                 val = dr.select(pdf_p > 0, val * e * t_val / pdf_p, 0.0) / self.samples
                 acc = acc + dr.block_sum(val, spp) / spp
                 dr.eval(acc, rng)
-            out[r0:r1] = np.array(acc).reshape(r1 - r0, w)
-        return out
+            return np.array(acc).reshape(r1 - r0, w, 1)
+
+        out = render_in_blocks(block, dev.scene, dev.sensor, pattern_seed(self.seed, pattern.name),
+                               self.spp, 1)
+        return np.array(out, dtype=np.float32)[..., 0]
 
     def render(self, patterns, progress=None) -> np.ndarray:
-        patterns = list(patterns)
-        names = [p.name for p in patterns]
-        if len(set(names)) != len(names):
-            raise ValueError("pattern names must be unique within one render call")
-        out = np.empty((len(patterns), self.scene.resolution, self.scene.resolution), np.float32)
-        for i, p in enumerate(patterns):
-            out[i] = self.render_one(p)
-            if progress is not None:
-                progress(1)
-        return out
+        """Images under each pattern, stacked (k, H, W) float32. ``progress(1)`` per image."""
+        return render_patterns(self, patterns, progress)
 
     def describe(self) -> dict:
         return {"renderer": "device connection (camera side, projector image sampled)",

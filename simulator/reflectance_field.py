@@ -52,6 +52,21 @@ def _power(a, b):
     return dr.select(a2 + b2 > 0, a2 / (a2 + b2), 0.0)
 
 
+def render_in_blocks(render_block, scene, sensor, seed, spp, channels: int):
+    """An (H, W, channels) tensor from ``render_block(scene, sensor, seed, spp, r0, r1, w, h)``
+    over blocks of rows of at most :data:`BLOCK_SAMPLES` camera samples (bounded memory)."""
+    if isinstance(sensor, int):
+        sensor = scene.sensors()[sensor]
+    spp = spp or sensor.sampler().sample_count()
+    w, h = (int(v) for v in sensor.film().crop_size())
+    out = np.zeros((h, w, channels), np.float32)
+    rows = max(1, min(h, BLOCK_SAMPLES // max(1, w * spp)))
+    for r0 in range(0, h, rows):
+        r1 = min(h, r0 + rows)
+        out[r0:r1] = render_block(scene, sensor, seed, spp, r0, r1, w, h)
+    return mi.TensorXf(out)
+
+
 def camera_samples(scene, sensor, seed, spp, r0, r1, w, h):
     """Camera samples of rows [r0, r1): box-filtered, positions on an s×s grid in the pixel
     when spp = s², first hits. Returns ``(si, ray, rng, pix, s_idx, valid, lhs)``; ``lhs``
@@ -131,16 +146,7 @@ class ReflectanceFieldIntegrator(mi.SamplingIntegrator):
     def render(self, scene, sensor=0, seed=0, spp=0, develop=True, evaluate=True):
         if self.basis is None:
             raise RuntimeError("ReflectanceFieldIntegrator: call set_basis(basis) first")
-        if isinstance(sensor, int):
-            sensor = scene.sensors()[sensor]
-        spp = spp or sensor.sampler().sample_count()
-        w, h = (int(v) for v in sensor.film().crop_size())
-        out = np.zeros((h, w, self.basis.m), np.float32)
-        rows = max(1, min(h, BLOCK_SAMPLES // max(1, w * spp)))
-        for r0 in range(0, h, rows):
-            r1 = min(h, r0 + rows)
-            out[r0:r1] = self._render_block(scene, sensor, seed, spp, r0, r1, w, h)
-        return mi.TensorXf(out)
+        return render_in_blocks(self._render_block, scene, sensor, seed, spp, self.basis.m)
 
     def _render_block(self, scene, sensor, seed, spp, r0, r1, w, h):
         b = self.basis

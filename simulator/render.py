@@ -35,6 +35,22 @@ def pattern_seed(seed: int, name: str) -> int:
     return (int(seed) * 0x9E3779B1 + zlib.crc32(name.encode())) % (2 ** 32)
 
 
+def render_patterns(renderer, patterns: Sequence[Pattern],
+                    progress: Callable[[int], None] | None = None) -> np.ndarray:
+    """``renderer.render_one`` for each pattern (names unique), stacked (k, H, W) float32."""
+    patterns = list(patterns)
+    names = [p.name for p in patterns]
+    if len(set(names)) != len(names):
+        raise ValueError("pattern names must be unique within one render call")
+    n = renderer.scene.resolution
+    out = np.empty((len(patterns), n, n), np.float32)
+    for i, p in enumerate(patterns):
+        out[i] = renderer.render_one(p)
+        if progress is not None:
+            progress(1)
+    return out
+
+
 @dataclasses.dataclass
 class RenderStats:
     images: int = 0
@@ -94,16 +110,7 @@ class Renderer:
     def render(self, patterns: Sequence[Pattern],
                progress: Callable[[int], None] | None = None) -> np.ndarray:
         """Images under each pattern, stacked (k, H, W) float32. ``progress(1)`` per image."""
-        patterns = list(patterns)
-        names = [p.name for p in patterns]
-        if len(set(names)) != len(names):
-            raise ValueError("pattern names must be unique within one render call")
-        out = np.empty((len(patterns), self.scene.resolution, self.scene.resolution), np.float32)
-        for i, p in enumerate(patterns):
-            out[i] = self.render_one(p)
-            if progress is not None:
-                progress(1)
-        return out
+        return render_patterns(self, patterns, progress)
 
     def describe(self) -> dict:
         integ = f"scene's {self.scene.describe()['integrator']}" if self.integrator is None else (

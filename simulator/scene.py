@@ -22,23 +22,34 @@ from .patterns import ENVMAP_TO_WORLD, BasisPatterns, EnvmapRaster, Pattern, uni
 from .runtime import mi
 
 
-def _pixel_points(sensor, resolution: int, supersample: int) -> np.ndarray:
-    """Where camera rays through an s×s grid in each pixel hit the plane z = 0 [mm]:
-    (H, W, s², 2) board coordinates (x, y), from the Mitsuba sensor itself so that labels
-    and images share one pixel mapping."""
-    n, s = resolution, supersample
-    g = (np.arange(s) + 0.5) / s
-    sub = np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)  # (s², [dy, dx])
-    rows, cols = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    px = (cols[..., None] + sub[None, None, :, 1]) / n
-    py = (rows[..., None] + sub[None, None, :, 0]) / n
-    pos = mi.Point2f(px.ravel().astype(np.float32), py.ravel().astype(np.float32))
-    ray, _ = sensor.sample_ray(0.0, 0.5, pos, mi.Point2f(0.5, 0.5))
-    o = np.array(ray.o)
-    dvec = np.array(ray.d)
-    t = -o[2] / dvec[2]
-    xy = (o[:2] + t * dvec[:2]).T
-    return xy.reshape(n, n, s * s, 2)
+class _SceneWrapper:
+    """What every rung's wrapper shares: ``.scene`` (an ``mi.Scene``) with one sensor, and
+    the pixel → board mapping taken from that sensor."""
+
+    scene: mi.Scene
+    resolution: int
+
+    @property
+    def sensor(self):
+        return self.scene.sensors()[0]
+
+    def pixel_points(self, supersample: int = 4) -> np.ndarray:
+        """Where camera rays through an s×s grid in each pixel hit the plane z = 0 [mm]:
+        (H, W, s², 2) board coordinates (x, y), from the Mitsuba sensor itself so that labels
+        and images share one pixel mapping."""
+        n, s = self.resolution, supersample
+        g = (np.arange(s) + 0.5) / s
+        sub = np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)  # (s², [dy, dx])
+        rows, cols = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        px = (cols[..., None] + sub[None, None, :, 1]) / n
+        py = (rows[..., None] + sub[None, None, :, 0]) / n
+        pos = mi.Point2f(px.ravel().astype(np.float32), py.ravel().astype(np.float32))
+        ray, _ = self.sensor.sample_ray(0.0, 0.5, pos, mi.Point2f(0.5, 0.5))
+        o = np.array(ray.o)
+        dvec = np.array(ray.d)
+        t = -o[2] / dvec[2]
+        xy = (o[:2] + t * dvec[:2]).T
+        return xy.reshape(n, n, s * s, 2)
 
 
 def _check_common(resolution, field_mm, max_depth):
@@ -50,7 +61,7 @@ def _check_common(resolution, field_mm, max_depth):
         raise ValueError(f"max_depth must be an integer >= 2, got {max_depth!r}")
 
 
-class DistantScene:
+class DistantScene(_SceneWrapper):
     """Object + envmap emitter + orthographic camera, one ``mi.Scene`` built once.
 
     Parameters
@@ -140,21 +151,13 @@ class DistantScene:
         d.update(shapes)
         return d
 
-    @property
-    def sensor(self):
-        return self.scene.sensors()[0]
-
-    def pixel_points(self, supersample: int = 4) -> np.ndarray:
-        """(H, W, s², 2) board coordinates [mm] of an s×s grid in each pixel (z = 0)."""
-        return _pixel_points(self.sensor, self.resolution, supersample)
-
     def describe(self) -> dict:
         return {"rung": self.rung, "resolution": self.resolution, "field_mm": self.field_mm,
                 "envmap_shape": list(self.raster.shape), "max_depth": self.max_depth,
                 "integrator": "path", "camera": "orthographic, looking down -z, box filter"}
 
 
-class DeviceScene:
+class DeviceScene(_SceneWrapper):
     """The device (or collimated) rung as one ``mi.Scene``: projector, lens, mirror, camera.
 
     Parameters
@@ -316,14 +319,6 @@ class DeviceScene:
         self.params[self._key] = mi.TensorXf(np.ascontiguousarray(img[..., None]))
         self.params.update()
         self.pattern = pattern
-
-    @property
-    def sensor(self):
-        return self.scene.sensors()[0]
-
-    def pixel_points(self, supersample: int = 4) -> np.ndarray:
-        """(H, W, s², 2) board coordinates [mm] of an s×s grid in each pixel (z = 0)."""
-        return _pixel_points(self.sensor, self.resolution, supersample)
 
     def describe(self) -> dict:
         return {"rung": self.rung, "resolution": self.resolution, "field_mm": self.field_mm,
