@@ -73,7 +73,7 @@ class StabilityConfig:
     basis_resolution: int = 48
     basis_spp: int = 128
     seed: int = 1
-    fda_shrinkage: float = 0.3  # the FDA of maps a, b, e (the demo's default)
+    fda_shrinkage: float = 0.3  # γ of every map's FDA except where (d) varies it
 
     @classmethod
     def quick(cls, **kw) -> "StabilityConfig":
@@ -108,6 +108,8 @@ class StabilityConfig:
             _finite(g, "gamma_mismatch", lo=-0.5, hi=0.5)
         if self.draws < 20:
             raise InputError(f"draws: {self.draws} < 20 camera-noise draws")
+        if not (math.isfinite(self.fda_shrinkage) and 0.0 <= self.fda_shrinkage <= 1.0):
+            raise InputError(f"--fda-shrinkage: γ = {self.fda_shrinkage!r} is outside [0, 1]")
         for name in ("budget",):
             _finite(getattr(self, name), name, lo=1e-9)
         for a in self.alphas:
@@ -641,7 +643,7 @@ def map_fda(rd: Rendered, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
         lda = LinearDiscriminantAnalysis(solver="eigen", shrinkage="auto").fit(X, yy)
         return lda.scalings_[:, :classes.size - 1]
 
-    by_n = [{"train_per_class": n or "half", **fit_eval(G, ours(0.3), n)}
+    by_n = [{"train_per_class": n or "half", **fit_eval(G, ours(sc.fda_shrinkage), n)}
             for n in sc.train_per_class]
     by_g = [{"shrinkage": g, **fit_eval(G, ours(g), 0)} for g in sc.shrinkage]
     by_g.append({"shrinkage": "Ledoit-Wolf (scikit-learn)", **fit_eval(G, ledoit_wolf, 0)})
@@ -652,28 +654,28 @@ def map_fda(rd: Rendered, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
             cols = rng.choice(G.shape[1], k)
             X = np.concatenate([G, G[:, cols] * (1 + 1e-3 * rng.standard_normal((1, k)))
                                 + 1e-4 * G.std() * rng.standard_normal((G.shape[0], k))], 1)
-        for g in (0.0, 0.3):
+        for g in (0.0, sc.fda_shrinkage):
             dup.append({"duplicates": k, "shrinkage": g, **fit_eval(X, ours(g), 0)})
     log(f"  (d) training pixels: {[(r['train_per_class'], r['accuracy']) for r in by_n]}")
     # why FDA with one discriminant (2 images) can fall below uniform light
-    why = _fda1_vs_uniform(rd)
+    why = _fda1_vs_uniform(rd, sc.fda_shrinkage)
     best = max(r["accuracy"] for r in by_n)
     ok = [r for r in by_n if r["accuracy"] >= best - 0.01]
     smallest = min((r["train_per_class"] for r in ok if r["train_per_class"] != "half"),
                    default="half")
     return {"train_per_class": by_n, "shrinkage": by_g, "duplicates": dup,
             "fda_1_vs_uniform": why,
-            "boundary": {"axis": "training pixels per class (γ = 0.3)", "method": "FDA",
+            "boundary": {"axis": f"training pixels per class (γ = {sc.fda_shrinkage:g})", "method": "FDA",
                          "value": smallest, "uncertainty": None,
                          "note": "the fewest training pixels per class within 1 point of "
                                  "FDA's best accuracy"}}
 
 
-def _fda1_vs_uniform(rd: Rendered) -> dict:
+def _fda1_vs_uniform(rd: Rendered, shrinkage: float) -> dict:
     """Per-class recall, Fisher ratio and share of pixels: uniform light against the first
     FDA discriminant alone (1 pair: 2 images)."""
     y, train = rd.y, rd.train
-    fda = FDA(shrinkage=0.3).fit(rd.G[train], y[train])
+    fda = FDA(shrinkage=shrinkage).fit(rd.G[train], y[train])
     w1 = fda.loadings_[:, :1]
 
     def stats(s):
@@ -707,7 +709,7 @@ def map_clustering(rd: Rendered, sc: StabilityConfig, *, log=lambda *a: None) ->
     """(g): the spread of k-means accuracy over restarts and seeds, and unequal class
     sizes."""
     y, train = rd.y, rd.train
-    fda = FDA(shrinkage=0.3).fit(rd.G[train], y[train])
+    fda = FDA(shrinkage=sc.fda_shrinkage).fit(rd.G[train], y[train])
     S = rd.G @ fda.loadings_
     inits = []
     for n_init in sc.kmeans_init:
@@ -808,7 +810,7 @@ def map_basis(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
         cv = dict(n_splits=max(2, min(5, int(np.bincount(y).min()))), seed=sc.seed)
         acc = {"uniform": cross_validated_accuracy(U[:, None], y, lambda A, b: (lambda Z: Z), **cv),
                "fda": cross_validated_accuracy(
-                   X, y, lambda A, b: FDA(shrinkage=0.3).fit(A, b).transform, **cv),
+                   X, y, lambda A, b: FDA(shrinkage=sc.fda_shrinkage).fit(A, b).transform, **cv),
                "pca_3": cross_validated_accuracy(
                    X, y, lambda A, b: PCA(n_components=3).fit(A).transform, **cv),
                "fs_4": cross_validated_accuracy(

@@ -49,6 +49,9 @@ def add_arguments(p):
     p.add_argument("--draws", type=int, default=None, help="camera-noise draws (>= 20)")
     p.add_argument("--budget", type=float, default=None,
                    help="total exposure in full-well exposures of the reference pixel")
+    p.add_argument("--fda-shrinkage", type=float, default=None,
+                   help="FDA shrinkage γ in [0, 1] of every map except (d), which varies it "
+                        "(default 0.3, the demo's)")
     p.add_argument("--quiet", action="store_true")
 
 
@@ -62,7 +65,8 @@ def cmd_stability(args) -> int:
     overrides = {k: v for k, v in (("maps", args.maps), ("read_noise", args.read_noise),
                                    ("full_well", args.full_well), ("bits", args.bits),
                                    ("gamma_mismatch", args.gamma_mismatch),
-                                   ("draws", args.draws), ("budget", args.budget))
+                                   ("draws", args.draws), ("budget", args.budget),
+                                   ("fda_shrinkage", args.fda_shrinkage))
                  if v is not None}
     sc = (StabilityConfig.quick(**overrides) if args.quick
           else StabilityConfig(**overrides)).check()

@@ -136,6 +136,7 @@ CASES = [
     (["stability", "--bits", "0,8", "--out", "{t}/st"], "bits", None),
     (["stability", "--maps", "z", "--out", "{t}/st"], "maps", None),
     (["stability", "--full-well", "-3", "--out", "{t}/st"], "full_well", None),
+    (["stability", "--fda-shrinkage", "1.5", "--out", "{t}/st"], "fda-shrinkage", None),
     (["sweep", "--config", "{t}/missing.toml", "--out", "{t}/sw"], "missing.toml", None),
     (["sweep", "--config", "{t}/sweep_obj.toml", "--out", "{t}/sw"], "joy", None),
 ]
