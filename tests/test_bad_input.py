@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 
 import numpy as np
 import pytest
@@ -159,12 +160,15 @@ def test_bad_input(corpus, capsys, args, word, kept):
     argv = [a.format(t=t) for a in args]
     before = {p: (open(os.path.join(t, p), "rb").read() if os.path.isfile(os.path.join(t, p))
                   else None) for p in os.listdir(t)}
-    try:
-        code = main(argv + (["--quiet"] if argv[0] in ("render", "demo") and "--quiet"
-                            not in argv else []))
-    except SystemExit as e:  # argparse
-        code = e.code
+    with warnings.catch_warnings(record=True) as caught:  # would reach a user's stderr
+        warnings.simplefilter("always")
+        try:
+            code = main(argv + (["--quiet"] if argv[0] in ("render", "demo") and "--quiet"
+                                not in argv else []))
+        except SystemExit as e:  # argparse
+            code = e.code
     err = capsys.readouterr().err
+    assert not [str(w.message) for w in caught], [str(w.message) for w in caught]
     lines = [x for x in err.strip().splitlines() if x.strip()]
     assert code not in (0, None), (argv, err)
     assert "Traceback" not in err, err

@@ -75,6 +75,18 @@ def test_signed_weights_file_becomes_pairs(tmp_path):
     assert rows[0]["kind"] == "single" and rows[0]["scale"] == 1.0
     assert rows[1]["kind"] == "pair" and rows[1]["scale_pos"] == 2.0
     assert rows[1]["scale_neg"] == 1.0
+    # weights of any finite magnitude are scaled into the projector range: ×1e300 gives
+    # the same (deterministic) image and records a 1e300 times larger scale
+    np.save(tmp_path / "big.npy", w * 1e300)
+    big = tmp_path / "big.exr"
+    r = cli("render", "--scene", str(tmp_path / "s.toml"), "--patterns",
+            str(tmp_path / "big.npy"), "--out", str(big), *FAST)
+    assert r.returncode == 0, r.stderr
+    images = read_series(out)[0]
+    images_big, _, _, meta_big = read_series(big)
+    assert np.isfinite(images_big).all()
+    np.testing.assert_array_equal(images_big, images)
+    assert meta_big["patterns"]["rows"][1]["scale_pos"] == pytest.approx(2e300)
 
 
 def _kill_after_parts(args, out, parts_needed):
@@ -110,6 +122,21 @@ def test_resume_after_sigkill_is_bit_identical(tmp_path, method, extra, total):
     assert r.returncode == 0, r.stderr
     assert out.read_bytes() == ref.read_bytes()
     assert not os.path.exists(str(out) + ".parts")
+
+
+def test_camera_settings_are_not_part_of_the_resume_key(tmp_path):
+    """The camera model is applied after rendering: a run killed with one camera setting
+    resumes under a corrected one (not refused) and gives the corrected run's bytes."""
+    args = ["render", "--patterns", "basis:30", "--delta", "20", "--rows-per-part", "4",
+            "--res", "32", "--spp", "16", "--seed", "5", "--quiet"]
+    ref = tmp_path / "ref.exr"
+    assert cli(*args, "--bit-depth", "10", "--out", str(ref)).returncode == 0
+    out = tmp_path / "run.exr"
+    done = _kill_after_parts([*args, "--bit-depth", "8"], out, 3)
+    assert 3 <= done < 8 and not out.exists()
+    r = cli(*args, "--bit-depth", "10", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert out.read_bytes() == ref.read_bytes()
 
 
 def test_same_command_same_bytes(tmp_path):

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from catadioptric.stability import (StabilityConfig, crossing, holdout_accuracy, map_camera,
+                                    map_cancellation,
                                     map_clustering, map_fda, map_projector, render_scene,
                                     band_coverage, truncation_error, SMOOTH_PATTERNS)
 from simulator.capture import Sensor, capture, predicted_variance
@@ -67,6 +68,22 @@ def test_read_noise_boundary_brackets(rendered):
     pred = (high["snr_predicted"]["fda_1"]["optical"]
             / high["snr_predicted"]["fda_1"]["digital"])
     assert g > 3 and g == pytest.approx(pred, rel=0.1)
+
+
+def test_cancellation_snr_matches_the_capture_model(rendered):
+    """(e) pinned: for every ± pattern, side and regime the measured score SNR equals the
+    capture model's prediction within 4 SE of the mean over 20 camera-noise draws (the
+    estimator's own bias, 3/(4N) relative for N ≈ 700 scored pixels, is far below that)."""
+    rd, _ = rendered
+    r = map_cancellation(rd, StabilityConfig.quick())
+    assert len(r["rows"]) >= 4 * 2 * 2
+    for row in r["rows"]:
+        tol = 4 * row["se"] / row["snr_predicted"] + 0.75 / rd.y.size
+        assert abs(row["ratio"] - 1) < tol, row
+    low = r["boundary"]["lowest_optical_snr"]
+    assert low["snr_measured"] == min(x["snr_measured"] for x in r["rows"]
+                                      if x["side"] == "optical"
+                                      and x["regime"] == "read-noise-limited")
 
 
 def test_projector_boundary(rendered):
@@ -130,6 +147,11 @@ def test_stability_quick_command(tmp_path):
     assert s["timings_s"]["total"] < 180
     t = json.loads((out / "rung_errors.json").read_text())["table"]
     assert t and all(v for v in t.values())
+    # (c) pinned: a longer focal length means less parallax, so the distant rung is closer
+    # to the device (full run: 0.37 vs 0.50 at 8 mm). The renders are deterministic; the
+    # error is an RMS over ≈ 600 pixels × 30 caps with the render noise removed, so its
+    # own uncertainty (≈ noise/√N ≈ 0.001) is far below the 0.1 difference measured here.
+    assert t["75"]["0.2"]["7"] < t["35"]["0.2"]["7"] - 0.03
 
 
 @pytest.mark.parametrize("args, word", [
