@@ -213,6 +213,26 @@ def test_gerber_clear_polarity_makes_holes(tmp_path):
                                       base=str(tmp_path)))
 
 
+def test_the_readme_scene_file_works(tmp_path):
+    """The README's mesh + labels example, verbatim, with two plates as its meshes: it
+    loads, both classes are seen by the camera, and it renders and runs through `demo`."""
+    readme = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
+    toml = readme.split("```toml\n", 1)[1].split("```", 1)[0]
+    assert 'mesh = "left.ply"' in toml and 'mesh = "right.stl"' in toml
+    _plate(tmp_path / "left.ply", -7, -6, -1, 6)
+    _plate(tmp_path / "right.stl", 1, -6, 7, 6)
+    (tmp_path / "my.toml").write_text(toml)
+    r = cli("info", "--scene", str(tmp_path / "my.toml"))
+    assert r.returncode == 0, r.stderr
+    assert "matte" in r.stdout and "metal" in r.stdout
+    out = tmp_path / "d"
+    r = cli("demo", "--scene", str(tmp_path / "my.toml"), "--out", str(out), "--res", "16",
+            "--spp", "8", "--series-spp", "64", "--m", "12", "--delta", "25", "--quiet")
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["classes"] == ["matte", "metal"] and s["pixels"]["per_class"]["metal"] > 0
+
+
 def test_info_shows_scene_and_basis(tmp_path):
     r = cli("info", "--scene", str(_two_plates(tmp_path)))
     assert r.returncode == 0, r.stderr
