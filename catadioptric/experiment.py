@@ -184,16 +184,19 @@ def check_claims(acc: dict, n: int, optical_vs_digital: dict) -> list[dict]:
     fda4 = acc["fda"].get("4")
     others = {m: best(m) for m in acc if m != "fda"}
     top_m, (top_n, top_a) = max(others.items(), key=lambda t: t[1][1])
+    # the paper's 3 classes give FDA 2 discriminants = 4 images; with c classes FDA has
+    # c − 1 discriminants (2(c − 1) images), and the claim is checked at that count
+    fda_k, fda_a = ("4", fda4) if fda4 is not None else (str(fda_n), fda_best)
     c1 = {"claim": "FDA patterns with 4 images give the best accuracy",
           "paper": "FDA, 4 images: the best of all methods (paper Fig. 4b)",
-          "fda_4": fda4, "best_other": {"method": top_m, "images": top_n, "accuracy": top_a}}
+          "fda_4": fda4, "fda": {"images": int(fda_k), "accuracy": fda_a},
+          "best_other": {"method": top_m, "images": top_n, "accuracy": top_a}}
     if fda4 is None:
-        c1.update(holds=False, note=f"n/a: FDA uses {fda_n} images here (c − 1 = "
-                                    f"{len(acc['fda'])} discriminants)")
-    else:
-        two_se = 2 * math.sqrt(se(fda4, n) ** 2 + se(top_a, n) ** 2)
-        c1.update(margin=round(fda4 - top_a, 4), two_se=round(two_se, 4),
-                  holds=bool(fda4 > top_a), significant=bool(fda4 - top_a > two_se))
+        c1["note"] = (f"checked at {fda_k} images: FDA has c − 1 = {len(acc['fda'])} "
+                      f"discriminant(s) here, the paper's 3 classes gave it 2 (4 images)")
+    two_se = 2 * math.sqrt(se(fda_a, n) ** 2 + se(top_a, n) ** 2)
+    c1.update(margin=round(fda_a - top_a, 4), two_se=round(two_se, 4),
+              holds=bool(fda_a > top_a), significant=bool(fda_a - top_a > two_se))
     le2 = {m: best(m, 2) for m in acc}
     le2 = {m: v for m, v in le2.items() if v[0] is not None}
     top2 = max(le2.items(), key=lambda t: t[1][1])

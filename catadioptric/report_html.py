@@ -154,13 +154,14 @@ def claims_section(r) -> str:
     rows = []
     for c in r["claims"]:
         if c["claim"].startswith("FDA"):
-            ours = (f"FDA 4 images {fmt(c.get('fda_4'))}; best other: "
+            fda = c.get("fda") or {"images": 4, "accuracy": c.get("fda_4")}
+            ours = (f"FDA {fda['images']} images {fmt(fda['accuracy'])}; best other: "
                     f"{esc(c['best_other']['method'])} ({c['best_other']['images']} images) "
                     f"{fmt(c['best_other']['accuracy'])}")
             if "margin" in c:
                 ours += f"; margin {c['margin']:+.4f} (2 SE of the difference {c['two_se']:.4f})"
-            else:
-                ours += f"; {esc(c.get('note', ''))}"
+            if c.get("note"):
+                ours += f"; {esc(c['note'])}"
         elif c["claim"].startswith("with at most"):
             ours = "; ".join(f"{esc(m)} {fmt(v['accuracy'])} ({v['images']})"
                              for m, v in c["at_most_2_images"].items()) + (

@@ -83,3 +83,18 @@ def test_bad_input_is_one_clear_line(args, word, tmp_path):
     assert r.returncode != 0
     assert word in r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_claims_with_two_classes_are_checked_at_fdas_own_image_count():
+    """With c = 2 classes FDA has one discriminant (2 images): the paper's "FDA with 4
+    images is best" is checked at 2 images, not failed for want of a 4-image entry; the
+    margin is tested against 2 SE of the difference (binomial SE at n pixels)."""
+    from catadioptric.experiment import check_claims
+    ok = {"passed": True, "relative_rms": 0.01, "bound": 0.02}
+    acc = {"uniform": {"1": 0.53}, "fda": {"2": 0.97}, "pca": {"1": 0.53, "3": 0.531}}
+    c1 = check_claims(acc, 8000, {"fda_1": ok})[0]
+    assert c1["fda"] == {"images": 2, "accuracy": 0.97} and c1["holds"] and c1["significant"]
+    assert "2 images" in c1["note"]
+    acc = {"uniform": {"1": 0.94}, "fda": {"2": 0.92, "4": 0.95}, "pca": {"3": 0.951}}
+    c1 = check_claims(acc, 8000, {"fda_1": ok})[0]
+    assert c1["fda"]["images"] == 4 and not c1["holds"] and "note" not in c1
