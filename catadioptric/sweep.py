@@ -565,6 +565,28 @@ DIRECTIONS = {"field_homogeneity": "maximize", "power_on_object": "maximize",
               "series_noise": "minimize"}
 
 
+def _pareto_chart(path, spec, ok, a, b, colour):
+    from .figures import _save, plt
+    keys = list(spec["axes"])
+    fig, ax = plt.subplots(figsize=(6, 4.6))
+    pts = [(r[a], r[b]) for r in ok]
+    front = pareto(pts, [DIRECTIONS.get(a, "minimize"), DIRECTIONS.get(b, "minimize")])
+    c = [r[colour] for r in ok] if colour else None
+    sc = ax.scatter([p[0] for p in pts], [p[1] for p in pts], s=25,
+                    **({"c": c, "cmap": "viridis"} if c is not None else {}))
+    if c is not None:
+        fig.colorbar(sc, ax=ax, label=colour)
+    fr = sorted(front, key=lambda i: pts[i][0])
+    ax.plot([pts[i][0] for i in fr], [pts[i][1] for i in fr], "r-", lw=1, label="Pareto front")
+    for i in fr:
+        ax.annotate(", ".join(f"{k.split('.')[-1]}={ok[i]['point'][k]}" for k in keys),
+                    pts[i], fontsize=6)
+    ax.set(xlabel=f"{a} ({DIRECTIONS.get(a, 'minimize')})",
+           ylabel=f"{b} ({DIRECTIONS.get(b, 'minimize')})", title=spec["name"])
+    ax.legend(fontsize=7)
+    return _save(fig, path)
+
+
 def charts(out, spec, rows) -> list[str]:
     from .figures import _save, plt
     ok = [r for r in rows if r["status"] == "ok"]
@@ -594,23 +616,13 @@ def charts(out, spec, rows) -> list[str]:
             if others and i == 0 and j == 0:
                 ax.legend(fontsize=6)
     files.append(_save(fig, os.path.join(out, "slices.png")))
-    # Pareto front of the first two objectives (time against error where present)
+    # Pareto fronts: the first two objectives (the third as colour), and time against
+    # the first error or accuracy objective where the sweep measures time
     if len(objs) >= 2:
-        a, b = objs[0], objs[1]
-        fig, ax = plt.subplots(figsize=(6, 4.6))
-        pts = [(r[a], r[b]) for r in ok]
-        front = pareto(pts, [DIRECTIONS.get(a, "minimize"), DIRECTIONS.get(b, "minimize")])
-        c = [r[objs[2]] for r in ok] if len(objs) >= 3 else None
-        sc = ax.scatter([p[0] for p in pts], [p[1] for p in pts], c=c, cmap="viridis", s=25)
-        if c is not None:
-            fig.colorbar(sc, ax=ax, label=objs[2])
-        fr = sorted(front, key=lambda i: pts[i][0])
-        ax.plot([pts[i][0] for i in fr], [pts[i][1] for i in fr], "r-", lw=1, label="Pareto front")
-        for i in fr:
-            ax.annotate(", ".join(f"{k.split('.')[-1]}={ok[i]['point'][k]}" for k in keys),
-                        pts[i], fontsize=6)
-        ax.set(xlabel=f"{a} ({DIRECTIONS.get(a, 'minimize')})",
-               ylabel=f"{b} ({DIRECTIONS.get(b, 'minimize')})", title=spec["name"])
-        ax.legend(fontsize=7)
-        files.append(_save(fig, os.path.join(out, "pareto.png")))
+        files.append(_pareto_chart(os.path.join(out, "pareto.png"), spec, ok, objs[0],
+                                   objs[1], objs[2] if len(objs) >= 3 else None))
+    quality = [o for o in objs if o.startswith("accuracy") or "error" in o or "noise" in o]
+    if "series_seconds" in objs and quality:
+        files.append(_pareto_chart(os.path.join(out, "pareto_time.png"), spec, ok,
+                                   "series_seconds", quality[0], None))
     return files
