@@ -565,24 +565,39 @@ DIRECTIONS = {"field_homogeneity": "maximize", "power_on_object": "maximize",
               "series_noise": "minimize"}
 
 
+SHORT = {"focal_length_mm": "f", "mirror_alpha": "α", "hole_radius_mm": "hole",
+         "delta_deg": "δ", "rim_radius_mm": "rim"}
+
+
+def _short(key: str) -> str:
+    last = key.split(".")[-1]
+    return SHORT.get(last, last)
+
+
 def _pareto_chart(path, spec, ok, a, b, colour):
+    """Objective b against a (colour: a third), ± 1 SE bars where measured, the Pareto
+    front in red with its points labelled by their configuration."""
     from .figures import _save, plt
     keys = list(spec["axes"])
-    fig, ax = plt.subplots(figsize=(6, 4.6))
+    fig, ax = plt.subplots(figsize=(7, 5))
     pts = [(r[a], r[b]) for r in ok]
     front = pareto(pts, [DIRECTIONS.get(a, "minimize"), DIRECTIONS.get(b, "minimize")])
+    ax.errorbar([p[0] for p in pts], [p[1] for p in pts],
+                xerr=[r.get(a + "_se", 0) for r in ok], yerr=[r.get(b + "_se", 0) for r in ok],
+                fmt="none", ecolor="0.7", lw=0.8, zorder=1)
     c = [r[colour] for r in ok] if colour else None
-    sc = ax.scatter([p[0] for p in pts], [p[1] for p in pts], s=25,
+    sc = ax.scatter([p[0] for p in pts], [p[1] for p in pts], s=25, zorder=2,
                     **({"c": c, "cmap": "viridis"} if c is not None else {}))
     if c is not None:
         fig.colorbar(sc, ax=ax, label=colour)
     fr = sorted(front, key=lambda i: pts[i][0])
     ax.plot([pts[i][0] for i in fr], [pts[i][1] for i in fr], "r-", lw=1, label="Pareto front")
-    for i in fr:
-        ax.annotate(", ".join(f"{k.split('.')[-1]}={ok[i]['point'][k]}" for k in keys),
-                    pts[i], fontsize=6)
+    for n, i in enumerate(fr):
+        ax.annotate(", ".join(f"{_short(k)}={ok[i]['point'][k]:g}" for k in keys), pts[i],
+                    xytext=(4, 6 if n % 2 else -10), textcoords="offset points", fontsize=7)
     ax.set(xlabel=f"{a} ({DIRECTIONS.get(a, 'minimize')})",
            ylabel=f"{b} ({DIRECTIONS.get(b, 'minimize')})", title=spec["name"])
+    ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     return _save(fig, path)
 
