@@ -2,8 +2,9 @@
 process, measured in one run (``make bench``): the ratio of the two times, and the workers'
 start-up overhead (Ray's start, the first point's extra time: process start, imports,
 kernel compilation in a fresh per-worker cache). Writes ``OUT/sweep_bench.json``.
-On a machine with GPUs, each point takes one GPU (``cpus_per_point``/``gpus``) — run the same
-file there unchanged."""
+On a machine with GPUs, ``--gpus-per-point 1 --workers <number of GPUs>`` gives each point one
+GPU (Ray sets ``CUDA_VISIBLE_DEVICES``; the CUDA variant is picked where a GPU is visible) —
+untested here, no GPU was available."""
 from __future__ import annotations
 
 import argparse
@@ -32,13 +33,14 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--out", default="out/bench")
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--gpus-per-point", type=float, default=0.0)
     a = p.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
     tmp = tempfile.mkdtemp()
     try:
         f = os.path.join(tmp, "sweep.toml")
         with open(f, "w") as fh:
-            fh.write(SWEEP)
+            fh.write(SWEEP.replace("[grid]", f"gpus_per_point = {a.gpus_per_point}\n[grid]"))
         spec = load_sweep(f)
         t0 = time.perf_counter()
         serial = run_sweep(spec, os.path.join(tmp, "serial"), serial=True, progress=False)

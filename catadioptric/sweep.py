@@ -11,8 +11,9 @@ A sweep file (TOML)::
     scene = "scene.toml"       # optional base scene file (relative to the sweep file)
     objectives = ["field_homogeneity", "crosstalk_outer_ring", "power_on_object"]
     optimise = "crosstalk_outer_ring"   # bayes: the objective to …
-    direction = "minimize"               # … minimize or maximize
+    direction = "minimize"               # … minimize or maximize (default: the objective's own)
     cpus_per_point = 1
+    gpus_per_point = 0         # 1 on GPU nodes: one point per GPU (Ray sets CUDA_VISIBLE_DEVICES)
 
     [grid]                     # search = grid: lists of values per key
     "optics.mirror_alpha" = [0.1, 0.2, 0.3]
@@ -205,7 +206,7 @@ def load_sweep(path: str) -> dict:
         _fail(path, f"unknown section(s) {sorted(unknown)}")
     sw = dict(raw.get("sweep", {}))
     known = {"name", "search", "samples", "seed", "scene", "objectives", "optimise",
-             "direction", "cpus_per_point"}
+             "direction", "cpus_per_point", "gpus_per_point"}
     if set(sw) - known:
         _fail(path, f"unknown key(s) in [sweep]: {sorted(set(sw) - known)}")
     search = sw.get("search", "grid")
@@ -252,17 +253,20 @@ def load_sweep(path: str) -> dict:
     optimise = sw.get("optimise", objectives[0])
     if search == "bayes" and optimise not in objectives:
         _fail(path, f"[sweep] optimise = {optimise!r} is not among the objectives")
-    direction = sw.get("direction", "minimize")
+    direction = sw.get("direction", DIRECTIONS.get(optimise, "minimize"))
     if direction not in ("minimize", "maximize"):
         _fail(path, f"[sweep] direction = {direction!r}: minimize or maximize")
     cpus = sw.get("cpus_per_point", 1)
     if not (isinstance(cpus, (int, float)) and cpus > 0):
         _fail(path, "[sweep] cpus_per_point must be > 0")
+    gpus = sw.get("gpus_per_point", 0)
+    if not (isinstance(gpus, (int, float)) and gpus >= 0):
+        _fail(path, "[sweep] gpus_per_point must be >= 0")
     spec = {"file": os.path.abspath(path), "name": sw.get("name", os.path.basename(path)),
             "search": search, "samples": samples, "seed": int(sw.get("seed", 0)),
             "scene": scene, "objectives": objectives, "optimise": optimise,
             "direction": direction, "axes": axes, "fixed": fixed, "settings": settings,
-            "cpus_per_point": cpus, "base_config": cfg}
+            "cpus_per_point": cpus, "gpus_per_point": gpus, "base_config": cfg}
     if search == "grid":
         n = math.prod(len(v) for v in axes.values())
         if n == 0:
@@ -457,7 +461,8 @@ def run_sweep(spec, out: str, *, address: str | None = None, workers: int | None
         engine.update(ray_start_seconds=round(time.perf_counter() - started, 2),
                       cluster_cpus=ray.cluster_resources().get("CPU"))
         try:
-            remote = ray.remote(num_cpus=spec["cpus_per_point"], max_retries=2)(_task)
+            remote = ray.remote(num_cpus=spec["cpus_per_point"],
+                                num_gpus=spec.get("gpus_per_point", 0), max_retries=2)(_task)
             kc = os.path.join(out, "kernel_cache")
             futures = {remote.remote(spec, points[i], os.path.abspath(cache),
                                      spec["cpus_per_point"], os.path.abspath(kc)): i
@@ -492,6 +497,24 @@ def _run_bayes(spec, cache, *, address, workers, serial, log):
     study = optuna.create_study(direction=spec["direction"],
                                 sampler=optuna.samplers.TPESampler(seed=spec["seed"]))
     rows = []
+    own = False
+    if not serial:  # one cluster for all trials (each trial's run_sweep reuses it)
+        import ray
+        if not ray.is_initialized():
+            kw = dict(address=address) if address else dict(num_cpus=workers or os.cpu_count())
+            ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False,
+                     logging_level="ERROR", **kw)
+            own = True
+    try:
+        return _bayes_trials(spec, cache, study, rows, address=address, workers=workers,
+                             serial=serial, log=log)
+    finally:
+        if own:
+            ray.shutdown()
+
+
+def _bayes_trials(spec, cache, study, rows, *, address, workers, serial, log):
+    import optuna
     for _ in range(spec["samples"]):
         trial = study.ask()
         values = {}

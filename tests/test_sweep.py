@@ -129,3 +129,31 @@ def test_bad_sweep_files(tmp_path, body, word):
     assert r.returncode == 2 and word in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     assert not out.exists()
+
+
+@pytest.mark.parametrize("search", ["random", "bayes"])
+def test_random_and_bayesian_search(tmp_path, search):
+    """Random search and Optuna's TPE over a range: the requested number of points, each
+    inside its range, the same points for the same seed; bayes minimises parallax by
+    default (its direction), so its best point has the longest focal length tried. The
+    objective is geometric (no Monte Carlo), so the comparison is exact."""
+    from catadioptric.sweep import load_sweep, run_sweep
+    f = tmp_path / "s.toml"
+    f.write_text(f"""[sweep]
+search = "{search}"
+samples = 5
+seed = 3
+objectives = ["parallax_deg"]
+[space]
+"device.focal_length_mm" = {{ low = 30.0, high = 90.0 }}
+""")
+    spec = load_sweep(str(f))
+    assert spec["direction"] == "minimize"
+    runs = [run_sweep(spec, str(tmp_path / f"o{k}"), serial=True, progress=False)["rows"]
+            for k in range(2)]
+    fs = [[r["point"]["device.focal_length_mm"] for r in rows] for rows in runs]
+    assert len(fs[0]) == 5 and fs[0] == fs[1]
+    assert all(30.0 <= x <= 90.0 for x in fs[0])
+    rows = runs[0]
+    best = min(rows, key=lambda r: r["parallax_deg"])
+    assert best["point"]["device.focal_length_mm"] == max(fs[0])
