@@ -74,6 +74,15 @@ def accuracy_table(acc: dict, *, n: int, title: str = "accuracy (k-means, cross-
     return table(["method", "images captured", "accuracy ± SE"], rows, title)
 
 
+def recall_table(recall: dict, pixels: dict) -> str:
+    """Per-class recall ± binomial SE (n = the class's scored pixels) of each method."""
+    counts = pixels["per_class"]
+    rows = [[cls, counts[cls]] + [f"{recall[m][cls]:.4f} ± {se(recall[m][cls], counts[cls]):.4f}"
+                                  for m in recall] for cls in counts]
+    return table(["class", "pixels", *[f"recall, {m}" for m in recall]], rows,
+                 "per-class recall (k-means, cross-validated)")
+
+
 def optical_table(check: dict) -> str:
     rows = [[k, f"{v['relative_rms']:.4f}", f"{v['bound']:.4f}",
              "yes" if v["passed"] else "NO"] for k, v in check.items()]

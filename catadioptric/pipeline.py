@@ -25,6 +25,7 @@ from .workflow import (
     check_classes,
     compare_optical,
     demo_accuracy,
+    demo_recall,
     fit_patterns,
     gap_to_distant,
     image_counts,
@@ -73,7 +74,9 @@ def run_demo(out: str, cfg: dict, settings: DemoSettings = DemoSettings(), *,
 
     with timings.stage("cross_validation"):
         accuracy = demo_accuracy(X, y, series.uniform.ravel()[setup.mask], patterns, s)
+        recall = demo_recall(X, y, series.uniform.ravel()[setup.mask], setup.classes, s)
     _log(outputs.accuracy_table(accuracy, n=y.size), quiet)
+    _log(outputs.recall_table(recall, setup.pixel_counts()), quiet)
 
     optical = 0.5 * (opt_a + opt_b)
     with timings.stage("figures"):
@@ -93,6 +96,7 @@ def run_demo(out: str, cfg: dict, settings: DemoSettings = DemoSettings(), *,
         "optical_vs_digital": check,
         "optical_check_passed": all(v["passed"] for v in check.values()),
         "accuracy": accuracy,
+        "recall": recall,
         "accuracy_protocol": outputs.ACCURACY_PROTOCOL.format(
             folds=s.n_splits, k=len(setup.classes)),
         "gap_to_distant": gap,

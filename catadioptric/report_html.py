@@ -175,6 +175,19 @@ def claims_section(r) -> str:
         ["claim", "paper", "here (accuracy ± SE in the tables below)", ""], rows)
 
 
+def recall_table(recall, counts) -> str:
+    """Per-class recall of uniform light and FDA: what pixel accuracy hides when one class
+    dominates (e.g. small defect classes)."""
+    if not recall:
+        return ""
+    rows = [[esc(c), counts[c]] + [f"{recall[m][c]:.4f} ± {se(recall[m][c], counts[c]):.4f}"
+                                   for m in recall] for c in counts]
+    return ("<h3>per-class recall (same cross-validation)</h3>"
+            + table(["class", "pixels", *[f"recall, {esc(m)}" for m in recall]], rows)
+            + "<p class=\"note\">The share of each class's pixels that k-means assigns to it; "
+              "accuracy weighs classes by their pixels, recall does not.</p>")
+
+
 def accuracy_tables(acc, n, title) -> str:
     rows = []
     for method, curve in acc.items():
@@ -264,6 +277,7 @@ and one subtraction of two captures gives the feature image.</p>
 <h2>Accuracy against the number of captured images</h2>
 <p>{esc(r['accuracy_protocol'])}</p>
 {accuracy_tables(r['accuracy'], n, 'one object, cross-validated')}
+{recall_table(r.get('recall'), r['pixels']['per_class'])}
 {accuracy_tables(cross.get('accuracy', {}), cross.get('pixels', 1),
                  'a second object, inspected with the first one’s patterns (optical)')
  if cross else ''}

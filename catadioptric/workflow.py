@@ -12,7 +12,8 @@ import time
 import numpy as np
 
 from features import FDA, PCA
-from features.evaluation import cross_validated_accuracy, cross_validated_curve
+from features.evaluation import (cross_validated_accuracy, cross_validated_curve,
+                                 cross_validated_recall)
 from features.optical import optical_check, optical_scores, pattern_pairs
 from simulator.geometry import DeviceGeometry
 from simulator.patterns import BasisPatterns, uniform_pattern
@@ -307,6 +308,17 @@ def demo_accuracy(X, y, uniform_scored, patterns: Patterns, s: DemoSettings) -> 
     acc["basis_all"] = {str(X.shape[1]): cross_validated_accuracy(
         X, y, lambda A, b: (lambda Z: Z), **cv)}
     return {k: {n: round(a, 4) for n, a in v.items()} for k, v in acc.items()}
+
+
+def demo_recall(X, y, uniform_scored, classes, s: DemoSettings) -> dict:
+    """Per-class recall of uniform light and of FDA (all c − 1 discriminants), by the same
+    cross-validation as :func:`demo_accuracy`: {method: {class name: recall}}."""
+    cv = dict(n_splits=s.n_splits, seed=s.seed)
+    r = {"uniform": cross_validated_recall(uniform_scored[:, None], y,
+                                           lambda A, b: (lambda Z: Z), **cv),
+         "fda": cross_validated_recall(
+             X, y, lambda A, b: FDA(shrinkage=s.fda_shrinkage).fit(A, b).transform, **cv)}
+    return {m: {classes[k]: round(v, 4) for k, v in rec.items()} for m, rec in r.items()}
 
 
 def gap_to_distant(setup: Setup, series: Series, patterns: Patterns, s: DemoSettings) -> dict:

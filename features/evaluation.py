@@ -57,6 +57,25 @@ class KMeansClassifier:
         return out
 
 
+def cross_validated_predictions(X: np.ndarray, y: np.ndarray,
+                                features: Callable[[np.ndarray, np.ndarray], Callable],
+                                *, n_splits: int = 10, seed: int = 0) -> np.ndarray:
+    """Every pixel's k-means label predicted while it was in the test fold (stratified
+    k-fold CV, features and clusters fitted on the training folds only)."""
+    X = np.asarray(X, dtype=float)
+    y = np.asarray(y)
+    if X.shape[0] != y.shape[0]:
+        raise InputError("X and y must have the same number of rows")
+    k = np.unique(y).size
+    pred = np.empty_like(y)
+    folds = StratifiedKFold(n_splits=n_splits, shuffle=True, random_state=seed)
+    for train, test in folds.split(X, y):
+        transform = features(X[train], y[train])
+        clf = KMeansClassifier(k, seed=seed).fit(transform(X[train]), y[train])
+        pred[test] = clf.predict(transform(X[test]))
+    return pred
+
+
 def cross_validated_accuracy(X: np.ndarray, y: np.ndarray,
                              features: Callable[[np.ndarray, np.ndarray], Callable],
                              *, n_splits: int = 10, seed: int = 0) -> float:
@@ -65,18 +84,17 @@ def cross_validated_accuracy(X: np.ndarray, y: np.ndarray,
     ``features(X_train, y_train)`` returns a function mapping pixel rows of X to score vectors
     (fitted on the training fold only).
     """
-    X = np.asarray(X, dtype=float)
+    pred = cross_validated_predictions(X, y, features, n_splits=n_splits, seed=seed)
+    return int(np.sum(pred == np.asarray(y))) / len(pred)
+
+
+def cross_validated_recall(X: np.ndarray, y: np.ndarray, features: Callable,
+                           *, n_splits: int = 10, seed: int = 0) -> dict:
+    """Per-class recall {label: share of the class's pixels predicted as it} of the same
+    pooled CV predictions (what pixel accuracy hides when one class dominates)."""
     y = np.asarray(y)
-    if X.shape[0] != y.shape[0]:
-        raise InputError("X and y must have the same number of rows")
-    k = np.unique(y).size
-    correct = 0
-    folds = StratifiedKFold(n_splits=n_splits, shuffle=True, random_state=seed)
-    for train, test in folds.split(X, y):
-        transform = features(X[train], y[train])
-        clf = KMeansClassifier(k, seed=seed).fit(transform(X[train]), y[train])
-        correct += int(np.sum(clf.predict(transform(X[test])) == y[test]))
-    return correct / y.shape[0]
+    pred = cross_validated_predictions(X, y, features, n_splits=n_splits, seed=seed)
+    return {int(c): float(np.mean(pred[y == c] == c)) for c in np.unique(y)}
 
 
 def cross_validated_curve(X: np.ndarray, y: np.ndarray, features: Callable, levels,

@@ -34,6 +34,14 @@ def test_demo_end_to_end(tmp_path):
         for acc in curve.values():
             assert 0.0 <= acc <= 1.0
     assert s["timings_s"]["render_series"] > 0
+    # per-class recall, weighted by the classes' pixel shares, is the pooled accuracy of
+    # the same cross-validation (FDA with all discriminants: 4 images)
+    share = {c: n / s["pixels"]["scored"] for c, n in s["pixels"]["per_class"].items()}
+    for method, key in (("uniform", "1"), ("fda", "4")):
+        rec = s["recall"][method]
+        assert set(rec) == set(s["classes"])
+        assert sum(share[c] * rec[c] for c in rec) == pytest.approx(
+            s["accuracy"][method][key], abs=2e-4)  # both rounded to 4 decimals
     for png in ("uniform.png", "fda_scores.png", "fda_joint_histogram.png",
                 "fda_segmentation.png"):
         assert (out / png).stat().st_size > 1000

@@ -132,3 +132,18 @@ def test_classifier_handles_arbitrary_label_values():
     labels = np.array([5, 7, 9])[y]
     pred = KMeansClassifier(3, seed=0).fit(X[:, [2, 7]], labels).predict(X[:, [2, 7]])
     assert set(np.unique(pred)) <= {5, 7, 9} and np.mean(pred == labels) > 0.95
+
+
+def test_recall_weighted_by_class_share_is_the_accuracy():
+    """An identity of the pooled CV predictions, on imbalanced synthetic classes: Σ_c
+    share_c · recall_c equals the accuracy of the same folds."""
+    from features.evaluation import cross_validated_recall
+    rng = np.random.default_rng(4)
+    y = np.repeat([0, 1, 2], [900, 60, 40])
+    X = rng.standard_normal((y.size, 3)) + np.array([[0, 0, 0], [1.2, 0, 0], [0, 3, 0]])[y]
+    ident = lambda A, b: (lambda Z: Z)  # noqa: E731
+    acc = cross_validated_accuracy(X, y, ident, n_splits=5)
+    rec = cross_validated_recall(X, y, ident, n_splits=5)
+    share = np.bincount(y) / y.size
+    assert sum(share[c] * rec[c] for c in rec) == pytest.approx(acc, abs=1e-12)
+    assert rec[2] > 0.9  # the small class 3σ away from the others is found
