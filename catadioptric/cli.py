@@ -188,6 +188,9 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--components", type=_positive_int, default=None,
                    help="number of patterns (FDA: ≤ classes − 1, default all)")
     f.add_argument("--shrinkage", type=_finite(0), default=0.3, help="FDA shrinkage γ")
+    f.add_argument("--class-weight", choices=["size", "balanced"], default="size",
+                   help="FDA: classes weighed by their pixels (eq. 17) or equally (for small "
+                        "classes such as defects)")
     f.add_argument("--seed", type=_nonneg_int, default=0)
     f.add_argument("--out", required=True, help="output .json")
     f.add_argument("--quiet", action="store_true")

@@ -492,7 +492,8 @@ def cmd_fit(args) -> int:
     m = G.shape[1]
     l = args.components
     if args.method == "fda":
-        est = FDA(n_components=l, shrinkage=args.shrinkage).fit(X, y)
+        est = FDA(n_components=l, shrinkage=args.shrinkage,
+                  class_weight=args.class_weight).fit(X, y)
     elif args.method == "pca":
         est = PCA(n_components=l or 3).fit(X)
     elif args.method == "nmf":

@@ -311,13 +311,18 @@ def demo_accuracy(X, y, uniform_scored, patterns: Patterns, s: DemoSettings) -> 
 
 
 def demo_recall(X, y, uniform_scored, classes, s: DemoSettings) -> dict:
-    """Per-class recall of uniform light and of FDA (all c − 1 discriminants), by the same
+    """Per-class recall of uniform light, of FDA (all c − 1 discriminants) and of the
+    class-balanced FDA (every class weighs the same, for small classes), by the same
     cross-validation as :func:`demo_accuracy`: {method: {class name: recall}}."""
     cv = dict(n_splits=s.n_splits, seed=s.seed)
+
+    def fda(weight):
+        return lambda A, b: FDA(shrinkage=s.fda_shrinkage, class_weight=weight).fit(
+            A, b).transform
     r = {"uniform": cross_validated_recall(uniform_scored[:, None], y,
                                            lambda A, b: (lambda Z: Z), **cv),
-         "fda": cross_validated_recall(
-             X, y, lambda A, b: FDA(shrinkage=s.fda_shrinkage).fit(A, b).transform, **cv)}
+         "fda": cross_validated_recall(X, y, fda("size"), **cv),
+         "fda_balanced": cross_validated_recall(X, y, fda("balanced"), **cv)}
     return {m: {classes[k]: round(v, 4) for k, v in rec.items()} for m, rec in r.items()}
 
 

@@ -53,19 +53,29 @@ class FDA(_Linear):
     shrinkage:
         γ in [0, 1]: S_W ← (1 − γ)·S_W + γ·(tr S_W / m)·I, which keeps a singular
         within-class scatter invertible (e.g. dark basis images with no variance).
+    class_weight:
+        ``"size"`` (eq. 17: S_B and S_W sum over pixels, so large classes dominate) or
+        ``"balanced"`` (every class weighs the same: S_B over the class means about their
+        unweighted mean, S_W the mean of the class covariances) — for small classes such as
+        defects, which the size-weighted criterion sacrifices to the majority.
 
     Fitted attributes: ``classes_``, ``means_`` (c, m), ``loadings_`` (m, l) scaled so that the
     pooled within-class covariance of the scores is the identity, ``eigenvalues_`` (l,).
     """
 
-    def __init__(self, n_components: int | None = None, shrinkage: float = 1e-3):
+    def __init__(self, n_components: int | None = None, shrinkage: float = 1e-3,
+                 class_weight: str = "size"):
         self.n_components = n_components
         self.shrinkage = shrinkage
+        self.class_weight = class_weight
 
     def fit(self, X, y):
         X, y = check_X_y(X, y, dtype=np.float64)
         if not (0.0 <= self.shrinkage <= 1.0):
             raise InputError(f"shrinkage must be in [0, 1], got {self.shrinkage!r}")
+        if self.class_weight not in ("size", "balanced"):
+            raise InputError(f"class_weight must be 'size' or 'balanced', got "
+                             f"{self.class_weight!r}")
         self.classes_, yi = np.unique(y, return_inverse=True)
         c = self.classes_.size
         if c < 2:
@@ -77,15 +87,22 @@ class FDA(_Linear):
         mean = X.mean(axis=0)
         self.means_ = np.stack([X[yi == k].mean(axis=0) for k in range(c)])
         centred = X - self.means_[yi]
-        sw = centred.T @ centred
-        d = self.means_ - mean
         counts = np.bincount(yi)
-        sb = (d * counts[:, None]).T @ d
+        if self.class_weight == "size":
+            sw = centred.T @ centred
+            d = self.means_ - mean
+            sb = (d * counts[:, None]).T @ d
+            scale = np.sqrt(max(n - c, 1))  # pooled within-class covariance of scores = I
+        else:
+            sw = sum(centred[yi == k].T @ centred[yi == k] / counts[k] for k in range(c)) / c
+            d = self.means_ - self.means_.mean(axis=0)
+            sb = d.T @ d / c
+            scale = 1.0  # mean class covariance of the scores = I
         g = self.shrinkage
         sw = (1 - g) * sw + g * np.trace(sw) / m * np.eye(m)
         vals, vecs = scipy.linalg.eigh(sb, sw)
         order = np.argsort(vals)[::-1][:l]
-        w = vecs[:, order] * np.sqrt(max(n - c, 1))
+        w = vecs[:, order] * scale
         self.eigenvalues_ = vals[order]
         self.loadings_ = _fix_signs(w)
         self.n_features_in_ = m

@@ -7,6 +7,7 @@ from sklearn.preprocessing import FunctionTransformer
 from features import FDA, NMF, PCA
 from features.evaluation import cross_validated_accuracy, match_clusters
 from features.selection import ForwardSelection
+from simulator.errors import InputError
 
 RNG = np.random.default_rng(3)
 
@@ -132,6 +133,30 @@ def test_classifier_handles_arbitrary_label_values():
     labels = np.array([5, 7, 9])[y]
     pred = KMeansClassifier(3, seed=0).fit(X[:, [2, 7]], labels).predict(X[:, [2, 7]])
     assert set(np.unique(pred)) <= {5, 7, 9} and np.mean(pred == labels) > 0.95
+
+
+def test_balanced_fda_equals_size_weighted_fda_on_equalised_classes():
+    """class_weight="balanced" weighs every class the same: on classes of 40, 80 and 160
+    pixels it spans the same subspace as the size-weighted FDA (eq. 17) fitted on the same
+    data with each class's rows repeated to 160 (an independent route to equal weights),
+    for γ = 0 and γ = 0.3; on the unequal data the two differ. Its scores' mean class
+    covariance is the identity."""
+    X, y = _three_classes(n=900, m=6, informative=(1, 4))
+    keep = np.concatenate([np.flatnonzero(y == k)[:n] for k, n in enumerate((40, 80, 160))])
+    X, y = X[keep] + RNG.normal(0, 0.3, (keep.size, 6)) @ RNG.normal(0, 1, (6, 6)), y[keep]
+    rep = np.concatenate([np.tile(np.flatnonzero(y == k), 160 // n)
+                          for k, n in enumerate((40, 80, 160))])
+    for g in (0.0, 0.3):
+        bal = FDA(shrinkage=g, class_weight="balanced").fit(X, y)
+        ref = FDA(shrinkage=g).fit(X[rep], y[rep])
+        assert _angle(bal.loadings_, ref.loadings_) < 1e-4  # [deg]: float round-off
+    assert _angle(FDA(shrinkage=0.0).fit(X, y).loadings_,
+                  FDA(shrinkage=0.0, class_weight="balanced").fit(X, y).loadings_) > 0.01
+    s = FDA(shrinkage=0.0, class_weight="balanced").fit(X, y).transform(X)
+    within = np.mean([np.cov(s[y == k].T, bias=True) for k in range(3)], 0)
+    np.testing.assert_allclose(within, np.eye(2), atol=1e-8)
+    with pytest.raises(InputError):
+        FDA(class_weight="equal").fit(X, y)
 
 
 def test_recall_weighted_by_class_share_is_the_accuracy():
