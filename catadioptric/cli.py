@@ -296,8 +296,10 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     if args.variant:
         os.environ["CATADIOPTRIC_VARIANT"] = args.variant  # read by simulator.runtime
+    from .progress import interruptible
     try:
-        return _dispatch(args)
+        with interruptible():
+            return _dispatch(args)
     except InputError as e:
         print(f"catadioptric: error: {e}", file=sys.stderr)
         return 2

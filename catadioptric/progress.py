@@ -2,9 +2,39 @@
 quiet or when stderr is not a terminal and ``CATADIOPTRIC_PROGRESS`` is unset."""
 from __future__ import annotations
 
+import contextlib
+import signal
 import sys
+import threading
 
 from tqdm import tqdm
+
+
+_interrupted = False
+
+
+def _on_sigint(signum, frame):
+    global _interrupted
+    _interrupted = True
+    raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def interruptible():
+    """SIGINT (Ctrl-C) raises KeyboardInterrupt as usual *and* is remembered, so that an
+    interrupt which Dr.Jit swallows inside a kernel evaluation (it converts it to an error
+    that can be lost) still stops the work at the next :meth:`Progress.update`, before any
+    output is written. Main thread only; the previous handler is restored afterwards."""
+    global _interrupted
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _interrupted = False
+    previous = signal.signal(signal.SIGINT, _on_sigint)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 class Progress:
@@ -17,6 +47,8 @@ class Progress:
 
     def update(self, n: int = 1) -> None:
         self.bar.update(n)
+        if _interrupted:  # a Ctrl-C that the renderer swallowed: stop at this boundary
+            raise KeyboardInterrupt
 
     def close(self) -> None:
         self.bar.close()
