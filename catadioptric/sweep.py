@@ -46,12 +46,14 @@ charts: Pareto fronts and one-parameter slices with error bars.
 """
 from __future__ import annotations
 
+import contextlib
 import copy
 import hashlib
 import itertools
 import json
 import math
 import os
+import subprocess
 import sys
 import time
 import tomllib
@@ -408,13 +410,94 @@ def _worker_slot(root: str) -> str:
     raise RuntimeError("no free kernel-cache slot")
 
 
+_WATCHDOG = False
+
+
+def _leave_with_the_raylet() -> None:
+    """A Ray worker outlives a driver killed with SIGKILL while it finishes (or hangs in)
+    its point; this worker leaves as soon as the raylet that started it is gone (its parent
+    changes), so nothing of a killed sweep keeps running. Finished points are already on
+    disk (written atomically), so nothing is lost."""
+    global _WATCHDOG
+    if _WATCHDOG:
+        return
+    _WATCHDOG = True
+    import threading
+    parent = os.getppid()
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+    threading.Thread(target=watch, name="raylet-watchdog", daemon=True).start()
+
+
 def _task(spec, values, cache_dir, cpus, kernel_cache_root):
     """A Ray task: Dr.Jit's thread count = the task's CPU share, its own kernel cache."""
+    _leave_with_the_raylet()
     if "drjit" not in sys.modules:
         os.environ["DRJIT_CACHE_DIR"] = _worker_slot(kernel_cache_root)
     from simulator.runtime import dr
     dr.set_thread_count(max(1, int(round(cpus))))
     return evaluate_point(spec, values, cache_dir)
+
+
+_REAPER = r"""
+import os, signal, sys, time
+driver, marker = int(sys.argv[1]), sys.argv[2].encode()
+while os.getppid() == driver:  # re-parented once the driver is gone (even by SIGKILL)
+    time.sleep(0.5)
+for _ in range(3):
+    for p in os.listdir("/proc"):
+        if not p.isdigit() or int(p) == os.getpid():
+            continue
+        try:
+            with open(f"/proc/{p}/environ", "rb") as f:
+                ours = marker in f.read().split(b"\0")
+        except OSError:
+            continue
+        if ours:
+            try:
+                os.kill(int(p), signal.SIGKILL)
+            except OSError:
+                pass
+    time.sleep(0.5)
+"""
+
+
+@contextlib.contextmanager
+def ray_cluster(address: str | None, workers: int | None):
+    """Ray for a sweep, yielding the engine's facts. With ``address``: join that cluster
+    (and leave it running). Without: start an embedded one sized to the cores and stop it
+    afterwards — also when this driver is killed with SIGKILL: every process of the
+    embedded cluster inherits a marker in its environment, and a small reaper process,
+    started first, kills whatever carries it once the driver is gone (Linux /proc)."""
+    import ray
+    if ray.is_initialized():
+        yield {}
+        return
+    started = time.perf_counter()
+    reaper = None
+    if address is None:
+        marker = f"CATADIOPTRIC_SWEEP={os.getpid()}-{time.time_ns()}"
+        os.environ["CATADIOPTRIC_SWEEP"] = marker.split("=", 1)[1]
+        if os.path.isdir("/proc"):
+            reaper = subprocess.Popen([sys.executable, "-c", _REAPER, str(os.getpid()), marker],
+                                      stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.DEVNULL, start_new_session=True)
+    kw = dict(address=address) if address else dict(num_cpus=workers or os.cpu_count())
+    try:
+        ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False,
+                 logging_level="ERROR", **kw)
+        yield {"ray_start_seconds": round(time.perf_counter() - started, 2),
+               "cluster_cpus": ray.cluster_resources().get("CPU")}
+    finally:
+        if ray.is_initialized():
+            ray.shutdown()
+        if reaper is not None:
+            reaper.kill()
+            reaper.wait()
+            os.environ.pop("CATADIOPTRIC_SWEEP", None)
 
 
 def run_sweep(spec, out: str, *, address: str | None = None, workers: int | None = None,
@@ -452,15 +535,9 @@ def run_sweep(spec, out: str, *, address: str | None = None, workers: int | None
             bar.update()
     elif todo:
         import ray
-        started = time.perf_counter()
-        own = not ray.is_initialized()
-        if own:
-            kw = dict(address=address) if address else dict(num_cpus=workers or os.cpu_count())
-            ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False,
-                     logging_level="ERROR", **kw)
-        engine.update(ray_start_seconds=round(time.perf_counter() - started, 2),
-                      cluster_cpus=ray.cluster_resources().get("CPU"))
-        try:
+        with ray_cluster(address, workers) as facts:
+            engine.update(facts)
+            engine.setdefault("cluster_cpus", ray.cluster_resources().get("CPU"))
             remote = ray.remote(num_cpus=spec["cpus_per_point"],
                                 num_gpus=spec.get("gpus_per_point", 0), max_retries=2)(_task)
             kc = os.path.join(out, "kernel_cache")
@@ -482,9 +559,6 @@ def run_sweep(spec, out: str, *, address: str | None = None, workers: int | None
                     bar.update()
                 bar.bar.set_postfix_str(f"running {min(len(pending), int(engine.get('cluster_cpus') or 1))}"
                                         f", failed {failed}")
-        finally:
-            if own:
-                ray.shutdown()
     bar.close()
     table = [rows[i] for i in range(len(points))]
     return {"rows": table, "seconds": time.perf_counter() - t_start, **engine}
@@ -497,20 +571,12 @@ def _run_bayes(spec, cache, *, address, workers, serial, log):
     study = optuna.create_study(direction=spec["direction"],
                                 sampler=optuna.samplers.TPESampler(seed=spec["seed"]))
     rows = []
-    own = False
-    if not serial:  # one cluster for all trials (each trial's run_sweep reuses it)
-        import ray
-        if not ray.is_initialized():
-            kw = dict(address=address) if address else dict(num_cpus=workers or os.cpu_count())
-            ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False,
-                     logging_level="ERROR", **kw)
-            own = True
-    try:
+    if serial:
         return _bayes_trials(spec, cache, study, rows, address=address, workers=workers,
                              serial=serial, log=log)
-    finally:
-        if own:
-            ray.shutdown()
+    with ray_cluster(address, workers):  # one cluster for all trials
+        return _bayes_trials(spec, cache, study, rows, address=address, workers=workers,
+                             serial=serial, log=log)
 
 
 def _bayes_trials(spec, cache, study, rows, *, address, workers, serial, log):

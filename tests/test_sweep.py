@@ -2,9 +2,11 @@
 resume after the driver is killed, failing points recorded, bad sweep files refused."""
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 
 import pytest
@@ -18,9 +20,48 @@ def cli(*args, **kw):
                           capture_output=True, text=True, timeout=600, **kw)
 
 
-def _ray_processes():
-    out = subprocess.run(["pgrep", "-f", "raylet|gcs_server"], capture_output=True, text=True)
-    return [p for p in out.stdout.split() if p]
+@pytest.fixture
+def ray_tmp(monkeypatch):
+    """A Ray temp folder of this test's own (short: Ray's socket paths must stay under 108
+    characters). The sweeps started here inherit it through RAY_TMPDIR, so their cluster's
+    processes carry it on their command lines and can be told from those of any other Ray
+    on the machine (e.g. a second test suite running at the same time)."""
+    d = tempfile.mkdtemp(prefix="rt", dir="/tmp")
+    monkeypatch.setenv("RAY_TMPDIR", d)
+    yield d
+    shutil.rmtree(d, ignore_errors=True)
+
+
+def _ray_processes(tag):
+    """Processes of the Ray cluster whose temp folder is ``tag``: those that inherited
+    RAY_TMPDIR = tag (the driver's children: GCS, raylet, workers) or name it on their
+    command line. Not this test process."""
+    found = []
+    for pid in os.listdir("/proc"):
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            with open(f"/proc/{pid}/environ", "rb") as f:
+                env = f.read().split(b"\0")
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                cmd = f.read()
+        except OSError:  # gone meanwhile, or not ours to read
+            continue
+        if f"RAY_TMPDIR={tag}".encode() in env or tag.encode() in cmd:
+            found.append(pid)
+    return found
+
+
+def _describe(pids):
+    out = []
+    for p in pids:
+        try:
+            stat = open(f"/proc/{p}/stat").read().split(")")[1].split()
+            cmd = open(f"/proc/{p}/cmdline", "rb").read()[:70].replace(b"\0", b" ").decode()
+            out.append(f"{p} {cmd!r} state {stat[0]} ppid {stat[1]}")
+        except OSError:
+            pass
+    return out
 
 
 def _results(folder):
@@ -28,11 +69,10 @@ def _results(folder):
     return {json.dumps(r["point"], sort_keys=True): r for r in rows}
 
 
-def test_ray_equals_serial_and_leaves_nothing_running(tmp_path):
+def test_ray_equals_serial_and_leaves_nothing_running(tmp_path, ray_tmp):
     """The shipped smoke sweep on Ray with 2 workers gives exactly the objectives of the same
     points run one by one in this process (every point is a pure function of its config),
     writes results.csv, and stops its embedded cluster."""
-    before = set(_ray_processes())
     r = cli("sweep", "--config", SMOKE, "--out", str(tmp_path / "ray"), "--workers", "2",
             "--quiet")
     assert r.returncode == 0, r.stderr
@@ -48,8 +88,10 @@ def test_ray_equals_serial_and_leaves_nothing_running(tmp_path):
     csv = (tmp_path / "ray" / "results.csv").read_text().splitlines()
     assert len(csv) == 5 and csv[0].startswith("optics.mirror_alpha,device.focal_length_mm")
     assert (tmp_path / "ray" / "pareto.png").stat().st_size > 1000
-    time.sleep(2)
-    assert set(_ray_processes()) <= before
+    deadline = time.time() + 30
+    while time.time() < deadline and _ray_processes(ray_tmp):
+        time.sleep(0.5)
+    assert not _ray_processes(ray_tmp), _describe(_ray_processes(ray_tmp))
 
 
 def _sweep_file(tmp_path, grid, objectives='["parallax_deg", "field_homogeneity"]'):
@@ -66,10 +108,9 @@ field_resolution = 8
     return f
 
 
-def test_resume_after_killing_the_driver(tmp_path):
+def test_resume_after_killing_the_driver(tmp_path, ray_tmp):
     """SIGKILL the driver once a point is cached: the finished points survive, no Ray
     process is left behind, and the rerun computes only the missing ones."""
-    before = set(_ray_processes())
     f = _sweep_file(tmp_path, '"optics.mirror_alpha" = [0.1, 0.15, 0.2, 0.25, 0.3, 0.35]')
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "catadioptric.cli", "sweep", "--config",
@@ -86,10 +127,11 @@ def test_resume_after_killing_the_driver(tmp_path):
     done = len([p for p in points.iterdir() if p.suffix == ".json"])
     assert 1 <= done and not (out / "results.csv").exists()
     deadline = time.time() + 30
-    while time.time() < deadline and set(_ray_processes()) - before:
+    while time.time() < deadline and _ray_processes(ray_tmp):
         time.sleep(0.5)
-    assert not set(_ray_processes()) - before, "Ray processes left running"
-    cached = len([p for p in points.iterdir() if p.suffix == ".json"])  # workers may finish
+    assert not _ray_processes(ray_tmp), _describe(_ray_processes(ray_tmp))
+    # every process of the killed sweep is gone, so the cache no longer changes
+    cached = len([p for p in points.iterdir() if p.suffix == ".json"])
     assert cached >= done  # the points running at the kill may still have been written
     r = cli("sweep", "--config", str(f), "--out", str(out), "--workers", "2")
     assert r.returncode == 0, r.stderr
