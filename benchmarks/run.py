@@ -76,6 +76,20 @@ def curve_point(label, make, labels, **kw):
     return {"config": label, "series_seconds": t, "noise": class_noise(imgs, labels)}
 
 
+def until_noise(target, spps, renderer, labels, name, log):
+    """Curve points of ``renderer(spp, seed)`` at increasing sample counts, stopping at the
+    first whose worst class is within ``target`` (relative noise)."""
+    points = []
+    for spp in spps:
+        points.append({**curve_point(f"spp {spp}", lambda seed, spp=spp: (
+            lambda: renderer(spp, seed).render_basis()[CAPS]), labels), "spp": spp})
+        log(name, points[-1]["config"], round(points[-1]["series_seconds"]["median"], 1), "s",
+            {k: round(v, 4) for k, v in points[-1]["noise"].items()})
+        if max(points[-1]["noise"].values()) <= target:
+            break
+    return points
+
+
 def interp_time(points, cls, target):
     """Time at which a renderer's noise for ``cls`` reaches ``target`` (log–log
     interpolation between measured points; None outside the measured range)."""
@@ -186,16 +200,9 @@ def main(argv=None):
     res_big = 48 if a.quick else 256
     sc256 = DistantScene(shapes, basis, resolution=res_big, max_depth=2)
     lab256 = sc256.pixel_labels(pcb.shape_labels())
-    pts256 = []
-    for spp in ((16, 64) if a.quick else (64, 128, 256, 512, 1024)):
-        imgs, t = measure(lambda seed, spp=spp: (lambda: OnePassRenderer(
-            sc256, spp=spp, seed=seed).render_basis()[CAPS]))
-        pts256.append({"config": f"spp {spp}", "spp": spp, "series_seconds": t,
-                       "noise": class_noise(imgs, lab256)})
-        log(f"{res_big}²", pts256[-1]["config"], round(t["median"], 1), "s",
-            {k: round(v, 4) for k, v in pts256[-1]["noise"].items()})
-        if max(pts256[-1]["noise"].values()) <= 0.01:
-            break
+    pts256 = until_noise(0.01, (16, 64) if a.quick else (64, 128, 256, 512, 1024),
+                         lambda spp, seed: OnePassRenderer(sc256, spp=spp, seed=seed),
+                         lab256, f"{res_big}²", log)
     worst_cls = lambda q: max(q["noise"].values())  # noqa: E731
     t1 = None
     for q0, q1 in zip(pts256, pts256[1:]):
@@ -213,16 +220,10 @@ def main(argv=None):
     res_dev = 24 if a.quick else 128
     dev = DeviceScene(shapes, basis, geometry=g, resolution=res_dev)
     lab_dev = dev.pixel_labels(pcb.shape_labels())
-    pts_dev = []
-    for spp in ((8, 16) if a.quick else (32, 64)):
-        imgs, t = measure(lambda seed, spp=spp: (lambda: OnePassRenderer(
-            dev, spp=spp, seed=seed, mirror_scatters=2).render_basis()[CAPS]))
-        pts_dev.append({"config": f"spp {spp}", "spp": spp, "series_seconds": t,
-                        "noise": class_noise(imgs, lab_dev)})
-        log(f"device {res_dev}²", pts_dev[-1]["config"], round(t["median"], 1), "s",
-            {k: round(v, 4) for k, v in pts_dev[-1]["noise"].items()})
-        if max(pts_dev[-1]["noise"].values()) <= 0.02:
-            break
+    pts_dev = until_noise(0.02, (8, 16) if a.quick else (32, 64),
+                          lambda spp, seed: OnePassRenderer(dev, spp=spp, seed=seed,
+                                                            mirror_scatters=2),
+                          lab_dev, f"device {res_dev}²", log)
     result["device_128"] = {"res": res_dev, "mirror_scatters": 2, "points": pts_dev,
                             "note": "camera side, one pass; measured at the sample counts "
                                     "listed (each doubling doubles the time)",

@@ -74,12 +74,16 @@ def accuracy_table(acc: dict, *, n: int, title: str = "accuracy (k-means, cross-
     return table(["method", "images captured", "accuracy ± SE"], rows, title)
 
 
-def recall_table(recall: dict, pixels: dict) -> str:
-    """Per-class recall ± binomial SE (n = the class's scored pixels) of each method."""
-    counts = pixels["per_class"]
+def recall_rows(recall: dict, counts: dict) -> tuple[list, list]:
+    """Header and rows of per-class recall ± binomial SE (n = the class's scored pixels),
+    one column per method: for the console table and the report's."""
     rows = [[cls, counts[cls]] + [f"{recall[m][cls]:.4f} ± {se(recall[m][cls], counts[cls]):.4f}"
                                   for m in recall] for cls in counts]
-    return table(["class", "pixels", *[f"recall, {m}" for m in recall]], rows,
+    return ["class", "pixels", *[f"recall, {m}" for m in recall]], rows
+
+
+def recall_table(recall: dict, pixels: dict) -> str:
+    return table(*recall_rows(recall, pixels["per_class"]),
                  "per-class recall (k-means, cross-validated)")
 
 

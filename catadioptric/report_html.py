@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from .outputs import se
+from .outputs import recall_rows, se
 
 PAPER = ("the paper “Optical feature extraction with illumination-encoded linear functions” "
          "(the method this tool simulates)")
@@ -180,10 +180,9 @@ def recall_table(recall, counts) -> str:
     dominates (e.g. small defect classes)."""
     if not recall:
         return ""
-    rows = [[esc(c), counts[c]] + [f"{recall[m][c]:.4f} ± {se(recall[m][c], counts[c]):.4f}"
-                                   for m in recall] for c in counts]
+    header, rows = recall_rows(recall, counts)
     return ("<h3>per-class recall (same cross-validation)</h3>"
-            + table(["class", "pixels", *[f"recall, {esc(m)}" for m in recall]], rows)
+            + table(header, [[esc(r[0]), *r[1:]] for r in rows])
             + "<p class=\"note\">The share of each class's pixels that k-means assigns to it; "
               "accuracy weighs classes by their pixels, recall does not.</p>")
 

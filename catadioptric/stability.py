@@ -793,8 +793,7 @@ def truncation_error(basis, pattern, n: int = 20000) -> float:
 def map_basis(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
     """(f): per (m, δ), band coverage, truncation error of smooth patterns, accuracy of
     uniform, FDA, PCA (3), the first 4 forward-selected images, all basis images."""
-    from features.selection import ForwardSelection
-    from .workflow import DemoSettings, Renderers, build_setup
+    from .workflow import DemoSettings, Renderers, build_setup, method_accuracies
     rows = []
     s = DemoSettings(seed=sc.seed)
     U = None
@@ -808,15 +807,8 @@ def map_basis(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
         if U is None:
             U = Renderers(st, s).pattern(sc.seed, 16).render([_uniform()])[0].ravel()[st.mask]
         cv = dict(n_splits=max(2, min(5, int(np.bincount(y).min()))), seed=sc.seed)
-        acc = {"uniform": cross_validated_accuracy(U[:, None], y, lambda A, b: (lambda Z: Z), **cv),
-               "fda": cross_validated_accuracy(
-                   X, y, lambda A, b: FDA(shrinkage=sc.fda_shrinkage).fit(A, b).transform, **cv),
-               "pca_3": cross_validated_accuracy(
-                   X, y, lambda A, b: PCA(n_components=3).fit(A).transform, **cv),
-               "fs_4": cross_validated_accuracy(
-                   X, y, lambda A, b: ForwardSelection(n_features=4, max_pixels=600).fit(
-                       A, b).transform, **cv),
-               "basis_all": cross_validated_accuracy(X, y, lambda A, b: (lambda Z: Z), **cv)}
+        acc = method_accuracies(X, y, U, shrinkage=sc.fda_shrinkage, **cv)
+        acc["basis_all"] = cross_validated_accuracy(X, y, lambda A, b: (lambda Z: Z), **cv)
         b = st.basis
         rows.append({"m": m, "delta_deg": delta, "coverage": round(band_coverage(b), 4),
                      "overlapping": b.overlapping,

@@ -12,26 +12,17 @@ import sys
 from .paths import check_output_dir
 
 
-def _floats(name):
+def _grid(cast=float, kind="numbers"):
+    """An argparse type: a comma-separated, non-empty grid of ``cast`` values."""
     def parse(s):
         try:
-            vals = tuple(float(x) for x in s.split(",") if x.strip())
+            vals = tuple(cast(x) for x in s.split(",") if x.strip())
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {s!r}")
+            raise argparse.ArgumentTypeError(f"expected comma-separated {kind}, got {s!r}")
         if not vals:
             raise argparse.ArgumentTypeError("the grid has no points")
         return vals
     return parse
-
-
-def _ints(s):
-    try:
-        vals = tuple(int(x) for x in s.split(",") if x.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {s!r}")
-    if not vals:
-        raise argparse.ArgumentTypeError("the grid has no points")
-    return vals
 
 
 def add_arguments(p):
@@ -39,12 +30,13 @@ def add_arguments(p):
     p.add_argument("--out", default="out/stability", help="output folder")
     p.add_argument("--quick", action="store_true", help="coarse grids and small images (≤ 3 min)")
     p.add_argument("--maps", default=None, help="which maps, e.g. 'abg' (default: all of a–g)")
-    p.add_argument("--read-noise", type=_floats("read noise"), default=None,
+    p.add_argument("--read-noise", type=_grid(), default=None,
                    help="read noise grid [e⁻ RMS], comma-separated")
-    p.add_argument("--full-well", type=_floats("full well"), default=None,
+    p.add_argument("--full-well", type=_grid(), default=None,
                    help="full well grid [e⁻], comma-separated")
-    p.add_argument("--bits", type=_ints, default=None, help="projector bit depths (1–16)")
-    p.add_argument("--gamma-mismatch", type=_floats("gamma mismatch"), default=None,
+    p.add_argument("--bits", type=_grid(int, "integers"), default=None,
+                   help="projector bit depths (1–16)")
+    p.add_argument("--gamma-mismatch", type=_grid(), default=None,
                    help="true γ / assumed γ − 1, comma-separated (e.g. -0.1,0,0.1)")
     p.add_argument("--draws", type=int, default=None, help="camera-noise draws (>= 20)")
     p.add_argument("--budget", type=float, default=None,

@@ -132,17 +132,16 @@ def obj_basis(cfg, s):
 def obj_accuracy(cfg, s):
     """Cross-validated accuracy (5 folds) of uniform light, FDA (all discriminants), PCA
     (3), forward selection (4 images), with the series' time and worst-class noise."""
-    from features import FDA, PCA
-    from features.evaluation import cross_validated_accuracy
-    from features.selection import ForwardSelection
     from simulator.patterns import uniform_pattern
 
-    from .workflow import DemoSettings, Renderers, build_setup
+    from .outputs import se
+    from .workflow import DemoSettings, Renderers, build_setup, method_accuracies
     c = copy.deepcopy(cfg)
     c["camera"]["resolution"] = s["accuracy_resolution"]
     rung = c["render"]["rung"] if c["render"]["rung"] in ("distant", "device") else "distant"
     setup = build_setup(c, rung=rung)
-    rr = Renderers(setup, DemoSettings(seed=1))
+    settings = DemoSettings(seed=1)
+    rr = Renderers(setup, settings)
     t0 = time.perf_counter()
     a = rr.series(1, s["series_spp"]).render_basis()
     secs = time.perf_counter() - t0
@@ -155,22 +154,12 @@ def obj_accuracy(cfg, s):
     noise = max(float(np.sqrt(np.mean(rel[lab == k] ** 2)) / X[lab == k].mean())
                 for k in np.unique(lab))
     U = rr.pattern(1, 16).render([uniform_pattern()])[0].ravel()[m]
-    folds = max(2, min(5, int(np.bincount(y).min())))
-    cv = dict(n_splits=folds, seed=1)
-    out = {"accuracy_uniform": cross_validated_accuracy(U[:, None], y,
-                                                        lambda A, yy: (lambda Z: Z), **cv),
-           "accuracy_fda": cross_validated_accuracy(
-               X, y, lambda A, yy: FDA(shrinkage=0.3).fit(A, yy).transform, **cv),
-           "accuracy_pca_3": cross_validated_accuracy(
-               X, y, lambda A, yy: PCA(n_components=min(3, X.shape[1])).fit(A).transform, **cv),
-           "accuracy_fs_4": cross_validated_accuracy(
-               X, y, lambda A, yy: ForwardSelection(n_features=min(4, X.shape[1]),
-                                                    max_pixels=600).fit(A, yy).transform, **cv),
-           "series_seconds": secs, "series_noise": noise}
-    n = y.size
-    for k in [k for k in out if k.startswith("accuracy_")]:
-        out[k + "_se"] = math.sqrt(max(out[k] * (1 - out[k]), 1e-12) / n)
-    return out
+    acc = method_accuracies(X, y, U, shrinkage=settings.fda_shrinkage, seed=1,
+                            n_splits=max(2, min(5, int(np.bincount(y).min()))))
+    out = {f"accuracy_{k}": v for k, v in acc.items()}
+    for k in list(out):
+        out[k + "_se"] = se(out[k], y.size)
+    return {**out, "series_seconds": secs, "series_noise": noise}
 
 
 OBJECTIVES = {  # objective name → the function that computes it (several at once)
@@ -410,31 +399,8 @@ def _worker_slot(root: str) -> str:
     raise RuntimeError("no free kernel-cache slot")
 
 
-_WATCHDOG = False
-
-
-def _leave_with_the_raylet() -> None:
-    """A Ray worker outlives a driver killed with SIGKILL while it finishes (or hangs in)
-    its point; this worker leaves as soon as the raylet that started it is gone (its parent
-    changes), so nothing of a killed sweep keeps running. Finished points are already on
-    disk (written atomically), so nothing is lost."""
-    global _WATCHDOG
-    if _WATCHDOG:
-        return
-    _WATCHDOG = True
-    import threading
-    parent = os.getppid()
-
-    def watch():
-        while os.getppid() == parent:
-            time.sleep(0.5)
-        os._exit(1)
-    threading.Thread(target=watch, name="raylet-watchdog", daemon=True).start()
-
-
 def _task(spec, values, cache_dir, cpus, kernel_cache_root):
     """A Ray task: Dr.Jit's thread count = the task's CPU share, its own kernel cache."""
-    _leave_with_the_raylet()
     if "drjit" not in sys.modules:
         os.environ["DRJIT_CACHE_DIR"] = _worker_slot(kernel_cache_root)
     from simulator.runtime import dr

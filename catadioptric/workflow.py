@@ -310,6 +310,26 @@ def demo_accuracy(X, y, uniform_scored, patterns: Patterns, s: DemoSettings) -> 
     return {k: {n: round(a, 4) for n, a in v.items()} for k, v in acc.items()}
 
 
+def method_accuracies(X, y, uniform_scored, *, shrinkage: float, n_splits: int,
+                      seed: int) -> dict:
+    """Cross-validated k-means accuracy of uniform light, FDA (all c − 1 discriminants),
+    PCA (3 components) and the first 4 forward-selected basis images: the short list the
+    stability map (f) and the sweeps' ``accuracy_*`` objectives use."""
+    from features.selection import ForwardSelection
+    cv = dict(n_splits=n_splits, seed=seed)
+    m = X.shape[1]
+    return {
+        "uniform": cross_validated_accuracy(uniform_scored[:, None], y,
+                                            lambda A, b: (lambda Z: Z), **cv),
+        "fda": cross_validated_accuracy(
+            X, y, lambda A, b: FDA(shrinkage=shrinkage).fit(A, b).transform, **cv),
+        "pca_3": cross_validated_accuracy(
+            X, y, lambda A, b: PCA(n_components=min(3, m)).fit(A).transform, **cv),
+        "fs_4": cross_validated_accuracy(
+            X, y, lambda A, b: ForwardSelection(n_features=min(4, m), max_pixels=600).fit(
+                A, b).transform, **cv)}
+
+
 def demo_recall(X, y, uniform_scored, classes, s: DemoSettings) -> dict:
     """Per-class recall of uniform light, of FDA (all c − 1 discriminants) and of the
     class-balanced FDA (every class weighs the same, for small classes), by the same
