@@ -20,7 +20,7 @@ import numpy as np
 import trimesh
 
 from .errors import InputError
-from .geometry import DeviceGeometry, direction
+from .geometry import DeviceGeometry, angle_between, direction
 
 LENS_KINDS = ("ideal", "faceted")
 
@@ -213,7 +213,7 @@ def trace_phi(geometry: DeviceGeometry, *, n_rays: int = 20000, theta_max_deg: f
     refl /= np.linalg.norm(refl, axis=1, keepdims=True)
     arrive = -refl  # light arrives at F from this direction
     expect = direction(th, ph)
-    err = np.degrees(np.arccos(np.clip(np.sum(arrive * expect, 1), -1, 1)))
+    err = np.degrees(angle_between(arrive, expect))
     # distance of the reflected line from F (origin)
     miss = np.linalg.norm(np.cross(p, refl), axis=1)
     return {"theta": th[hit], "error_deg": err[hit], "miss_mm": miss[hit],

@@ -156,6 +156,32 @@ def central_angle(theta1, phi1, theta2, phi2):
     return np.arctan2(cross, dot)
 
 
+#: Unit roundoff of IEEE float32, 2⁻²⁴ (half an ulp of 1): the relative resolution of
+#: every direction component that comes back from Mitsuba's single-precision variants.
+FLOAT32_EPS = 2.0 ** -24
+
+
+def angle_between(u, v):
+    """Angle between the vectors ``u`` and ``v`` (shape (..., 3)) [rad], in float64.
+
+    Evaluated as ``atan2(|u×v|, u·v)``: well conditioned at every angle, and independent of
+    the vectors' lengths. ``arccos(u·v)`` is not: near 0 an error δ in the cosine becomes
+    √(2δ) in the angle, so a float32 unit vector whose length is off by 2 ulps (what a
+    single-precision ``normalize`` gives) reads as 0.028° away from itself."""
+    u = np.asarray(u, dtype=np.float64)
+    v = np.asarray(v, dtype=np.float64)
+    u, v = np.broadcast_arrays(u, v)
+    return np.arctan2(np.linalg.norm(np.cross(u, v), axis=-1), np.sum(u * v, axis=-1))
+
+
+def angle_to_axis(d):
+    """Angle of the direction(s) ``d`` (shape (..., 3)) to +z [rad], float64:
+    ``atan2(√(d_x² + d_y²), d_z)`` — the transverse over the axial component, so it
+    resolves angles far below float32's √(2·2⁻²⁴) ≈ 0.028° limit of ``arccos(d_z)``."""
+    d = np.asarray(d, dtype=np.float64)
+    return np.arctan2(np.hypot(d[..., 0], d[..., 1]), d[..., 2])
+
+
 def cap_solid_angle(delta):
     """Solid angle of a spherical cap of angular diameter δ [rad]: 2π(1 − cos(δ/2)) [sr]."""
     return 2.0 * np.pi * (1.0 - np.cos(0.5 * np.asarray(delta, dtype=float)))

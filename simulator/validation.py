@@ -14,7 +14,7 @@ import numpy as np
 from .calibration import lambertian_cap_radiance
 from .device import DeviceOptics
 from .errors import InputError
-from .geometry import DeviceGeometry, direction
+from .geometry import DeviceGeometry, angle_between, angle_to_axis, direction
 from .patterns import BasisPatterns, Pattern, uniform_pattern
 from .runtime import mi
 
@@ -63,15 +63,16 @@ def trace_projector_rays(geometry: DeviceGeometry, optics: DeviceOptics, *,
     ok = np.array(si.is_valid())
     bs, _ = si.bsdf().sample(mi.BSDFContext(), si, 0.5, mi.Point2f(0.5, 0.5))
     d1 = si.to_world(bs.wo)
-    axial = np.degrees(np.arccos(np.clip(np.array(d1.z), -1, 1)))
+    d1_np = np.array(d1).T.astype(np.float64)  # float32 components, measured in float64
+    axial = np.degrees(angle_to_axis(d1_np))
     si2 = scene.ray_intersect(si.spawn_ray(d1))
     ok &= np.array(si2.is_valid())
     nrm = np.array(si2.sh_frame.n).T.astype(np.float64)
     p = np.array(si2.p).T.astype(np.float64)
-    d = np.array(d1).T.astype(np.float64)
+    d = d1_np
     refl = d - 2 * np.sum(nrm * d, 1)[:, None] * nrm
     refl /= np.linalg.norm(refl, axis=1, keepdims=True)
-    err = np.degrees(np.arccos(np.clip(np.sum(-refl * direction(th, ph), 1), -1, 1)))
+    err = np.degrees(angle_between(-refl, direction(th, ph)))
     miss = np.linalg.norm(np.cross(p, refl), axis=1)
     return {"theta": th[ok], "error_deg": err[ok], "miss_mm": miss[ok],
             "axial_error_deg": axial[ok], "hit_fraction": float(ok.mean())}
@@ -158,7 +159,7 @@ def parallax(geometry: DeviceGeometry, *, radii_mm=(0, 2, 4, 6, 8, 10), n_dirs: 
     for r in radii_mm:
         v = R - np.array([r, 0.0, 0.0])
         v /= np.linalg.norm(v, axis=1, keepdims=True)
-        a = np.degrees(np.arccos(np.clip(np.sum(v * w, 1), -1, 1)))
+        a = np.degrees(angle_between(v, w))
         out["r_mm"].append(float(r))
         out["max_deg"].append(float(a.max()))
         out["rms_deg"].append(float(np.sqrt(np.mean(a ** 2))))

@@ -15,7 +15,7 @@ import pytest
 from scenes.pcb import PCB, PCBParams
 from simulator.calibration import Calibration
 from simulator.device import DeviceOptics, mirror_transfer
-from simulator.geometry import DeviceGeometry
+from simulator.geometry import FLOAT32_EPS, DeviceGeometry
 from simulator.integrators import DeviceFieldIntegrator
 from simulator.patterns import BasisPatterns, Pattern, basis_series, uniform_pattern
 from simulator.render import OnePassRenderer, Renderer
@@ -34,10 +34,24 @@ BASIS = BasisPatterns.regular(GEOM)
 
 
 def test_phi_through_projector_lens_and_mirror():
+    """Rays from the projector through the ideal lens and off the mirror mesh.
+
+    The lens's axial error is measured as atan2(|d_⊥|, d_z) of the float32 direction after
+    the lens (float64 on the NumPy side). What float32 can resolve there: the lens computes
+    the slope u' = d_xy/|d_z| − p_xy/f_L from terms of size ≤ u = r/f_L (r ≤ the rim
+    radius), each with a few roundings of ε = 2⁻²⁴; the hit point p carries ≈ ε·(f_L + r),
+    and the frame rotations into and out of the lens's local frame ≈ 2ε each. That sums to
+    ≈ 12·ε·(1 + u); the bound allows 32·ε·(1 + u) (≈ 1.5e-4°), the same on CPUs with and
+    without AVX-512 (whose rsqrt/rcp approximations differ by an ulp or two, which this
+    measurement, unlike arccos(d_z), does not amplify). It stays far below the 1e-3° that
+    "the ideal lens collimates" means."""
     r = trace_projector_rays(GEOM, OPTICS, n_rays=5000)
     assert r["hit_fraction"] == 1.0
     assert r["error_deg"].max() <= 0.05  # issue 3's bound
-    assert r["axial_error_deg"].max() < 1e-3  # the ideal lens collimates
+    u = GEOM.rim_radius_mm / OPTICS.lens_focal_length_mm
+    float32_bound_deg = math.degrees(32 * FLOAT32_EPS * (1 + u))
+    assert float32_bound_deg < 1e-3
+    assert r["axial_error_deg"].max() <= float32_bound_deg
     assert r["miss_mm"].max() < 0.05
 
 

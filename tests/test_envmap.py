@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from simulator.geometry import DeviceGeometry, central_angle, direction
+from simulator.geometry import DeviceGeometry, angle_between, central_angle, direction
 from simulator.patterns import BasisPatterns, Pattern, fibonacci_band
 from simulator.runtime import dr, mi
 from simulator.scene import DistantScene
@@ -68,9 +68,9 @@ def test_traverse_update_equals_fresh_load():
     it = dr.zeros(mi.Interaction3f, 4096)
     rng = np.random.default_rng(0)
     ds, _ = em.sample_direction(it, mi.Point2f(rng.random((2, 4096)).astype(np.float32)))
-    d = np.array(ds.d).T
-    th, ph = np.arccos(np.clip(d[:, 2], -1, 1)), np.arctan2(d[:, 1], d[:, 0])
-    dist = np.min([central_angle(th, ph, BASIS.theta[j], BASIS.phi[j]) for j in (3, 17, 44)], 0)
+    d = np.array(ds.d, np.float64).T  # float32 directions, angles in float64 (atan2 form)
+    dist = np.min([angle_between(d, direction(BASIS.theta[j], BASIS.phi[j]))
+                   for j in (3, 17, 44)], 0)
     texel = 2 * math.pi / 128  # bilinear interpolation reaches one texel past the cap edge
     assert np.all(dist <= BASIS.delta / 2 + 1.5 * texel)
 

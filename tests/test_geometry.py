@@ -5,6 +5,8 @@ import pytest
 
 from simulator.geometry import (
     DeviceGeometry,
+    angle_between,
+    angle_to_axis,
     cap_cosine_integral,
     cap_solid_angle,
     central_angle,
@@ -115,3 +117,21 @@ def test_unknown_parameter_named():
 def test_direction_unit():
     d = direction(RNG.uniform(0, 3, 10), RNG.uniform(0, 6, 10))
     np.testing.assert_allclose(np.linalg.norm(d, axis=-1), 1.0)
+
+
+def test_small_angles_are_resolved_below_float32_arccos():
+    """Oracle: a direction rotated by a known tiny angle (closed form), and a float32 unit
+    vector whose length is off by 2 ulps — what a single-precision normalize gives, and what
+    made arccos(d_z) read 0.028° on an AVX2 CPU (√(2·2·2⁻²⁴) rad)."""
+    for a in (1e-9, 1e-6, 1e-3, 0.5, 3.0):
+        u = np.array([0.0, 0.0, 1.0])
+        v = np.array([math.sin(a), 0.0, math.cos(a)])
+        assert angle_between(u, v) == pytest.approx(a, rel=1e-9)
+        assert angle_to_axis(v) == pytest.approx(a, rel=1e-9)
+    short = np.array([0.0, 0.0, 1.0 - 2 * 2.0 ** -24], np.float32)
+    assert angle_to_axis(short) == 0.0
+    assert angle_between(short, np.array([0, 0, 1], np.float32)) == 0.0
+    assert math.degrees(np.arccos(short[2])) > 0.02  # the ill-conditioned form
+    tilted = np.array([3e-7, 0.0, 1.0 - 2 * 2.0 ** -24], np.float32)  # 3e-7 rad off axis
+    assert angle_to_axis(tilted) == pytest.approx(3e-7, rel=1e-6)
+
