@@ -238,6 +238,23 @@ def _interrupt(e: BaseException) -> bool:
     return False
 
 
+def _report_interrupt(e: BaseException) -> int:
+    """One line: which signal stopped the work and what is on disk for a rerun; the exit
+    status 128 + the signal number (130 for Ctrl-C, 143 for SIGTERM)."""
+    import signal
+
+    from .progress import Terminated, interrupt_signal, saved_for_resume
+    sig = interrupt_signal() or (signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT)
+    name = signal.Signals(sig).name
+    saved = saved_for_resume()
+    if saved:
+        what = f"{saved}; run the same command again to resume"
+    else:
+        what = "no partial output was left (finished files are complete)"
+    print(f"catadioptric: stopped by {name}: {what}", file=sys.stderr)
+    return 128 + int(sig)
+
+
 def _dispatch(args) -> int:
     if args.command == "demo":
         from .pipeline import run_demo
@@ -312,9 +329,7 @@ def main(argv=None) -> int:
         return 2
     except BaseException as e:
         if _interrupt(e):
-            print("catadioptric: interrupted (run the same command again to resume)",
-                  file=sys.stderr)
-            return 130
+            return _report_interrupt(e)
         if isinstance(e, SystemExit):
             raise
         import traceback

@@ -20,18 +20,22 @@ ACCURACY_PROTOCOL = (
 
 
 def versions() -> dict:
-    import OpenEXR
-    import scipy
-    import sklearn
-    import trimesh
+    """Versions of the packages behind a result (read from the installed distributions'
+    metadata: no package is imported for it)."""
+    from importlib import metadata
 
     from simulator import __version__
     from simulator.runtime import dr, mi
+
+    def dist(name):
+        try:
+            return metadata.version(name)
+        except metadata.PackageNotFoundError:
+            return "?"
     return {"catadioptric": __version__, "mitsuba": mi.__version__, "drjit": dr.__version__,
-            "variant": mi.variant(), "numpy": np.__version__, "scipy": scipy.__version__,
-            "scikit-learn": sklearn.__version__, "trimesh": trimesh.__version__,
-            "OpenEXR": getattr(OpenEXR, "__version__", "?"),
-            "python": sys.version.split()[0]}
+            "variant": mi.variant(), "numpy": np.__version__, "scipy": dist("scipy"),
+            "scikit-learn": dist("scikit-learn"), "trimesh": dist("trimesh"),
+            "OpenEXR": dist("OpenEXR"), "python": sys.version.split()[0]}
 
 
 def se(acc: float, n: int) -> float:

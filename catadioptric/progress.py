@@ -10,31 +10,66 @@ import threading
 from tqdm import tqdm
 
 
-_interrupted = False
+_interrupted = 0  # the signal number of the interrupt being handled, 0 when none
+_saved = None  # what an interrupted job left on disk for a rerun (see resumable)
 
 
-def _on_sigint(signum, frame):
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C's KeyboardInterrupt, so that every ``finally`` runs on the
+    way out (temporary files removed, clusters stopped) instead of the process dying where
+    it stands."""
+
+
+def _on_signal(signum, frame):
     global _interrupted
-    _interrupted = True
-    raise KeyboardInterrupt
+    _interrupted = signum
+    raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+def interrupt_signal() -> int:
+    """The number of the signal (SIGINT or SIGTERM) that interrupted the work, 0 if none."""
+    return _interrupted
 
 
 @contextlib.contextmanager
 def interruptible():
-    """SIGINT (Ctrl-C) raises KeyboardInterrupt as usual *and* is remembered, so that an
-    interrupt which Dr.Jit swallows inside a kernel evaluation (it converts it to an error
-    that can be lost) still stops the work at the next :meth:`Progress.update`, before any
-    output is written. Main thread only; the previous handler is restored afterwards."""
-    global _interrupted
+    """SIGINT (Ctrl-C) and SIGTERM raise (KeyboardInterrupt, :class:`Terminated`) *and* are
+    remembered, so that an interrupt which Dr.Jit swallows inside a kernel evaluation (it
+    converts it to an error that can be lost) still stops the work at the next
+    :meth:`Progress.update`, before any output is written. Main thread only; the previous
+    handlers are restored afterwards."""
+    global _interrupted, _saved
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    _interrupted = False
-    previous = signal.signal(signal.SIGINT, _on_sigint)
+    _interrupted, _saved = 0, None
+    previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+@contextlib.contextmanager
+def resumable(describe):
+    """If the block is left by an exception (an interrupt above all), ``describe()`` — what
+    is on disk for a rerun, e.g. ``"3 of 8 blocks saved in s.exr.parts"`` — is taken at that
+    moment, for the interrupt's message (:func:`saved_for_resume`)."""
+    global _saved
+    try:
+        yield
+    except BaseException:
+        try:
+            _saved = describe()
+        except Exception:  # never let the message hide the interrupt
+            pass
+        raise
+
+
+def saved_for_resume() -> str | None:
+    """What the job that was stopped left on disk for a rerun (None: nothing resumable)."""
+    return _saved
 
 
 class Progress:
@@ -47,8 +82,8 @@ class Progress:
 
     def update(self, n: int = 1) -> None:
         self.bar.update(n)
-        if _interrupted:  # a Ctrl-C that the renderer swallowed: stop at this boundary
-            raise KeyboardInterrupt
+        if _interrupted:  # an interrupt that the renderer swallowed: stop at this boundary
+            raise Terminated() if _interrupted == signal.SIGTERM else KeyboardInterrupt()
 
     def close(self) -> None:
         self.bar.close()

@@ -22,7 +22,7 @@ from simulator.errors import InputError
 from .config import LIMITS, ConfigError, check, estimate, load_scene_config
 from .outputs import versions
 from .paths import check_output_dir, check_output_file
-from .progress import Progress
+from .progress import Progress, resumable
 
 
 # ---------------------------------------------------------------------------------------
@@ -308,12 +308,14 @@ def choose_rung(cfg, *, bound: float, table_path: str | None, quiet: bool) -> di
 
 def cmd_render(args) -> int:
     from simulator.exr import write_series
+    from simulator.io import remove_stale_temps
     from simulator.series import SeriesParts
 
     from .mitsuba_log import collected_warnings
     from .workflow import build_setup
 
     out = check_output_file(args.out, suffix=".exr", what="--out")
+    remove_stale_temps(out)  # what a killed earlier run of this output left
     auto = getattr(args, "rung", None) == "auto"
     if auto:
         args.rung = None
@@ -339,8 +341,16 @@ def cmd_render(args) -> int:
                "patterns": [p.to_dict() for p in patterns], "method": method,
                "seed": args.seed, **versions()}
         parts = SeriesParts(out + ".parts", job)
-        images = render_images(method, renderer, patterns, parts, quiet=args.quiet,
-                               rows_per_part=args.rows_per_part)
+        total = (len(patterns) if method != "one-pass" else
+                 len(renderer.chunks(args.rows_per_part)))
+        unit = "patterns" if method != "one-pass" else "blocks of rows"
+        resumed = parts.count()
+        if resumed and not args.quiet:
+            print(f"resuming: {resumed} of {total} {unit} on disk in {parts.folder}",
+                  file=sys.stderr)
+        with resumable(lambda: f"{parts.count()} of {total} {unit} saved in {parts.folder}"):
+            images = render_images(method, renderer, patterns, parts, quiet=args.quiet,
+                                   rows_per_part=args.rows_per_part)
     if not camera.is_ideal:
         rng = np.random.default_rng([args.seed, 0xCA3E7A])
         images = np.stack([camera.capture(img, rng) for img in images])
@@ -363,7 +373,10 @@ def cmd_render(args) -> int:
         "units": "radiance [W/(sr·m²)], relative (pattern value 1 = full projector output)",
         "versions": versions(),
     }
-    write_series(out, images, [p.name for p in patterns], labels=setup.labels, metadata=meta)
+    with resumable(lambda: f"all {total} {unit} saved in {parts.folder}; {out} not "
+                           "written"):
+        write_series(out, images, [p.name for p in patterns], labels=setup.labels,
+                     metadata=meta)
     parts.remove()
     if not args.quiet:
         print(f"wrote {out}: {len(patterns)} patterns, {setup.resolution}² px, {method}, "

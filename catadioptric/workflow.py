@@ -11,10 +11,11 @@ import time
 
 import numpy as np
 
-from features import FDA, PCA
-from features.evaluation import (cross_validated_accuracy, cross_validated_curve,
-                                 cross_validated_recall)
-from features.optical import optical_check, optical_scores, pattern_pairs
+# features (scikit-learn) is imported where it is used: `render` and `info` never need it
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from features import FDA, PCA
 from simulator.geometry import DeviceGeometry
 from simulator.patterns import BasisPatterns, uniform_pattern
 
@@ -248,6 +249,8 @@ class Patterns:
 def fit_patterns(X, y, basis: BasisPatterns, s: DemoSettings) -> Patterns:
     """FDA (c − 1 discriminants) and PCA (``pca_components``) on the scored pixels, each
     loading split into a ± pattern pair (eqs. 14–16)."""
+    from features import FDA, PCA
+    from features.optical import pattern_pairs
     fda = FDA(shrinkage=s.fda_shrinkage).fit(X, y)
     pca = PCA(n_components=min(s.pca_components, X.shape[1])).fit(X)
     return Patterns(fda, pca, pattern_pairs(fda.loadings_, basis, prefix="fda_"),
@@ -256,6 +259,7 @@ def fit_patterns(X, y, basis: BasisPatterns, s: DemoSettings) -> Patterns:
 
 def render_optical(rr: Renderers, pairs, progress=None):
     """Optical score images of every pair from two independent renders: (l, H, W) each."""
+    from features.optical import optical_scores
     s = rr.settings
     half = max(1, s.spp // 2)
     ra = rr.pattern(s.seed + 1, s.optical_emitter_samples, spp=half)
@@ -268,6 +272,7 @@ def render_optical(rr: Renderers, pairs, progress=None):
 def compare_optical(pairs, opt_a, opt_b, series: Series, loadings: dict, mask) -> dict:
     """Per feature, optical vs image-space scores with the noise-derived bound
     (:func:`features.optical.optical_check`). ``loadings``: pair name → w (m,)."""
+    from features.optical import optical_check
     out = {}
     ga, gb = Series.matrix(series.a), Series.matrix(series.b)
     shape = opt_a.shape[1:]
@@ -291,6 +296,8 @@ def image_counts(pairs) -> list[int]:
 def demo_accuracy(X, y, uniform_scored, patterns: Patterns, s: DemoSettings) -> dict:
     """k-means accuracy (k = classes) by cross-validation, patterns fitted on the training
     folds only; keys are numbers of captured images."""
+    from features import FDA, PCA
+    from features.evaluation import cross_validated_accuracy, cross_validated_curve
     cv = dict(n_splits=s.n_splits, seed=s.seed)
     c = np.unique(y).size
     acc = {"uniform": {"1": cross_validated_accuracy(uniform_scored[:, None], y,
@@ -315,6 +322,8 @@ def method_accuracies(X, y, uniform_scored, *, shrinkage: float, n_splits: int,
     """Cross-validated k-means accuracy of uniform light, FDA (all c − 1 discriminants),
     PCA (3 components) and the first 4 forward-selected basis images: the short list the
     stability map (f) and the sweeps' ``accuracy_*`` objectives use."""
+    from features import FDA, PCA
+    from features.evaluation import cross_validated_accuracy
     from features.selection import ForwardSelection
     cv = dict(n_splits=n_splits, seed=seed)
     m = X.shape[1]
@@ -334,6 +343,8 @@ def demo_recall(X, y, uniform_scored, classes, s: DemoSettings) -> dict:
     """Per-class recall of uniform light, of FDA (all c − 1 discriminants) and of the
     class-balanced FDA (every class weighs the same, for small classes), by the same
     cross-validation as :func:`demo_accuracy`: {method: {class name: recall}}."""
+    from features import FDA
+    from features.evaluation import cross_validated_recall
     cv = dict(n_splits=s.n_splits, seed=s.seed)
 
     def fda(weight):
@@ -350,6 +361,8 @@ def gap_to_distant(setup: Setup, series: Series, patterns: Patterns, s: DemoSett
     """The device-rung series against a distant-rung series of the same object and pixels:
     per basis image and overall (relative RMS over the scored pixels), the FDA/PCA scores
     of the device loadings on both, and FDA accuracy with all discriminants on each rung."""
+    from features import FDA, PCA
+    from features.evaluation import cross_validated_accuracy
     dist = build_setup(setup.cfg, rung="distant", obj=setup.obj)
     Gd = Renderers(dist, s).series(s.seed, s.series_spp).render_basis()
     m = setup.mask

@@ -17,7 +17,6 @@ import dataclasses
 import math
 
 import numpy as np
-import trimesh
 
 from .errors import InputError
 from .geometry import DeviceGeometry, angle_between, direction
@@ -164,6 +163,7 @@ def paraboloid_mesh(geometry: DeviceGeometry, *, rings: int = 160, segments: int
             b = i * segments + (j + 1) % segments
             c, d = a + segments, b + segments
             faces += [[a, b, c], [b, d, c]]  # winding: geometric normal toward F too
+    import trimesh  # imported here: loading a scene file must not wait for it
     mesh = trimesh.Trimesh(verts, np.array(faces), vertex_normals=n, process=False)
     return mesh
 

@@ -19,7 +19,7 @@ import shutil
 import numpy as np
 
 from .errors import InputError
-from .io import atomic_path, write_json
+from .io import atomic_path, remove_stale_temps, write_json
 
 
 class ResumeMismatchError(InputError):
@@ -55,6 +55,15 @@ class SeriesParts:
         else:
             os.makedirs(folder)
             write_json(manifest, {"digest": self.digest, "job": job})
+        remove_stale_temps(folder, folder=True)  # what a killed run was writing
+
+    def count(self) -> int:
+        """Finished pieces on disk."""
+        try:
+            return sum(n.endswith(".npy") and not n.startswith(".")
+                       for n in os.listdir(self.folder))
+        except OSError:
+            return 0
 
     def _path(self, key) -> str:
         name = f"{key:05d}" if isinstance(key, int) else str(key)
