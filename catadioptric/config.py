@@ -23,6 +23,7 @@ import os
 
 import tomllib
 
+from simulator import checks as ck
 from simulator.device import DeviceOptics
 from simulator.errors import InputError
 from simulator.geometry import DeviceGeometry
@@ -51,51 +52,12 @@ class ConfigError(InputError):
     """A scene configuration is missing, unparsable, or has unknown or bad values."""
 
 
-# ---------------------------------------------------------------------------------------
-# value checks: each returns None or what the value must be
-# ---------------------------------------------------------------------------------------
-def _is_int(v):
-    return isinstance(v, int) and not isinstance(v, bool)
+# the value checks are the simulator's own (simulator/checks.py): one set for every file
+int_in, num, one_of = ck.int_in, ck.num, ck.one_of
 
 
-def _is_num(v):
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def int_in(lo, hi=None):
-    def check(v):
-        ok = _is_int(v) and v >= lo and (hi is None or v <= hi)
-        return None if ok else (f"an integer in [{lo}, {hi}]" if hi is not None
-                                else f"an integer >= {lo}")
-    return check
-
-
-def num(lo=None, hi=None, *, open_lo=False, open_hi=False, optional=False):
-    def check(v):
-        if optional and v is None:
-            return None
-        ok = _is_num(v) and (lo is None or (v > lo if open_lo else v >= lo)) and (
-            hi is None or (v < hi if open_hi else v <= hi))
-        if ok:
-            return None
-        lo_s = "" if lo is None else (f"> {lo}" if open_lo else f">= {lo}")
-        hi_s = "" if hi is None else (f"< {hi}" if open_hi else f"<= {hi}")
-        return "a finite number" + (" " + " and ".join(x for x in (lo_s, hi_s) if x)
-                                    if lo_s or hi_s else "")
-    return check
-
-
-def one_of(*choices):
-    def check(v):
-        return None if v in choices else f"one of {list(choices)}"
-    return check
-
-
-def num_list(lo_excl=0.0):
-    def check(v):
-        ok = isinstance(v, list) and all(_is_num(e) and e > lo_excl for e in v)
-        return None if ok else f"a list of finite numbers > {lo_excl}"
-    return check
+def num_list():
+    return ck.num_list(0, 1e6, open_lo=True)
 
 
 SCHEMA = {
@@ -103,7 +65,7 @@ SCHEMA = {
                "hole_radius_mm": num(0, 1e4),
                "rim_radius_mm": num(0, 1e4, open_lo=True, optional=True)},
     "basis": {"m": int_in(1, 100000), "delta_deg": num(0, 180, open_lo=True, open_hi=True)},
-    "camera": {"resolution": int_in(4, 8192), "field_mm": num(0, 1e4, open_lo=True),
+    "camera": {"resolution": int_in(4, 8192), "field_mm": num(0, 1e3, open_lo=True),
                "exposure": num(0, 1e12, open_lo=True), "full_well": num(0, 1e12),
                "read_noise": num(0, 1e6), "bit_depth": int_in(0, 32),
                "hdr_exposures": num_list()},

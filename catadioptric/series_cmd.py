@@ -56,9 +56,19 @@ def read_weights(spec: str) -> tuple[np.ndarray, dict]:
                                ndmin=2)
     except InputError:
         raise
-    except (ValueError, OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise InputError(f"--patterns: cannot read weights from {spec} ({e})") from None
-    w = np.atleast_2d(np.asarray(w, dtype=float))
+    except (ValueError, TypeError, EOFError, OSError, UnicodeDecodeError) as e:
+        # empty (EOFError), truncated or malformed files, and JSON whose 'weights' is not
+        # a table of numbers (TypeError)
+        raise InputError(f"--patterns: cannot read weights from {spec} "
+                         f"({type(e).__name__}: {e})") from None
+    try:
+        w = np.atleast_2d(np.asarray(w, dtype=float))
+    except (ValueError, TypeError) as e:
+        raise InputError(f"--patterns: {spec} holds no table of numbers ({e})") from None
+    names = extra.get("names")
+    if names is not None and not (isinstance(names, list)
+                                  and all(isinstance(n, str) and n for n in names)):
+        raise InputError(f"--patterns: {spec}: 'names' must be a list of non-empty strings")
     if w.ndim != 2 or w.size == 0:
         raise InputError(f"--patterns: {spec} holds no k × m weights (shape {w.shape})")
     if not np.all(np.isfinite(w)):

@@ -41,15 +41,16 @@ height: laminate top at z = 0 (the focus F), copper to ``copper_um``, finish
 """
 from __future__ import annotations
 
-import math
 import os
 import warnings
 
 import numpy as np
 
+from simulator import checks as ck
 from simulator.errors import InputError
 
 from . import materials
+from .objects import VARIATION_CHECKS
 
 LAYERS = ("copper", "mask", "silkscreen", "finish", "outline")
 REGIONS = ("laminate", "mask", "copper", "finish", "silkscreen")
@@ -61,6 +62,9 @@ DEFAULT_LABELS = {"laminate": "laminate", "mask": "substrate", "copper": "silver
 NUMBERS = {"board_thickness_mm": 1.6, "copper_um": 35.0, "mask_um": 20.0, "finish_um": 5.0,
            "silkscreen_um": 15.0, "margin_mm": 0.5}
 KEYS = set(LAYERS) | set(NUMBERS) | {"centre", "materials", "labels", "variation"}
+#: layer thicknesses [mm, µm as named] and the margin [mm]: finite, ≥ 0, at most 10 mm
+NUMBER_CHECKS = {**{k: ck.num(0, 1e4 if k.endswith("_um") else 10) for k in NUMBERS},
+                 "centre": ck.boolean()}
 
 
 def normalise(spec, *, base: str) -> dict:
@@ -82,13 +86,13 @@ def normalise(spec, *, base: str) -> dict:
             if not os.path.isfile(p):
                 raise InputError(f"[gerber] {layer}: file not found: {p}")
             out["files"][layer] = os.path.abspath(p)
+    ck.check_fields(spec, NUMBER_CHECKS, "[gerber]")
     for k, default in NUMBERS.items():
-        v = spec.get(k, default)
-        if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                and v >= 0):
-            raise InputError(f"[gerber] {k} must be a finite number >= 0, got {v!r}")
-        out[k] = float(v)
+        out[k] = float(spec.get(k, default))
     out["centre"] = bool(spec.get("centre", True))
+    for name in ("materials", "labels", "variation"):
+        if not isinstance(spec.get(name, {}), dict):
+            raise InputError(f"[gerber.{name}] must be a table")
     mats = {**DEFAULT_MATERIALS, **spec.get("materials", {})}
     labels = {**DEFAULT_LABELS, **spec.get("labels", {})}
     for name, table, valid in (("materials", mats, None), ("labels", labels, None)):
@@ -102,13 +106,13 @@ def normalise(spec, *, base: str) -> dict:
         except ValueError as e:
             raise InputError(f"[gerber.materials] {region}: {e}") from None
     for region, lab in labels.items():
-        if not isinstance(lab, str):
+        if not (isinstance(lab, str) and len(lab) <= 200):
             raise InputError(f"[gerber.labels] {region} must be a class name (or \"\")")
     var = spec.get("variation", {})
-    if not isinstance(var, dict) or set(var) - {"albedo_rel_std", "alpha_log_std",
-                                                 "scale_mm", "seed"}:
+    if set(var) - set(VARIATION_CHECKS):
         raise InputError("[gerber.variation] takes albedo_rel_std, alpha_log_std, scale_mm, "
                          "seed")
+    ck.check_fields(var, VARIATION_CHECKS, "[gerber.variation]")
     out.update(materials=mats, labels=labels, variation=dict(var))
     present = present_regions(out)
     classes = []

@@ -24,6 +24,7 @@ import dataclasses
 
 import numpy as np
 
+from simulator import checks as ck
 from simulator.errors import InputError
 
 from .noise import gaussian_field
@@ -121,6 +122,60 @@ BSDF_TYPES = ("diffuse", "roughplastic", "plastic", "roughconductor", "conductor
               "normalmap", "bumpmap", "principled", "measured")
 
 
+#: Mitsuba's named indices of refraction (``int_ior`` / ``ext_ior`` as a string).
+_IOR_NAMES = ("vacuum", "helium", "hydrogen", "air", "carbon dioxide", "water", "acetone",
+              "ethanol", "carbon tetrachloride", "glycerol", "benzene", "silicone oil",
+              "bromine", "water ice", "fused quartz", "pyrex", "acrylic glass",
+              "polypropylene", "bk7", "sodium chloride", "amber", "pet", "diamond")
+
+
+def _ior(v):
+    if isinstance(v, str):
+        return None if v in _IOR_NAMES else f"a number in (0, 10] or one of {list(_IOR_NAMES)}"
+    return ck.num(0, 10, open_lo=True)(v)
+
+
+def _reflectance(v):
+    return None if isinstance(v, dict) else ck.num(0, 1)(v)  # a number, or a texture table
+
+
+#: The keys an inline BSDF table may hold, with their types and ranges (Mitsuba 3's
+#: parameters of the types in :data:`BSDF_TYPES`; nested BSDFs are checked the same way).
+INLINE_CHECKS = {
+    "alpha": ck.num(0, 2, open_lo=True), "alpha_u": ck.num(0, 2, open_lo=True),
+    "alpha_v": ck.num(0, 2, open_lo=True), "distribution": ck.one_of("beckmann", "ggx"),
+    "int_ior": _ior, "ext_ior": _ior, "eta": ck.num(0, 10, open_lo=True), "k": ck.num(0, 20),
+    "material": ck.one_of(*ck.MITSUBA_CONDUCTORS), "sample_visible": ck.boolean(),
+    "nonlinear": ck.boolean(), "diffuse_reflectance": _reflectance,
+    "reflectance": _reflectance, "specular_reflectance": _reflectance,
+    "specular_transmittance": _reflectance, "base_color": _reflectance,
+    "weight": _reflectance, "roughness": ck.num(0, 1), "metallic": ck.num(0, 1),
+    "specular": ck.num(0, 1), "anisotropic": ck.num(0, 1), "scale": ck.num(0, 1e3),
+    "filename": ck.text(max_len=4096), "id": ck.text(max_len=200),
+}
+
+
+def check_inline(spec: dict, where: str = "inline material") -> None:
+    """Every key of an inline BSDF table known, of its type and in range (nested BSDF tables
+    of ``blendbsdf``/``twosided``/``normalmap``/``bumpmap`` too), so that a bad value is a
+    one-line error naming the key here, not an error inside Mitsuba at render time."""
+    if spec.get("type") not in BSDF_TYPES:
+        raise InputError(f"{where} needs 'type' = one of {list(BSDF_TYPES)}, got "
+                         f"{spec.get('type')!r}")
+    for key, v in spec.items():
+        if key == "type":
+            continue
+        if isinstance(v, dict) and "type" in v and v["type"] in BSDF_TYPES:
+            check_inline(v, f"{where}.{key}")
+            continue
+        if key not in INLINE_CHECKS:
+            raise InputError(f"{where}: unknown key {key!r}; known keys: "
+                             f"{sorted(INLINE_CHECKS)}")
+        msg = INLINE_CHECKS[key](v)
+        if msg:
+            raise InputError(f"{where} {key} = {v!r}: must be {msg}")
+
+
 def lookup(spec) -> tuple[dict, Material | None]:
     """The base BSDF of a material name or an inline BSDF dict; raises ``ValueError`` for an
     unknown name or a dict without a known ``type``."""
@@ -131,9 +186,7 @@ def lookup(spec) -> tuple[dict, Material | None]:
         m = LIBRARY[spec]
         return dict(m.base), m
     if isinstance(spec, dict):
-        if spec.get("type") not in BSDF_TYPES:
-            raise InputError(f"inline material needs 'type' = one of {list(BSDF_TYPES)}, got "
-                             f"{spec.get('type')!r}")
+        check_inline(spec)
         return dict(spec), None
     raise InputError(f"material must be a library name or a BSDF table, got {spec!r}")
 

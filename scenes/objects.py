@@ -27,6 +27,7 @@ import os
 
 import numpy as np
 
+from simulator import checks as ck
 from simulator.errors import InputError
 
 from . import materials
@@ -41,16 +42,29 @@ MAX_FACES = 20_000_000
 MAX_FILE_BYTES = 2 << 30
 
 
+#: Types and ranges of the variation table's keys (also used by [gerber.variation]).
+VARIATION_CHECKS = {"albedo_rel_std": ck.num(0, 1), "alpha_log_std": ck.num(0, 3),
+                    "scale_mm": ck.num(0, 100, open_lo=True), "seed": ck.seed()}
+#: |translation| ≤ 1 m, |angle| ≤ 10 turns, scale ≤ 10⁴, matrix entries ≤ 10⁶.
+TRANSFORM_CHECKS = {"translate_mm": ck.num_list(-1000, 1000, n=3),
+                    "rotate_deg": ck.num_list(-3600, 3600, n=3),
+                    "scale": ck.num_list(0, 1e4, n=3, open_lo=True),
+                    "matrix": ck.num_list(-1e6, 1e6, n=16)}
+ENTRY_CHECKS = {"smooth": ck.boolean(), "brush_direction_deg": ck.num(-3600, 3600),
+                "albedo": ck.num(0, 1, open_lo=True, open_hi=True),
+                "label": ck.text(max_len=200), "name": ck.text(max_len=200),
+                "units": ck.one_of(*UNITS), "mesh": ck.text(max_len=4096)}
+
+
 def _err(i, msg):
     return ValueError(f"[[object]] #{i + 1}: {msg}")
 
 
-def _vector(v, n, what, i):
-    ok = (isinstance(v, list) and len(v) == n and all(
-        isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v))
-    if not ok:
-        raise _err(i, f"{what} must be a list of {n} finite numbers, got {v!r}")
-    return [float(x) for x in v]
+def _check(values: dict, table: dict, i: int, prefix: str = "") -> None:
+    try:
+        ck.check_fields(values, table, prefix)
+    except InputError as e:
+        raise _err(i, str(e)) from None
 
 
 def _check_transform(t, i):
@@ -60,25 +74,17 @@ def _check_transform(t, i):
     if unknown:
         raise _err(i, f"unknown transform key(s) {sorted(unknown)}; expected "
                       f"{sorted(TRANSFORM_KEYS)}")
-    out = {}
+    t = dict(t)
     if "matrix" in t:
         if len(t) > 1:
             raise _err(i, "transform: give either matrix or translate/rotate/scale")
         m = t["matrix"]
-        flat = [x for row in m for x in row] if m and isinstance(m[0], list) else m
-        out["matrix"] = _vector(flat, 16, "transform.matrix", i)
-        return out
-    if "translate_mm" in t:
-        out["translate_mm"] = _vector(t["translate_mm"], 3, "transform.translate_mm", i)
-    if "rotate_deg" in t:
-        out["rotate_deg"] = _vector(t["rotate_deg"], 3, "transform.rotate_deg", i)
-    if "scale" in t:
-        sc = t["scale"]
-        sc = [sc] * 3 if isinstance(sc, (int, float)) and not isinstance(sc, bool) else sc
-        out["scale"] = _vector(sc, 3, "transform.scale", i)
-        if any(x <= 0 for x in out["scale"]):
-            raise _err(i, "transform.scale must be > 0")
-    return out
+        if isinstance(m, list) and m and all(isinstance(r, list) for r in m):
+            t["matrix"] = [x for row in m for x in row]
+    if "scale" in t and ck.is_num(t["scale"]):
+        t["scale"] = [t["scale"]] * 3
+    _check(t, {k: c for k, c in TRANSFORM_CHECKS.items()}, i, "transform.")
+    return {k: [float(x) for x in v] for k, v in t.items()}
 
 
 def normalise(entries, *, base: str) -> dict:
@@ -95,8 +101,9 @@ def normalise(entries, *, base: str) -> dict:
         unknown = set(e) - KEYS
         if unknown:
             raise _err(i, f"unknown key(s) {sorted(unknown)}; expected {sorted(KEYS)}")
-        if "mesh" not in e or not isinstance(e["mesh"], str):
+        if "mesh" not in e:
             raise _err(i, "needs mesh = \"<file>\"")
+        _check(e, ENTRY_CHECKS, i)
         path = e["mesh"] if os.path.isabs(e["mesh"]) else os.path.join(base, e["mesh"])
         if not os.path.isfile(path):
             raise _err(i, f"mesh file not found: {path}")
@@ -110,10 +117,7 @@ def normalise(entries, *, base: str) -> dict:
         var = e.get("variation", {})
         if not isinstance(var, dict) or set(var) - VARIATION_KEYS:
             raise _err(i, f"variation must be a table of {sorted(VARIATION_KEYS)}")
-        for k, v in var.items():
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool)
-                    and math.isfinite(v) and v >= 0):
-                raise _err(i, f"variation.{k} must be a finite number >= 0, got {v!r}")
+        _check(var, VARIATION_CHECKS, i, "variation.")
         label = e.get("label")
         if label is not None and not (isinstance(label, str) and label):
             raise _err(i, f"label must be a non-empty string, got {label!r}")
@@ -121,12 +125,6 @@ def normalise(entries, *, base: str) -> dict:
         if not isinstance(name, str) or not name or name in names:
             raise _err(i, f"name must be a unique non-empty string, got {name!r}")
         names.add(name)
-        for key, kind in (("smooth", bool), ("brush_direction_deg", (int, float)),
-                          ("albedo", (int, float))):
-            if key in e and not isinstance(e[key], kind):
-                raise _err(i, f"{key} has the wrong type: {e[key]!r}")
-        if "albedo" in e and not 0 < e["albedo"] < 1:
-            raise _err(i, f"albedo must be in (0, 1), got {e['albedo']!r}")
         if label is not None and label not in classes:
             classes.append(label)
         objects.append({"mesh": os.path.abspath(path), "units": units,

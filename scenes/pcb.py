@@ -32,6 +32,8 @@ import math
 import numpy as np
 import trimesh
 
+from simulator import checks as ck
+from simulator.checks import check_fields
 from simulator.errors import InputError
 
 from .noise import gaussian_field
@@ -39,6 +41,23 @@ from .noise import gaussian_field
 LABELS = ("substrate", "silver", "gold")
 SUBSTRATE, SILVER, GOLD = 0, 1, 2
 MIXED = -1  # a pixel that straddles two materials (left out of scoring)
+
+
+#: Every PCB parameter's type and range (lengths [mm] unless noted; seeds: integers in
+#: [0, 2⁶³)). The ranges are generous but finite: what the generator can build in memory.
+PCB_CHECKS = {
+    "size_mm": ck.num(4, 40), "thickness_mm": ck.num(0, 10, open_lo=True),
+    "copper_um": ck.num(0, 500, open_lo=True), "enig_um": ck.num(0, 100),
+    "layout_seed": ck.seed(), "texture_seed": ck.seed(),
+    "n_ics": ck.int_in(0, 50), "n_traces": ck.int_in(0, 2000), "n_vias": ck.int_in(0, 2000),
+    "trace_width_mm": ck.num_pair(0, 5, open_lo=True),
+    "substrate_albedo": ck.num(0, 1, open_lo=True, open_hi=True),
+    "substrate_ior": ck.num(1, 3), "substrate_alpha": ck.num_pair(0, 1, open_lo=True),
+    "silver_alpha": ck.num(0, 1, open_lo=True), "gold_alpha": ck.num(0, 1, open_lo=True),
+    "albedo_rel_std": ck.num(0, 1), "alpha_log_std": ck.num(0, 3),
+    "normal_tilt_deg": ck.num(0, 45), "noise_scale_mm": ck.num(0, 20, open_lo=True),
+    "texture_res": ck.int_in(16, 8192),
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,24 +87,7 @@ class PCBParams:
     texture_res: int = 512
 
     def __post_init__(self):
-        def positive(name):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise InputError(f"PCB parameter {name} must be a positive number, got {v!r}")
-        for name in ("size_mm", "thickness_mm", "copper_um", "substrate_albedo",
-                     "substrate_ior", "silver_alpha", "gold_alpha", "noise_scale_mm"):
-            positive(name)
-        for name in ("n_ics", "n_traces", "n_vias", "enig_um", "albedo_rel_std",
-                     "alpha_log_std", "normal_tilt_deg"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and v >= 0):
-                raise InputError(f"PCB parameter {name} must be >= 0, got {v!r}")
-        if not (4 <= self.size_mm <= 40):
-            raise InputError(f"PCB parameter size_mm must be in [4, 40] mm, got {self.size_mm}")
-        if not 0 < self.substrate_albedo < 1:
-            raise InputError("PCB parameter substrate_albedo must be in (0, 1)")
-        if not (isinstance(self.texture_res, int) and self.texture_res >= 16):
-            raise InputError("PCB parameter texture_res must be an integer >= 16")
+        check_fields(dataclasses.asdict(self), PCB_CHECKS, "[pcb]")
 
     def to_dict(self):
         return dataclasses.asdict(self)

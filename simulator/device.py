@@ -18,10 +18,24 @@ import math
 
 import numpy as np
 
+from . import checks as ck
+from .checks import check_fields
 from .errors import InputError
 from .geometry import DeviceGeometry, angle_between, direction
 
 LENS_KINDS = ("ideal", "faceted")
+
+
+#: Type and range of every optics parameter (lengths [mm]).
+OPTICS_CHECKS = {
+    "lens_focal_length_mm": ck.num(0, 1e4, open_lo=True), "lens_z_mm": ck.num(-1e4, 0),
+    "lens_radius_mm": ck.num(0, 1e4, open_lo=True), "lens": ck.one_of(*LENS_KINDS),
+    "lens_pitch_mm": ck.num(0, 50, open_lo=True), "mirror_alpha": ck.num(0.001, 1.0),
+    "mirror_bounces": ck.int_in(1, 16), "mirror_material": ck.one_of(*ck.MITSUBA_CONDUCTORS),
+    "mirror_rings": ck.int_in(2, 4096), "mirror_segments": ck.int_in(8, 8192),
+    "projector_resolution": ck.int_in(2, 8192),
+    "camera_distance_mm": ck.num(0, 1e5, open_lo=True),
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,25 +104,10 @@ class DeviceOptics:
     camera_distance_mm: float = 1000.0
 
     def __post_init__(self):
-        def positive(name):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise InputError(f"{name} must be a positive number, got {v!r}")
-        for name in ("lens_focal_length_mm", "lens_radius_mm", "lens_pitch_mm",
-                     "mirror_alpha", "camera_distance_mm"):
-            positive(name)
-        if not (isinstance(self.lens_z_mm, (int, float)) and self.lens_z_mm < 0):
+        check_fields(dataclasses.asdict(self), OPTICS_CHECKS, "")
+        if not self.lens_z_mm < 0:
             raise InputError(f"lens_z_mm must be below the rim plane z = 0 [mm], "
                              f"got {self.lens_z_mm!r}")
-        if self.lens not in LENS_KINDS:
-            raise InputError(f"lens must be one of {LENS_KINDS}, got {self.lens!r}")
-        if not 0.001 <= self.mirror_alpha <= 1.0:
-            raise InputError(f"mirror_alpha must be in [0.001, 1], got {self.mirror_alpha!r}")
-        for name, lo in (("mirror_rings", 2), ("mirror_segments", 8),
-                         ("projector_resolution", 2), ("mirror_bounces", 1)):
-            v = getattr(self, name)
-            if not (isinstance(v, int) and v >= lo):
-                raise InputError(f"{name} must be an integer >= {lo}, got {v!r}")
 
     def check(self, geometry: DeviceGeometry) -> None:
         """Raise ``ValueError`` where these optics do not fit ``geometry``."""

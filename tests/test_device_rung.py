@@ -58,7 +58,7 @@ def test_phi_through_projector_lens_and_mirror():
 def test_optics_validation():
     with pytest.raises(ValueError, match="mirror_alpha"):
         DeviceOptics(mirror_alpha=2.0)
-    with pytest.raises(ValueError, match="lens must be"):
+    with pytest.raises(ValueError, match="lens = 'plastic': must be one of"):
         DeviceOptics(lens="plastic")
     with pytest.raises(ValueError, match="lens_z_mm"):
         DeviceOptics(lens_z_mm=5.0)

@@ -6,7 +6,8 @@ block of rows or pattern on disk, the next one being written) and during the fin
 an existing output is untouched until the rerun replaces it; nothing but the output and its
 resumable parts is left (a handled signal removes its temporary file; after SIGKILL the
 rerun removes what the killed run left); SIGINT and SIGTERM say in one line what stopped
-the run and what was saved; the rerun writes the bytes of an uninterrupted run.
+the run and what was saved; the rerun writes the bytes of an uninterrupted run. (SIGINT
+inside a Dr.Jit kernel of a per-pattern render: tests/test_bad_input.py.)
 
 The moments are reached deterministically, not by timing: the test hook
 ``CATADIOPTRIC_TEST_HOLD_WRITE`` (simulator/io.py) makes the writer of one named file
@@ -76,11 +77,11 @@ def _temps(folder):
     return sorted(n for n in os.listdir(folder) if ".tmp" in n)
 
 
-@pytest.mark.parametrize("method, sig", [("per-pattern", signal.SIGINT),
+@pytest.mark.parametrize("method, sig", [("per-pattern", signal.SIGKILL),
                                          ("one-pass", signal.SIGINT),
                                          ("one-pass", signal.SIGTERM),
                                          ("one-pass", signal.SIGKILL)],
-                         ids=["per-pattern-SIGINT", "one-pass-SIGINT", "one-pass-SIGTERM",
+                         ids=["per-pattern-SIGKILL", "one-pass-SIGINT", "one-pass-SIGTERM",
                               "one-pass-SIGKILL"])
 def test_interrupt_mid_render_and_during_the_final_write(tmp_path, references, method, sig):
     work = tmp_path / "work"

@@ -105,23 +105,8 @@ def _kill_after_parts(args, out, parts_needed):
     return len([f for f in os.listdir(parts) if f.endswith(".npy")])
 
 
-@pytest.mark.parametrize("method, extra, total", [
-    ("per-pattern", ["--patterns", "basis:30", "--delta", "20"], 30),
-    ("one-pass", ["--patterns", "basis:30", "--delta", "20", "--rows-per-part", "4"], 8)])
-def test_resume_after_sigkill_is_bit_identical(tmp_path, method, extra, total):
-    """Killed mid-run, the same command resumes from the finished parts (patterns, or blocks
-    of rows in one pass) and writes the same bytes as an uninterrupted run."""
-    args = ["render", *extra, "--method", method, "--res", "32", "--spp", "16", "--seed", "5",
-            "--quiet"]
-    ref = tmp_path / "ref.exr"
-    assert cli(*args, "--out", str(ref)).returncode == 0
-    out = tmp_path / "run.exr"
-    done = _kill_after_parts(args, out, 3)
-    assert 3 <= done < total and not out.exists()  # killed mid-run, no partial output
-    r = cli(*args, "--out", str(out))
-    assert r.returncode == 0, r.stderr
-    assert out.read_bytes() == ref.read_bytes()
-    assert not os.path.exists(str(out) + ".parts")
+# Resume after SIGKILL (and SIGINT, SIGTERM) mid-render and during the final write, for
+# both methods, bit-identical to an uninterrupted run: tests/test_interrupts.py.
 
 
 def test_camera_settings_are_not_part_of_the_resume_key(tmp_path):
