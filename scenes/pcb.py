@@ -30,7 +30,6 @@ import dataclasses
 import math
 
 import numpy as np
-import trimesh
 
 from simulator import checks as ck
 from simulator.checks import check_fields
@@ -182,8 +181,9 @@ class PCB:
         }
 
     # -- geometry ------------------------------------------------------------------------
-    def meshes(self) -> dict[str, trimesh.Trimesh]:
+    def meshes(self) -> dict:
         """One trimesh per material, in [mm]."""
+        import trimesh  # here, not at import: loading a scene file must not wait for it
         p = self.params
         cu = p.copper_um * 1e-3
         au = cu + p.enig_um * 1e-3

@@ -14,12 +14,11 @@ def run(*args):
                           capture_output=True, text=True, timeout=600)
 
 
-def test_demo_end_to_end(tmp_path):
-    out = tmp_path / "demo"
-    r = run("demo", "--out", str(out), "--res", "32", "--spp", "16", "--series-spp", "256",
-            "--m", "30", "--delta", "20", "--quiet")
-    assert r.returncode == 0, r.stderr
-    s = json.loads((out / "summary.json").read_text())
+def test_demo_end_to_end(small_demo):
+    """``demo`` then ``report`` on the default scene at small settings (the session's run,
+    tests/conftest.py; the browser test reads the same folder)."""
+    out = small_demo
+    s = json.loads((out / "demo_summary.json").read_text())  # the demo's own summary
     assert s["classes"] == ["substrate", "silver", "gold"]
     assert set(s["optical_vs_digital"]) == {"fda_1", "fda_2", "pca_1", "pca_2", "pca_3"}
     # optical = image-space within the bound derived from the two renders of each side
@@ -48,10 +47,7 @@ def test_demo_end_to_end(tmp_path):
     assert not [p for p in os.listdir(out) if ".tmp" in p]  # atomic writes left no temp
     assert s["versions"]["mitsuba"].startswith("3.9")
 
-    # the full experiment on the same series (reused, not re-rendered)
-    r = run("report", "--out", str(out), "--fs-max", "3", "--pca-max", "3", "--nmf-max", "2",
-            "--quiet")
-    assert r.returncode == 0, r.stderr
+    # the report: the full experiment on the same series (reused, not re-rendered)
     s = json.loads((out / "summary.json").read_text())
     assert set(s["accuracy"]) == {"uniform", "fda", "pca", "nmf", "fs", "basis_all"}
     assert len(s["accuracy"]["fs"]) == 3 and len(s["accuracy"]["nmf"]) == 2  # l = 1..3, 1..2

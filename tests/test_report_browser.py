@@ -23,16 +23,8 @@ pytestmark = pytest.mark.skipif(
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory):
-    out = tmp_path_factory.mktemp("report")
-    for cmd in (["demo", "--out", str(out), "--res", "24", "--spp", "8", "--series-spp", "64",
-                 "--m", "12", "--delta", "25", "--quiet"],
-                ["report", "--out", str(out), "--fs-max", "2", "--pca-max", "2", "--nmf-max",
-                 "1", "--quiet"]):
-        r = subprocess.run([sys.executable, "-m", "catadioptric.cli", *cmd], cwd=ROOT,
-                           capture_output=True, text=True, timeout=600)
-        assert r.returncode == 0, r.stderr
-    return out
+def report(small_demo):
+    return small_demo  # demo + report of the default scene (tests/conftest.py)
 
 
 @pytest.fixture(scope="module")
