@@ -3,8 +3,9 @@
 
 Errors: bad input of any kind (parameters, scene and series files, output paths, operating-
 system errors around them) ends in one line on stderr naming what is wrong and exit status
-2; an interrupt (Ctrl-C, also when Dr.Jit wraps it) in exit status 130; anything else is a
-bug and shows its traceback with a request to report it.
+2; an interrupt in one line saying which signal stopped the work and what is saved for a
+rerun, exit status 130 (Ctrl-C, also when Dr.Jit wraps it) or 143 (SIGTERM); anything else
+is a bug and shows its traceback with a request to report it.
 """
 from __future__ import annotations
 
