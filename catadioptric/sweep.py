@@ -39,8 +39,10 @@ error, and the sweep goes on; a point whose worker dies is retried by Ray (twice
 Execution: an embedded local Ray cluster sized to the machine's cores (``ray.init``:
 nothing to start by hand, nothing left running after it), or an existing cluster
 (``--address auto`` or ``HOST:PORT``: start one with ``ray start --head`` on one node and
-``ray start --address=HEAD:6379`` on the others). Each task sets Dr.Jit's thread count to
-its CPU share and uses its own kernel-cache directory. Results: ``DIR/results.csv`` (one row
+``ray start --address=HEAD:6379`` on the others): a lost worker node's points are rerun on
+the others; a lost head stops the sweep with a one-line error (exit code 2), the finished
+points cached for the rerun. Each task sets Dr.Jit's thread count to its CPU share and uses
+its own kernel-cache directory. Results: ``DIR/results.csv`` (one row
 per point: configuration columns, objectives, seconds, status) and ``DIR/results.json``;
 charts: Pareto fronts and one-parameter slices with error bars.
 """
@@ -410,18 +412,48 @@ def _task(spec, values, cache_dir, cpus, kernel_cache_root):
 
 _REAPER = r"""
 import os, signal, sys, time
-driver, marker = int(sys.argv[1]), sys.argv[2].encode()
+driver, marker, me = int(sys.argv[1]), sys.argv[2].encode(), os.getpid()
+
+
+def stat(p):
+    try:
+        with open(f"/proc/{p}/stat") as f:
+            rest = f.read().rsplit(")", 1)[1].split()
+        return int(rest[1]), rest[19]  # parent pid, start time (ticks since boot)
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def carries_marker(p):
+    try:
+        with open(f"/proc/{p}/environ", "rb") as f:
+            return marker in f.read().split(b"\0")
+    except OSError:
+        return False
+
+
+# While the driver lives, remember its descendants (GCS, raylet, Ray's agents, workers) by
+# pid and start time: Ray's agents rename themselves (setproctitle), which can overwrite
+# the environment that carries the marker, so the marker alone misses them.
+known = {}
 while os.getppid() == driver:  # re-parented once the driver is gone (even by SIGKILL)
+    procs = {int(p): stat(p) for p in os.listdir("/proc") if p.isdigit()}
+    tree = {driver}
+    grew = True
+    while grew:
+        grew = False
+        for p, st in procs.items():
+            if st and st[0] in tree and p not in tree and p != me:
+                tree.add(p)
+                known[p] = st[1]
+                grew = True
     time.sleep(0.5)
 for _ in range(3):
     for p in os.listdir("/proc"):
-        if not p.isdigit() or int(p) == os.getpid():
+        if not p.isdigit() or int(p) == me:
             continue
-        try:
-            with open(f"/proc/{p}/environ", "rb") as f:
-                ours = marker in f.read().split(b"\0")
-        except OSError:
-            continue
+        st = stat(p)
+        ours = (st is not None and known.get(int(p)) == st[1]) or carries_marker(p)
         if ours:
             try:
                 os.kill(int(p), signal.SIGKILL)
@@ -434,10 +466,13 @@ for _ in range(3):
 @contextlib.contextmanager
 def ray_cluster(address: str | None, workers: int | None):
     """Ray for a sweep, yielding the engine's facts. With ``address``: join that cluster
-    (and leave it running). Without: start an embedded one sized to the cores and stop it
-    afterwards — also when this driver is killed with SIGKILL: every process of the
-    embedded cluster inherits a marker in its environment, and a small reaper process,
-    started first, kills whatever carries it once the driver is gone (Linux /proc)."""
+    (and leave it running); the sweep's job carries the marker ``CATADIOPTRIC_SWEEP=<driver
+    pid>-<ns>`` in its workers' environment (a runtime env), so its processes can be told
+    from the cluster's own — Ray stops them once the driver exits or dies, also by SIGKILL.
+    Without: start an embedded one sized to the cores and stop it afterwards — also when
+    this driver is killed with SIGKILL: every process of the embedded cluster inherits a
+    marker in its environment, and a small reaper process, started first, kills whatever
+    carries it once the driver is gone (Linux /proc)."""
     import ray
     if ray.is_initialized():
         yield {}
@@ -451,12 +486,18 @@ def ray_cluster(address: str | None, workers: int | None):
             reaper = subprocess.Popen([sys.executable, "-c", _REAPER, str(os.getpid()), marker],
                                       stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                       stderr=subprocess.DEVNULL, start_new_session=True)
-    kw = dict(address=address) if address else dict(num_cpus=workers or os.cpu_count())
+    if address:
+        _check_head(address)  # ray.init would wait for a dead head forever
+        marker = f"{os.getpid()}-{time.time_ns()}"
+        kw = dict(address=address, runtime_env={"env_vars": {"CATADIOPTRIC_SWEEP": marker}})
+    else:
+        kw = dict(num_cpus=workers or os.cpu_count())
     try:
         ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False,
                  logging_level="ERROR", **kw)
         yield {"ray_start_seconds": round(time.perf_counter() - started, 2),
-               "cluster_cpus": ray.cluster_resources().get("CPU")}
+               "cluster_cpus": ray.cluster_resources().get("CPU"),
+               "address": address or "embedded"}
     finally:
         if ray.is_initialized():
             ray.shutdown()
@@ -464,6 +505,85 @@ def ray_cluster(address: str | None, workers: int | None):
             reaper.kill()
             reaper.wait()
             os.environ.pop("CATADIOPTRIC_SWEEP", None)
+
+
+HEAD_GRACE_S = 30.0  # the head (GCS) unreachable this long: the cluster is lost
+
+
+def _gcs_answers(host: str, port: int, timeout: float = 2.0) -> bool:
+    """Whether something accepts a TCP connection on the head's GCS port."""
+    import socket
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+        return True
+    except OSError:
+        return False
+
+
+def _split(hostport: str) -> tuple[str, int]:
+    host, _, port = hostport.rpartition(":")
+    return host.strip("[]"), int(port)
+
+
+def _check_head(address: str, wait_s: float = 10.0) -> None:
+    """Before joining: the head at ``address`` answers within ``wait_s`` — else a one-line
+    error (Ray's own connect retries a dead head's address forever, also for ``auto``
+    when Ray's record of the last cluster names a head that is gone)."""
+    if "://" in address:  # Ray Client (ray://): Ray checks it
+        return
+    from ray._private import services
+    try:
+        resolved = services.canonicalize_bootstrap_address(address)
+    except ConnectionError as e:  # auto: no cluster found on this machine
+        raise ClusterLost(f"--address {address}: {e}") from None
+    except Exception:  # Ray's internals moved (or an odd address): leave it to ray.init
+        return
+    try:
+        host, port = _split(resolved)
+    except (TypeError, ValueError):
+        return
+    deadline = time.monotonic() + wait_s
+    while not _gcs_answers(host, port):
+        if time.monotonic() > deadline:
+            raise ClusterLost(f"--address {address}: no Ray cluster answers at {host}:{port} "
+                              "(is its head running? start it with 'ray start --head')")
+        time.sleep(1.0)
+
+
+class _HeadWatch:
+    """Whether the cluster's head still answers (a TCP connect to its GCS port, every 2 s
+    at most): lost once it has not for ``HEAD_GRACE_S``. Without it, Ray ends the driver
+    60 s after the head's GCS went away, with a C++ log line and exit code 1 (a raylet
+    stopped gracefully with the head fails its tasks at once: LocalRayletDiedError)."""
+
+    def __init__(self):
+        import ray
+        try:
+            self.addr = _split(ray.get_runtime_context().gcs_address)
+        except Exception:
+            self.addr = None
+        self.last_ok = self.last_try = time.monotonic()
+
+    def lost(self) -> bool:
+        now = time.monotonic()
+        if self.addr is None or now - self.last_try < 2.0:
+            return False
+        self.last_try = now
+        if _gcs_answers(*self.addr):
+            self.last_ok = time.monotonic()
+        return time.monotonic() - self.last_ok > HEAD_GRACE_S
+
+
+class ClusterLost(InputError):
+    """The sweep lost its Ray cluster (its head, or the raylet of the node this driver runs
+    on): a one-line error (exit code 2), the finished points kept in the cache."""
+
+
+def _lost(e: BaseException) -> bool:
+    """Whether a task's error means this driver has lost the cluster, not only that the
+    task's worker or node died (those are retried, then recorded as a failed point)."""
+    import ray.exceptions as rx
+    return isinstance(e, rx.LocalRayletDiedError)
 
 
 def run_sweep(spec, out: str, *, address: str | None = None, workers: int | None = None,
@@ -478,13 +598,14 @@ def run_sweep(spec, out: str, *, address: str | None = None, workers: int | None
         rows = _run_bayes(spec, cache, address=address, workers=workers, serial=serial, log=log)
         return {"rows": rows, "seconds": time.perf_counter() - t_start, "engine": "ray"}
     points = grid_points(spec) if spec["search"] == "grid" else random_points(spec)
-    rows, todo = {}, []
+    rows, todo, paths = {}, [], []
     for i, p in enumerate(points):
         try:
             key = point_key(spec, p)
         except InputError:
             key = None
         path = os.path.join(cache, f"{key}.json") if key else None
+        paths.append(path)
         if path and os.path.isfile(path):
             with open(path, encoding="utf-8") as f:
                 rows[i] = json.load(f)
@@ -495,39 +616,55 @@ def run_sweep(spec, out: str, *, address: str | None = None, workers: int | None
     bar = Progress(len(points), "sweep", unit="point", quiet=not progress)
     bar.update(len(points) - len(todo))
     engine = {"engine": "serial" if serial else "ray"}
-    if serial:
-        for i in todo:
-            rows[i] = evaluate_point(spec, points[i], cache)
-            bar.update()
-    elif todo:
-        import ray
-        with ray_cluster(address, workers) as facts:
-            engine.update(facts)
-            engine.setdefault("cluster_cpus", ray.cluster_resources().get("CPU"))
-            remote = ray.remote(num_cpus=spec["cpus_per_point"],
-                                num_gpus=spec.get("gpus_per_point", 0), max_retries=2)(_task)
-            kc = os.path.join(out, "kernel_cache")
-            futures = {remote.remote(spec, points[i], os.path.abspath(cache),
-                                     spec["cpus_per_point"], os.path.abspath(kc)): i
-                       for i in todo}
-            pending = list(futures)
-            failed = 0
-            while pending:
-                ready, pending = ray.wait(pending, num_returns=1, timeout=1.0)
-                for ref in ready:
-                    i = futures[ref]
-                    try:
-                        rows[i] = ray.get(ref)
-                    except Exception as e:  # the task died even after the retries
-                        rows[i] = {"point": points[i], "status": "failed",
-                                   "error": f"worker failed: {type(e).__name__}: {e}"}
-                    failed += rows[i]["status"] != "ok"
-                    bar.update()
-                bar.bar.set_postfix_str(f"running {min(len(pending), int(engine.get('cluster_cpus') or 1))}"
-                                        f", failed {failed}")
-    bar.close()
+    try:  # the bar's line ends also when the sweep stops with an error
+        if serial:
+            for i in todo:
+                rows[i] = evaluate_point(spec, points[i], cache)
+                bar.update()
+        elif todo:
+            import ray
+            with ray_cluster(address, workers) as facts:
+                engine.update(facts)
+                engine.setdefault("cluster_cpus", ray.cluster_resources().get("CPU"))
+                remote = ray.remote(num_cpus=spec["cpus_per_point"],
+                                    num_gpus=spec.get("gpus_per_point", 0), max_retries=2)(_task)
+                kc = os.path.join(out, "kernel_cache")
+                futures = {remote.remote(spec, points[i], os.path.abspath(cache),
+                                         spec["cpus_per_point"], os.path.abspath(kc)): i
+                           for i in todo}
+                pending = list(futures)
+                failed = 0
+                head = _HeadWatch()
+                while pending:
+                    ready, pending = ray.wait(pending, num_returns=1, timeout=1.0)
+                    if head.lost():
+                        raise _cluster_lost(address, "its head does not answer", cache, paths)
+                    for ref in ready:
+                        i = futures[ref]
+                        try:
+                            rows[i] = ray.get(ref)
+                        except Exception as e:  # the task died even after the retries
+                            if _lost(e):
+                                raise _cluster_lost(address, f"{type(e).__name__}: this node's "
+                                                    "raylet is gone", cache, paths) from None
+                            rows[i] = {"point": points[i], "status": "failed",
+                                       "error": f"worker failed: {type(e).__name__}: {e}"}
+                        failed += rows[i]["status"] != "ok"
+                        bar.update()
+                    running = min(len(pending), int(engine.get('cluster_cpus') or 1))
+                    bar.bar.set_postfix_str(f"running {running}, failed {failed}")
+    finally:
+        bar.close()
     table = [rows[i] for i in range(len(points))]
     return {"rows": table, "seconds": time.perf_counter() - t_start, **engine}
+
+
+def _cluster_lost(address, why, cache, paths) -> ClusterLost:
+    done = sum(bool(p) and os.path.isfile(p) for p in paths)
+    where = f"the Ray cluster at {address}" if address else "the embedded Ray cluster"
+    return ClusterLost(f"lost {where} ({why}): the sweep stopped with {done} of {len(paths)} "
+                       f"points cached in {cache}; restart the cluster and rerun the same "
+                       "command to compute only the missing ones")
 
 
 def _run_bayes(spec, cache, *, address, workers, serial, log):

@@ -1,5 +1,8 @@
 """Design-space sweeps on a local Ray cluster (2 workers): the same values as a serial run,
-resume after the driver is killed, failing points recorded, bad sweep files refused."""
+resume after the driver is killed, failing points recorded, bad sweep files refused; and on
+a real multi-node cluster (--address): a worker node lost mid-sweep, the driver killed and
+rerun, nothing of the sweep left on the cluster."""
+import contextlib
 import json
 import os
 import shutil
@@ -84,7 +87,9 @@ def test_ray_equals_serial_and_leaves_nothing_running(tmp_path, ray_tmp):
     for k in a:
         assert a[k]["status"] == b[k]["status"] == "ok"
         for o in ("parallax_deg", "field_homogeneity", "power_on_object"):
-            assert a[k][o] == b[k][o], (k, o)
+            # not ==: a Ray task runs Dr.Jit with its CPU share of threads, the serial run
+            # with all cores, and Dr.Jit splits its reductions by the thread count
+            assert a[k][o] == pytest.approx(b[k][o], rel=1e-6), (k, o)
     csv = (tmp_path / "ray" / "results.csv").read_text().splitlines()
     assert len(csv) == 5 and csv[0].startswith("optics.mirror_alpha,device.focal_length_mm")
     assert (tmp_path / "ray" / "pareto.png").stat().st_size > 1000
@@ -199,3 +204,303 @@ objectives = ["parallax_deg"]
     rows = runs[0]
     best = min(rows, key=lambda r: r["parallax_deg"])
     assert best["point"]["device.focal_length_mm"] == max(fs[0])
+
+
+# ---------------------------------------------------------------------------------------
+# a real multi-node cluster (ray.cluster_utils.Cluster: a head and a worker node, each with
+# its own raylet, on this machine), joined with --address
+# ---------------------------------------------------------------------------------------
+SIX = '"optics.mirror_alpha" = [0.1, 0.15, 0.2, 0.25, 0.3, 0.35]'
+WAIT_S = 300  # bounds for what takes seconds on an idle machine (generous: a loaded one)
+GONE_S = 30  # the bound for Ray to stop a finished or dead driver's workers
+
+
+@contextlib.contextmanager
+def _cluster_env(tag):
+    """RAY_TMPDIR = ``tag`` (the nodes' sockets, logs and "current cluster" file, and a mark
+    their processes inherit) and no token authentication (it would create ~/.ray's token),
+    only around the calls that start or stop nodes, so that no other test's Ray sees them."""
+    keep = {k: os.environ.get(k) for k in ("RAY_TMPDIR", "RAY_AUTH_MODE")}
+    os.environ.update(RAY_TMPDIR=tag, RAY_AUTH_MODE="disabled")
+    try:
+        yield
+    finally:
+        for k, v in keep.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+class TwoNodes:
+    """A head (1 CPU) and a worker node (1 CPU)."""
+
+    def __init__(self, tag):
+        from ray.cluster_utils import Cluster
+        self.tag = tag
+        with _cluster_env(tag):
+            self.cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1},
+                                   enable_token_auth=False)
+        self.address = self.cluster.address
+        self.env = {**os.environ, "RAY_TMPDIR": tag, "RAY_AUTH_MODE": "disabled"}
+
+    def add_worker(self):
+        with _cluster_env(self.tag):
+            return self.cluster.add_node(num_cpus=1)
+
+    def worker(self):
+        """The worker node, added if there is none (a test before removed it)."""
+        return next(iter(self.cluster.worker_nodes), None) or self.add_worker()
+
+    def kill(self, node):
+        """The node lost: SIGKILL to its raylet and the other processes it started."""
+        with _cluster_env(self.tag):
+            self.cluster.remove_node(node, allow_graceful=False)
+
+    def shutdown(self):
+        with _cluster_env(self.tag):
+            self.cluster.shutdown()
+
+    def head_alive(self):
+        from catadioptric.sweep import _gcs_answers, _split
+        return (self.cluster.head_node is not None
+                and self.cluster.head_node.remaining_processes_alive()
+                and _gcs_answers(*_split(self.address)))
+
+
+def _holding(tag):
+    """Processes with a file open under ``tag`` (a Ray session's logs): Ray's processes of
+    that temp folder, whatever their title has done to their command line or environment."""
+    found = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        if int(pid) == os.getpid():
+            continue
+        try:
+            fds = os.listdir(f"/proc/{pid}/fd")
+        except OSError:
+            continue
+        for fd in fds:
+            try:
+                if os.readlink(f"/proc/{pid}/fd/{fd}").startswith(tag + "/"):
+                    found.append(pid)
+                    break
+            except OSError:
+                pass
+    return found
+
+
+@pytest.fixture(scope="module")
+def two_nodes():
+    """One cluster for this module's cluster tests (starting one takes seconds), in a temp
+    folder of its own; shut down at the end, also when a test fails, and then none of its
+    processes may be left."""
+    tag = tempfile.mkdtemp(prefix="rc", dir="/tmp")  # short: socket paths < 108 characters
+    nodes = None
+    try:
+        nodes = TwoNodes(tag)
+        yield nodes
+    finally:
+        if nodes is not None:
+            nodes.shutdown()
+        def left():
+            return sorted(set(_ray_processes(tag)) | set(_holding(tag)))
+        deadline = time.time() + GONE_S
+        while time.time() < deadline and left():
+            time.sleep(0.5)
+        remaining = left()
+        shutil.rmtree(tag, ignore_errors=True)
+        assert not remaining, _describe(remaining)
+
+
+class SerialRun:
+    """The six points of the cluster tests run one by one in one process (--serial), started
+    at once (it runs while the cluster starts), its rows when asked for."""
+
+    def __init__(self, d):
+        self.out, self.rows_ = d / "out", None
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "catadioptric.cli", "sweep", "--config",
+             str(_sweep_file(d, SIX)), "--out", str(self.out), "--serial", "--quiet"],
+            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+    def rows(self):
+        if self.rows_ is None:
+            err = self.proc.communicate(timeout=WAIT_S)[1]
+            assert self.proc.returncode == 0, err
+            self.rows_ = _results(self.out)
+        return self.rows_
+
+    def stop(self):
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.communicate()
+
+
+@pytest.fixture(scope="module")
+def serial_six(tmp_path_factory):
+    run = SerialRun(tmp_path_factory.mktemp("serial"))
+    yield run
+    run.stop()
+
+
+def _proc(pid):
+    """(parent pid, state, title, environment) of a process, or None once it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            title = f.read()
+        with open(f"/proc/{pid}/environ", "rb") as f:
+            env = f.read().split(b"\0")
+        return int(fields[1]), fields[0], title, env
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _marked(driver):
+    """Processes whose environment carries the marker of the sweep driven by ``driver``."""
+    mark = f"CATADIOPTRIC_SWEEP={driver}-".encode()
+    return [pid for pid in filter(str.isdigit, os.listdir("/proc"))
+            if (p := _proc(pid)) is not None and p[1] != "Z"
+            and any(e.startswith(mark) for e in p[3])]
+
+
+def _sweep_processes(driver, nodes):
+    """Processes of the sweep whose driver had pid ``driver``: on a joined cluster its job's
+    workers carry CATADIOPTRIC_SWEEP=<driver pid>-<ns> in their environment. Also, as the
+    sweeps are this cluster's only jobs, any job worker of its raylets (titled ray::…; not
+    the raylets' own agents), in case a worker's title had overwritten its environment."""
+    raylets = {n.all_processes["raylet"][0].process.pid for n in nodes.cluster.list_all_nodes()}
+    found = set(_marked(driver))
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        p = _proc(pid)
+        if p is not None and p[1] != "Z" and p[0] in raylets and p[2].startswith(b"ray::") \
+                and not p[2].startswith((b"ray::DashboardAgent", b"ray::RuntimeEnvAgent")):
+            found.add(pid)
+    return sorted(found)
+
+
+def _assert_none_left(driver, nodes):
+    deadline = time.time() + GONE_S
+    while time.time() < deadline and _sweep_processes(driver, nodes):
+        time.sleep(0.5)
+    left = _sweep_processes(driver, nodes)
+    assert not left, _describe(left)
+
+
+def _cached(out):
+    d = out / "points"
+    return sorted(p.name for p in d.iterdir() if p.suffix == ".json") if d.is_dir() else []
+
+
+def _start(f, out, nodes, log):
+    return subprocess.Popen([sys.executable, "-m", "catadioptric.cli", "sweep", "--config",
+                             str(f), "--out", str(out), "--address", nodes.address], cwd=ROOT,
+                            env=nodes.env, stdout=subprocess.DEVNULL, stderr=log)
+
+
+def _wait_until(cond, proc, what):
+    deadline = time.time() + WAIT_S
+    while not cond():
+        assert proc.poll() is None, f"the sweep ended (code {proc.returncode}) before {what}"
+        assert time.time() < deadline, f"no {what} within {WAIT_S} s"
+        time.sleep(0.1)
+
+
+def _running_on(node):
+    """Sweep tasks running now on ``node`` (workers whose parent is its raylet and whose
+    title names the task)."""
+    raylet = node.all_processes["raylet"][0].process.pid
+    found = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        p = _proc(pid)
+        if p is not None and p[0] == raylet and p[2].startswith(b"ray::_task"):
+            found.append(pid)
+    return found
+
+
+def _assert_equal_to_serial(rows, serial):
+    assert rows.keys() == serial.keys() and len(rows) == 6
+    for k, r in rows.items():
+        assert r["status"] == serial[k]["status"] == "ok", r
+        for o in ("parallax_deg", "field_homogeneity"):
+            # not ==: the tasks run Dr.Jit with 1 thread, the serial run with all cores
+            assert r[o] == pytest.approx(serial[k][o], rel=1e-6), (k, o)
+
+
+def test_cluster_a_worker_node_lost_mid_sweep(tmp_path, serial_six, two_nodes):
+    """--address: the worker node is removed while it computes a point; Ray retries that
+    point on the head, every point finishes with the serial run's objectives, the cluster
+    (its head) keeps running, and nothing of the sweep is left on it."""
+    worker = two_nodes.worker()
+    f = _sweep_file(tmp_path, SIX)
+    out = tmp_path / "out"
+    with open(tmp_path / "stderr", "w") as log:
+        proc = _start(f, out, two_nodes, log)
+        try:
+            _wait_until(lambda: _cached(out), proc, "cached point")
+            _wait_until(lambda: _running_on(worker), proc, "point on the worker node")
+            two_nodes.kill(worker)  # its raylet, and the point it computes
+            proc.wait(timeout=WAIT_S)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    err = (tmp_path / "stderr").read_text()
+    assert proc.returncode == 0, err
+    assert "6 points, 0 cached, 6 to compute" in err
+    _assert_equal_to_serial(_results(out), serial_six.rows())
+    _assert_none_left(proc.pid, two_nodes)
+    assert two_nodes.head_alive()
+
+
+def test_cluster_driver_killed_and_rerun(tmp_path, serial_six, two_nodes):
+    """--address: SIGKILL the driver once a point is cached: Ray stops its tasks' workers
+    (nothing of the sweep is left), the cluster keeps running, and a rerun against it
+    computes only the missing points, with the serial run's objectives."""
+    two_nodes.worker()  # the first test removed it
+    f = _sweep_file(tmp_path, SIX)
+    out = tmp_path / "out"
+    with open(tmp_path / "stderr", "w") as log:
+        proc = _start(f, out, two_nodes, log)
+        try:
+            _wait_until(lambda: _cached(out) and _marked(proc.pid), proc,
+                        "cached point while tasks run")
+            running = _marked(proc.pid)  # its job's workers, by the marker
+        finally:
+            proc.send_signal(signal.SIGKILL)
+            proc.wait()
+    assert running  # which Ray must now stop, as it stops a dead driver's workers
+    _assert_none_left(proc.pid, two_nodes)
+    cached = len(_cached(out))  # nothing of the sweep is left, so this no longer changes
+    assert 1 <= cached and not (out / "results.csv").exists()
+    assert two_nodes.head_alive()
+    with open(tmp_path / "stderr", "w") as log:
+        rerun = _start(f, out, two_nodes, log)
+        try:
+            rerun.wait(timeout=WAIT_S)
+        finally:
+            if rerun.poll() is None:
+                rerun.kill()
+                rerun.wait()
+    err = (tmp_path / "stderr").read_text()
+    assert rerun.returncode == 0, err
+    assert f"6 points, {cached} cached, {6 - cached} to compute" in err
+    _assert_equal_to_serial(_results(out), serial_six.rows())
+    _assert_none_left(rerun.pid, two_nodes)
+    assert two_nodes.head_alive()
+
+
+def test_no_cluster_at_the_address_is_a_one_line_error():
+    """Joining a cluster whose head is gone (e.g. rerunning before restarting it): Ray's
+    connect would wait forever; the sweep says so in one line (exit code 2) instead."""
+    import socket
+
+    from catadioptric.sweep import ClusterLost, _check_head
+    from simulator.errors import InputError
+    with socket.socket() as s:  # a port where nothing listens
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with pytest.raises(ClusterLost, match="no Ray cluster answers at .*:%d" % port) as e:
+        _check_head(f"127.0.0.1:{port}", wait_s=0.5)
+    assert isinstance(e.value, InputError) and "\n" not in str(e.value)
