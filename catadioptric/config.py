@@ -18,7 +18,6 @@ the simulator's own defaults where it has them. Paths in the file are relative t
 from __future__ import annotations
 
 import copy
-import math
 import os
 
 import tomllib
@@ -53,38 +52,31 @@ class ConfigError(InputError):
 
 
 # the value checks are the simulator's own (simulator/checks.py): one set for every file
-int_in, num, one_of = ck.int_in, ck.num, ck.one_of
-
-
-def num_list():
-    return ck.num_list(0, 1e6, open_lo=True)
-
-
 SCHEMA = {
-    "device": {"focal_length_mm": num(0, 1e4, open_lo=True),
-               "hole_radius_mm": num(0, 1e4),
-               "rim_radius_mm": num(0, 1e4, open_lo=True, optional=True)},
-    "basis": {"m": int_in(1, 100000), "delta_deg": num(0, 180, open_lo=True, open_hi=True)},
-    "camera": {"resolution": int_in(4, 8192), "field_mm": num(0, 1e3, open_lo=True),
-               "exposure": num(0, 1e12, open_lo=True), "full_well": num(0, 1e12),
-               "read_noise": num(0, 1e6), "bit_depth": int_in(0, 32),
-               "hdr_exposures": num_list()},
-    "projector": {"gamma": num(0.1, 10), "bits": int_in(0, 16),
-                  "true_gamma": num(0.1, 10, optional=True)},
-    "render": {"rung": one_of(*RUNGS), "spp": int_in(1, 1 << 20),
-               "emitter_samples": int_in(1, 4096), "max_depth": int_in(2, 64),
-               "envmap_width": int_in(8, 1 << 15), "series_spp": int_in(1, 1 << 20),
-               "label_supersample": int_in(1, 16)},
+    "device": {"focal_length_mm": ck.num(0, 1e4, open_lo=True),
+               "hole_radius_mm": ck.num(0, 1e4),
+               "rim_radius_mm": ck.num(0, 1e4, open_lo=True, optional=True)},
+    "basis": {"m": ck.int_in(1, 100000),
+              "delta_deg": ck.num(0, 180, open_lo=True, open_hi=True)},
+    "camera": {"resolution": ck.int_in(4, 8192), "field_mm": ck.num(0, 1e3, open_lo=True),
+               "exposure": ck.num(0, 1e12, open_lo=True), "full_well": ck.num(0, 1e12),
+               "read_noise": ck.num(0, 1e6), "bit_depth": ck.int_in(0, 32),
+               "hdr_exposures": ck.num_list(0, 1e6, open_lo=True)},
+    "projector": {"gamma": ck.num(0.1, 10), "bits": ck.int_in(0, 16),
+                  "true_gamma": ck.num(0.1, 10, optional=True)},
+    "render": {"rung": ck.one_of(*RUNGS), "spp": ck.int_in(1, 1 << 20),
+               "emitter_samples": ck.int_in(1, 4096), "max_depth": ck.int_in(2, 64),
+               "envmap_width": ck.int_in(8, 1 << 15), "series_spp": ck.int_in(1, 1 << 20),
+               "label_supersample": ck.int_in(1, 16)},
 }
 
 
 def check_section(cfg: dict, section: str, where: str) -> None:
     """Validate ``cfg[section]`` against :data:`SCHEMA` (one clear error naming the key)."""
-    for key, check in SCHEMA[section].items():
-        msg = check(cfg[section][key])
-        if msg:
-            raise ConfigError(f"{where}: [{section}] {key} = {cfg[section][key]!r}: must be "
-                              f"{msg}")
+    try:
+        ck.check_fields(cfg[section], SCHEMA[section], f"{where}: [{section}]")
+    except InputError as e:
+        raise ConfigError(str(e)) from None
     if section == "render" and cfg["render"]["envmap_width"] % 2:
         raise ConfigError(f"{where}: [render] envmap_width must be even")
 

@@ -83,7 +83,7 @@ def _check_transform(t, i):
             t["matrix"] = [x for row in m for x in row]
     if "scale" in t and ck.is_num(t["scale"]):
         t["scale"] = [t["scale"]] * 3
-    _check(t, {k: c for k, c in TRANSFORM_CHECKS.items()}, i, "transform.")
+    _check(t, TRANSFORM_CHECKS, i, "transform.")
     return {k: [float(x) for x in v] for k, v in t.items()}
 
 
@@ -108,8 +108,6 @@ def normalise(entries, *, base: str) -> dict:
         if not os.path.isfile(path):
             raise _err(i, f"mesh file not found: {path}")
         units = e.get("units", "mm")
-        if units not in UNITS:
-            raise _err(i, f"units must be one of {sorted(UNITS)}, got {units!r}")
         try:
             materials.lookup(e.get("material", "paint_matte"))
         except ValueError as err:
@@ -119,11 +117,9 @@ def normalise(entries, *, base: str) -> dict:
             raise _err(i, f"variation must be a table of {sorted(VARIATION_KEYS)}")
         _check(var, VARIATION_CHECKS, i, "variation.")
         label = e.get("label")
-        if label is not None and not (isinstance(label, str) and label):
-            raise _err(i, f"label must be a non-empty string, got {label!r}")
         name = e.get("name", f"object_{i}")
-        if not isinstance(name, str) or not name or name in names:
-            raise _err(i, f"name must be a unique non-empty string, got {name!r}")
+        if name in names:
+            raise _err(i, f"name must be unique, got {name!r} twice")
         names.add(name)
         if label is not None and label not in classes:
             classes.append(label)
