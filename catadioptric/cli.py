@@ -82,7 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "+ lens + mirror, and the gap to a distant-rung series")
     d.add_argument("--res", type=_positive_int, default=None, help="image size [px]")
     d.add_argument("--spp", type=_positive_int, default=None,
-                   help="samples per pixel of the per-pattern renders (default 64)")
+                   help="samples per pixel of the per-pattern renders: the uniform image, and the "
+                        "± patterns in two halves (default 256)")
     d.add_argument("--series-spp", type=_positive_int, default=None,
                    help="samples per pixel of the one-pass series (default 1024)")
     d.add_argument("--seed", type=_nonneg_int, default=1, help="render seed")

@@ -203,8 +203,9 @@ def optical_section(r) -> str:
     return ("<h2>Optical vs image-space scores</h2><p>Each feature's optical score "
             "s⁺g(L⁺) − s⁻g(L⁻), rendered twice with independent seeds, against G·w from the "
             "two halves of the series: the relative RMS difference (over the std of G·w) and "
-            "the bound 1.25·√(σ²<sub>optical</sub> + σ²<sub>image-space</sub>) from the two "
-            "renders of each side.</p>" + table(
+            "the bound from the two renders of each side: the mean squared difference may "
+            "exceed σ²<sub>optical</sub> + σ²<sub>image-space</sub> (per pixel, from the "
+            "two renders) by at most 4 standard errors of its mean over the pixels.</p>" + table(
                 ["feature", "relative RMS", "noise bound", "noise (optical)",
                  "noise (image space)", "within noise"], rows))
 

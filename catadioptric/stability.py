@@ -166,14 +166,14 @@ def render_scene(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> Rend
     Ga, Gb = (x.reshape(x.shape[0], -1).T[m] for x in (a, b))
     G = 0.5 * (Ga + Gb)
     y = setup.y
-    U = rr.pattern(sc.seed, 64).render([_uniform()])[0].ravel()[m]
+    U = rr.pattern(sc.seed, s.emitter_samples).render([_uniform()])[0].ravel()[m]
     fda = FDA(shrinkage=s.fda_shrinkage).fit(G, y)
     pca = PCA(n_components=3).fit(G)
     pairs = (pattern_pairs(fda.loadings_, setup.basis, prefix="fda_")
              + pattern_pairs(pca.loadings_, setup.basis, prefix="pca_"))
     log(f"  rendering {sum(p.n_images for p in pairs)} ± pattern images (2 seeds) …")
-    ra = rr.pattern(sc.seed + 1, s.optical_emitter_samples, spp=32)
-    rb = rr.pattern(sc.seed + 2, s.optical_emitter_samples, spp=32)
+    ra = rr.pattern(sc.seed + 1, s.optical_emitter_samples, spp=128)
+    rb = rr.pattern(sc.seed + 2, s.optical_emitter_samples, spp=128)
     parts_all = [p for pair in pairs for p in pair.patterns]
     ia = ra.render(parts_all)
     ib = rb.render(parts_all)

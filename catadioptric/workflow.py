@@ -133,10 +133,17 @@ def check_classes(setup: Setup, *, minimum: int = 2) -> None:
 class DemoSettings:
     """What the demo and report render and fit (the scene comes from the scene file)."""
 
-    spp: int = 64  # per-pattern renders (uniform image, optical patterns)
+    #: per-pattern renders (uniform image; the ± patterns, two seeds of spp/2 each)
+    spp: int = 256
     series_spp: int = 1024  # the one-pass basis series
-    emitter_samples: int = 16  # uniform image: light samples per camera sample
-    optical_emitter_samples: int = 128  # the broad ± patterns: light samples
+    #: light samples per camera sample: the uniform image, the broad ± patterns. Few light
+    #: samples over many camera samples: on the distant rung, ``direct`` unrolls its light
+    #: samples into one kernel (128 → 56 000 operations, traced and generated anew for
+    #: every pattern), and the pixel footprint needs camera samples too. Measured on the
+    #: default board at 32² (Intel Xeon 2.0 GHz, 2 cores, per ± pattern): light × camera
+    #: samples 128 × 32 → noise 1.53 % in 2.0 s, 8 × 128 → 1.48 % in 0.31 s.
+    emitter_samples: int = 4
+    optical_emitter_samples: int = 8
     fda_shrinkage: float = 0.3
     pca_components: int = 3
     n_splits: int = 10

@@ -42,35 +42,47 @@ def relative_rms_difference(optical: np.ndarray, digital: np.ndarray, mask=None)
     return float(np.sqrt(np.mean((o - d) ** 2)) / sd)
 
 
-#: RMS over ≥ 500 pixels has a relative standard error ≈ 1/√(2n) ≲ 3 % for Gaussian noise,
-#: roughly doubled by heavy-tailed Monte Carlo noise: 1.25 allows ≈ 5 standard errors.
-NOISE_FACTOR = 1.25
+#: One-sided bound in standard errors of the mean excess (``optical_check``): a pass
+#: needs the mean squared difference within Z_BOUND standard errors of the noise it should
+#: have. Under agreement the excess is a mean over n pixels (CLT): P(fail) ≈ 3e-5 at 4.
+Z_BOUND = 4.0
 
 
 def optical_check(optical_a, optical_b, digital_a, digital_b, mask=None, *,
-                  factor: float = NOISE_FACTOR) -> dict:
+                  z: float = Z_BOUND) -> dict:
     """Optical against image-space scores with a bound derived from two renders of each.
 
     ``optical_a/b``: the optical score image from two independent renders (seeds); the
-    estimate is their mean. ``digital_a/b``: G·w from two independent series. Half the mean
-    squared difference of two renders is the noise variance of one; of the mean it is a
-    quarter. If the two sides agree in expectation, RMS(optical − digital) ≈
-    √(σ²_opt + σ²_dig) of the means, and the check passes when the measured relative RMS
-    (over std of the image-space score, :func:`relative_rms_difference`) is within
-    ``factor`` times that. Returns ``relative_rms``, ``bound``, ``noise_optical``,
-    ``noise_digital`` (relative), ``passed``."""
+    estimate is their mean. ``digital_a/b``: G·w from two independent series. Per pixel i,
+    with the means o_i, g_i and the two-render estimate of their noise variance
+    v_i = ((a_i − b_i)²_opt + (a_i − b_i)²_dig)/4 (a quarter of the squared difference of
+    two renders is the variance of their mean), agreement in expectation means
+    E[(o_i − g_i)²] = E[v_i]: the check passes when the mean excess
+    e = mean_i[(o_i − g_i)² − v_i] is at most ``z`` standard errors of that mean
+    (std_i / √n: heavy-tailed Monte Carlo noise widens it by what the pixels themselves
+    show, rather than by an assumed factor). Returns ``relative_rms`` (RMS(o − g) over the
+    std of the image-space score), ``bound`` (the largest relative RMS that passes),
+    ``noise_optical``, ``noise_digital`` (relative noise of the means), ``excess_z`` (e in
+    standard errors) and ``passed``."""
     arrs = [np.asarray(a, dtype=float) for a in (optical_a, optical_b, digital_a, digital_b)]
     if mask is not None:
         arrs = [a[mask] for a in arrs]
-    oa, ob, da, db = arrs
+    oa, ob, da, db = (a.ravel() for a in arrs)
+    n = oa.size
+    if n < 30:
+        raise InputError(f"the optical check needs >= 30 scored pixels, got {n}")
     opt, dig = 0.5 * (oa + ob), 0.5 * (da + db)
     sd = dig.std()
     if sd == 0:
         raise InputError("the image-space score is constant: relative difference undefined")
-    var_opt = np.mean((oa - ob) ** 2) / 4
-    var_dig = np.mean((da - db) ** 2) / 4
-    rel = float(np.sqrt(np.mean((opt - dig) ** 2)) / sd)
-    bound = float(factor * np.sqrt(var_opt + var_dig) / sd)
+    v_opt, v_dig = (oa - ob) ** 2 / 4, (da - db) ** 2 / 4
+    d2 = (opt - dig) ** 2
+    excess = d2 - v_opt - v_dig
+    se = float(excess.std(ddof=1) / np.sqrt(n))
+    rel = float(np.sqrt(d2.mean()) / sd)
+    bound = float(np.sqrt(max(v_opt.mean() + v_dig.mean() + z * se, 0.0)) / sd)
+    ez = float(excess.mean() / se) if se > 0 else 0.0
     return {"relative_rms": rel, "bound": bound,
-            "noise_optical": float(np.sqrt(var_opt) / sd),
-            "noise_digital": float(np.sqrt(var_dig) / sd), "passed": bool(rel <= bound)}
+            "noise_optical": float(np.sqrt(v_opt.mean()) / sd),
+            "noise_digital": float(np.sqrt(v_dig.mean()) / sd), "excess_z": round(ez, 3),
+            "passed": bool(rel <= bound)}

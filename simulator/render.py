@@ -87,7 +87,8 @@ class Renderer:
         under cap patterns, so N > 1 buys noise more cheaply than spp (≈ 2× at equal noise
         on the PCB). Interreflection on the PCB is ≤ 0.6 % of the substrate's radiance under
         uniform light (0.1 % on the metals), which direct-only rendering leaves out. Device
-        rung, camera side: projector-plane samples per camera sample (default 1).
+        rung, camera side: projector-plane samples per camera sample (default 1), drawn as
+        that many camera samples of one point each (``device_pattern``'s ``samples``).
     method:
         Device rung only: ``"light_tracer"`` (default) or ``"camera_side"``.
     mirror_scatters:
@@ -195,7 +196,8 @@ class Renderer:
                     "splatting: not bit-reproducible")
         else:
             what = (f"device_pattern (camera side, {self.emitter_samples or 1} projector "
-                    f"samples, {self.integrator.mirror_scatters} scattering events)")
+                    f"samples per pixel sample, {self.integrator.mirror_scatters} scattering "
+                    "events)")
         return {"renderer": "per pattern", "integrator": what, "spp": self.spp,
                 "seed": self.seed, "deterministic": self.deterministic,
                 "sampler": getattr(self.scene, "sampler", "independent"), **versions()}

@@ -22,7 +22,8 @@ def test_demo_end_to_end(small_demo):
     assert s["classes"] == ["substrate", "silver", "gold"]
     assert set(s["optical_vs_digital"]) == {"fda_1", "fda_2", "pca_1", "pca_2", "pca_3"}
     # optical = image-space within the bound derived from the two renders of each side
-    # (features.optical.optical_check: 1.25 × the noise of the difference of the means)
+    # (features.optical.optical_check: the mean squared difference within 4 standard errors
+    # of the two-render noise of the means)
     for name, c in s["optical_vs_digital"].items():
         assert c["passed"] and c["relative_rms"] <= c["bound"], (name, c)
         assert c["bound"] < 1.0, (name, c)  # the scores carry signal above the noise
@@ -62,7 +63,7 @@ def test_demo_device_rung(tmp_path):
     """The slice on the device rung: series and optical images through projector, lens and
     mirror (camera side), with the gap to a distant-rung series beside them."""
     out = tmp_path / "dev"
-    r = run("demo", "--rung", "device", "--out", str(out), "--res", "24", "--spp", "16",
+    r = run("demo", "--rung", "device", "--out", str(out), "--res", "24", "--spp", "64",
             "--series-spp", "128", "--m", "12", "--delta", "25", "--quiet")
     assert r.returncode == 0, r.stderr
     s = json.loads((out / "summary.json").read_text())

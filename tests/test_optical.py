@@ -73,3 +73,51 @@ def test_bound_has_power(data):
     wrong = pair.scale_pos * imgs[0] - 0.9 * pair.scale_neg * imgs[1]
     bound, dig, _ = _bound(data, k)
     assert np.sqrt(np.mean((wrong[data["mask"]] - dig) ** 2)) > bound
+
+
+def _synthetic(rng, n, noise, *, bias=0.0, tails=None):
+    """Two renders of each side of a score image: truth t (std 1), per-pixel noise scale
+    varying 10× over the image, Gaussian or Student-t (``tails`` degrees of freedom, unit
+    variance) — the heavy tails of glossy Monte Carlo estimates."""
+    t = rng.standard_normal(n)
+    scale = noise * np.exp(rng.uniform(-1.15, 1.15, n))
+
+    def draw():
+        if tails is None:
+            return rng.standard_normal(n)
+        return rng.standard_t(tails, n) / np.sqrt(tails / (tails - 2))
+    o = [t + bias + scale * draw() for _ in range(2)]
+    g = [t + scale * draw() for _ in range(2)]
+    return o[0], o[1], g[0], g[1]
+
+
+@pytest.mark.parametrize("tails", [None, 2.5])
+def test_optical_check_is_calibrated_and_has_power(tails):
+    """The check's bound against an oracle: synthetic scores whose truth is known, over the
+    283 scored pixels of a 24² device-rung demo. With agreement (no bias) it passes in all
+    of 400 trials (its nominal false-alarm rate is 3e-5 per trial, so a failure here is a
+    broken bound, not bad luck), for Gaussian noise and for Student-t noise with 2.5
+    degrees of freedom (heavy tails: the device rung's differences show sample kurtoses of
+    14–60); with a bias equal to the RMS noise of the difference of the means (0.15 here:
+    E[scale²] = 0.01·sinh(2.3)/2.3) it fails in at least 90 % of them (measured 92.8 / 92.5 %;
+    the old rule, 1.25 × the two-render noise: 97.5 / 95.5 %, at the price of false alarms:
+    it passed 99.5 / 99.75 % of the null trials here, and failed 1 of 4 device-rung demos
+    at 24² (seed pairs of the series) that the new rule passes). Deterministic (fixed
+    seeds)."""
+    from features.optical import optical_check
+    rng = np.random.default_rng(7)
+    n, noise = 283, 0.1
+    ok = [optical_check(*_synthetic(rng, n, noise, tails=tails))["passed"]
+          for _ in range(400)]
+    assert all(ok), ok.count(False)
+    caught = [not optical_check(*_synthetic(rng, n, noise, bias=0.15, tails=tails))["passed"]
+              for _ in range(400)]
+    assert np.mean(caught) >= 0.90, np.mean(caught)
+
+
+def test_optical_check_refuses_too_few_pixels():
+    from features.optical import optical_check
+    from simulator.errors import InputError
+    a = np.arange(10.0)
+    with pytest.raises(InputError, match="30 scored pixels"):
+        optical_check(a, a, a, a)
