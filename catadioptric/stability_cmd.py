@@ -48,11 +48,7 @@ def add_arguments(p):
 
 
 def cmd_stability(args) -> int:
-    from simulator.io import write_json
-
-    from .series_cmd import scene_config
-    from .stability import StabilityConfig, run_stability
-    from .stability_figures import NAMES, write_charts
+    from .stability_config import StabilityConfig
 
     overrides = {k: v for k, v in (("maps", args.maps), ("read_noise", args.read_noise),
                                    ("full_well", args.full_well), ("bits", args.bits),
@@ -63,7 +59,12 @@ def cmd_stability(args) -> int:
     sc = (StabilityConfig.quick(**overrides) if args.quick
           else StabilityConfig(**overrides)).check()
     out = check_output_dir(args.out, what="--out")
+    from .series_cmd import scene_config
     cfg = scene_config(argparse.Namespace(scene=args.scene))
+    from simulator.io import write_json
+
+    from .stability import run_stability
+    from .stability_figures import NAMES, write_charts
     log = (lambda *a: None) if args.quiet else (
         lambda *a: print(*a, file=sys.stderr, flush=True))
     result = run_stability(cfg, sc, log=log)

@@ -155,15 +155,14 @@ def paraboloid_mesh(geometry: DeviceGeometry, *, rings: int = 160, segments: int
     verts = np.stack([x, y, z], -1).reshape(-1, 3)
     n = -np.stack([x / (2 * f), y / (2 * f), np.ones_like(x)], -1).reshape(-1, 3)
     n /= np.linalg.norm(n, axis=1, keepdims=True)
-    faces = []
-    for i in range(rings - 1):
-        for j in range(segments):
-            a = i * segments + j
-            b = i * segments + (j + 1) % segments
-            c, d = a + segments, b + segments
-            faces += [[a, b, c], [b, d, c]]  # winding: geometric normal toward F too
+    i, j = np.meshgrid(np.arange(rings - 1), np.arange(segments), indexing="ij")
+    a = i * segments + j
+    b = i * segments + (j + 1) % segments
+    c, d = a + segments, b + segments
+    # two triangles per quad, quad by quad; winding: geometric normal toward F too
+    faces = np.stack([np.stack([a, b, c], -1), np.stack([b, d, c], -1)], -2).reshape(-1, 3)
     import trimesh  # imported here: loading a scene file must not wait for it
-    mesh = trimesh.Trimesh(verts, np.array(faces), vertex_normals=n, process=False)
+    mesh = trimesh.Trimesh(verts, faces, vertex_normals=n, process=False)
     return mesh
 
 

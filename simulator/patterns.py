@@ -320,10 +320,15 @@ class _CoverageRaster:
         u = direction(theta, phi)
         half = 0.5 * b.delta
         rows, cols, vals = [], [], []
+        # cells farther than half + radius from a cap's centre are neither inside nor on its
+        # edge: a dot product rules them out (with a margin), arccos runs on the rest only
+        near_cos = math.cos(min(half + float(np.max(radius)) + 1e-6, math.pi))
         for j, c in enumerate(b.centres):
-            d = np.arccos(np.clip(u @ c, -1.0, 1.0))
-            inside = np.flatnonzero(d + radius <= half)
-            edge = np.flatnonzero(np.abs(d - half) < radius)
+            cand = np.flatnonzero(u @ c >= near_cos)
+            d = np.arccos(np.clip(u[cand] @ c, -1.0, 1.0))
+            rc = radius[cand]
+            inside = cand[d + rc <= half]
+            edge = cand[np.abs(d - half) < rc]
             vals_in = self.band[inside]
             if edge.size:
                 th, ph = self._subsamples(edge, self.supersample)
