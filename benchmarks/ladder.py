@@ -25,13 +25,13 @@ import time
 
 import numpy as np
 
-from scenes.pcb import PCB
-from simulator.geometry import DeviceGeometry
-from simulator.io import atomic_path, write_json
-from simulator.patterns import BasisPatterns, basis_series
-from simulator.render import OnePassRenderer, Renderer
-from simulator.runtime import mi
-from simulator.scene import DeviceScene, DistantScene
+from catadioptric.scenes.pcb import PCB
+from catadioptric.simulator.geometry import DeviceGeometry
+from catadioptric.simulator.io import atomic_path, write_json
+from catadioptric.simulator.patterns import BasisPatterns, basis_series
+from catadioptric.simulator.render import OnePassRenderer, Renderer
+from catadioptric.simulator.runtime import mi
+from catadioptric.simulator.scene import DeviceScene, DistantScene
 
 CAPS = [0, 1, 20, 21, 50, 51]
 

@@ -33,13 +33,13 @@ import time
 
 import numpy as np
 
-from scenes.pcb import LABELS, PCB
-from simulator.geometry import DeviceGeometry
-from simulator.io import write_json
-from simulator.patterns import BasisPatterns, basis_series
-from simulator.render import OnePassRenderer, Renderer
-from simulator.runtime import dr, mi
-from simulator.scene import DeviceScene, DistantScene
+from catadioptric.scenes.pcb import LABELS, PCB
+from catadioptric.simulator.geometry import DeviceGeometry
+from catadioptric.simulator.io import write_json
+from catadioptric.simulator.patterns import BasisPatterns, basis_series
+from catadioptric.simulator.render import OnePassRenderer, Renderer
+from catadioptric.simulator.runtime import dr, mi
+from catadioptric.simulator.scene import DeviceScene, DistantScene
 
 CAPS = [0, 1, 20, 21, 50, 51]  # two caps on each of rings 1, 3, 4
 SEEDS = (1, 2, 3)
@@ -259,7 +259,7 @@ def charts(r, out):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from simulator.io import atomic_path
+    from catadioptric.simulator.io import atomic_path
     fig, axes = plt.subplots(1, 4, figsize=(21, 4.4))
     for ax, cls in zip(axes[:3], LABELS):
         for i, (name, pts) in enumerate(r["curves"].items()):

@@ -13,7 +13,7 @@ import argparse
 import os
 import sys
 
-from simulator.errors import InputError
+from catadioptric.simulator.errors import InputError
 
 BUG_REPORT = ("catadioptric: this is a bug, not a problem with your input; please report it "
               "with the command line and the traceback above")
@@ -314,7 +314,7 @@ def _dispatch(args) -> int:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     if args.variant:
-        os.environ["CATADIOPTRIC_VARIANT"] = args.variant  # read by simulator.runtime
+        os.environ["CATADIOPTRIC_VARIANT"] = args.variant  # read by catadioptric.simulator.runtime
     from .progress import interruptible
     try:
         with interruptible():

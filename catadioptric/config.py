@@ -2,13 +2,13 @@
 
 A scene file has optional sections; every key is optional and unknown keys are errors:
 
-- ``[device]`` (the paraboloid, :class:`simulator.geometry.DeviceGeometry`), ``[optics]``
-  (device rung, :class:`simulator.device.DeviceOptics`), ``[basis]`` (m caps of δ),
+- ``[device]`` (the paraboloid, :class:`catadioptric.simulator.geometry.DeviceGeometry`), ``[optics]``
+  (device rung, :class:`catadioptric.simulator.device.DeviceOptics`), ``[basis]`` (m caps of δ),
   ``[camera]``, ``[projector]``, ``[render]``;
-- the object, one of: ``[pcb]`` (the built-in synthetic board, :class:`scenes.pcb.PCBParams`,
-  every seed settable), ``[gerber]`` (a board from Gerber layers, :mod:`scenes.gerber`), or
+- the object, one of: ``[pcb]`` (the built-in synthetic board, :class:`catadioptric.scenes.pcb.PCBParams`,
+  every seed settable), ``[gerber]`` (a board from Gerber layers, :mod:`catadioptric.scenes.gerber`), or
   any number of ``[[object]]`` entries (meshes with materials and labels,
-  :mod:`scenes.objects`). None of them: the built-in PCB;
+  :mod:`catadioptric.scenes.objects`). None of them: the built-in PCB;
 - ``description``: free text (what the scene is for).
 
 :data:`DEFAULTS` holds every default the application uses for the scene — the device
@@ -22,11 +22,11 @@ import os
 
 import tomllib
 
-from simulator import checks as ck
-from simulator.device import DeviceOptics
-from simulator.errors import InputError
-from simulator.geometry import DeviceGeometry
-from simulator.patterns import DEFAULT_DELTA_DEG, DEFAULT_M
+from catadioptric.simulator import checks as ck
+from catadioptric.simulator.device import DeviceOptics
+from catadioptric.simulator.errors import InputError
+from catadioptric.simulator.geometry import DeviceGeometry
+from catadioptric.simulator.patterns import DEFAULT_DELTA_DEG, DEFAULT_M
 
 _G = DeviceGeometry()
 
@@ -119,7 +119,7 @@ def load_scene_config(path: str | None = None) -> dict:
     """A validated configuration: the scene file ``path`` (None: the defaults and the
     built-in PCB) over :data:`DEFAULTS`. The object goes to ``cfg["object"]``:
     ``{"kind": "pcb"|"gerber"|"meshes", ...}`` (normalised by :mod:`scenes`)."""
-    from scenes import normalise_object
+    from catadioptric.scenes import normalise_object
 
     cfg = copy.deepcopy(DEFAULTS)
     cfg["description"] = ""

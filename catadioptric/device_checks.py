@@ -22,11 +22,11 @@ import dataclasses
 
 import numpy as np
 
-from simulator import validation as val
-from simulator.calibration import Calibration
-from simulator.device import DeviceOptics, trace_phi
-from simulator.geometry import DeviceGeometry
-from simulator.patterns import BasisPatterns
+from catadioptric.simulator import validation as val
+from catadioptric.simulator.calibration import Calibration
+from catadioptric.simulator.device import DeviceOptics, trace_phi
+from catadioptric.simulator.geometry import DeviceGeometry
+from catadioptric.simulator.patterns import BasisPatterns
 
 #: The field must stay within this fraction of its centre value over the object.
 HOMOGENEITY_TOLERANCE = 0.05
@@ -128,7 +128,7 @@ def calibration_checks(g, optics, basis, *, quick: bool) -> dict:
 
 
 def lens_check(g, optics, basis, ideal_ptracer: dict, ideal_caps, *, quick: bool) -> dict:
-    from simulator.fresnel_lens import trace_lens
+    from catadioptric.simulator.fresnel_lens import trace_lens
     lens = trace_lens(n_rays=5000 if quick else 40000, aperture_mm=g.rim_radius_mm,
                       focal_length_mm=optics.lens_focal_length_mm,
                       radius_mm=optics.lens_radius_mm, pitch_mm=optics.lens_pitch_mm,

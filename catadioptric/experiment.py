@@ -23,12 +23,12 @@ import math
 
 import numpy as np
 
-from features import FDA, NMF, PCA
-from features.evaluation import (KMeansClassifier, cross_validated_accuracy,
+from catadioptric.features import FDA, NMF, PCA
+from catadioptric.features.evaluation import (KMeansClassifier, cross_validated_accuracy,
                                  cross_validated_curve)
-from features.optical import optical_scores, pattern_pairs
-from features.selection import ForwardSelection
-from simulator.patterns import uniform_pattern
+from catadioptric.features.optical import optical_scores, pattern_pairs
+from catadioptric.features.selection import ForwardSelection
+from catadioptric.simulator.patterns import uniform_pattern
 
 from .outputs import se
 from .workflow import Renderers, build_setup, image_counts

@@ -13,10 +13,10 @@ import time
 
 
 def cmd_validate_geometry(args) -> int:
-    from simulator.device import DeviceOptics, paraboloid_mesh
-    from simulator.geometry import DeviceGeometry
-    from simulator.io import atomic_path, write_json
-    from simulator.patterns import BasisPatterns
+    from catadioptric.simulator.device import DeviceOptics, paraboloid_mesh
+    from catadioptric.simulator.geometry import DeviceGeometry
+    from catadioptric.simulator.io import atomic_path, write_json
+    from catadioptric.simulator.patterns import BasisPatterns
 
     from .device_checks import validate_device
     from .device_figures import write_charts

@@ -12,7 +12,7 @@ import sys
 def collected_warnings(*, quiet: bool = False):
     """Route Mitsuba's log through a collector while the block runs; afterwards print each
     distinct warning once (``quiet``: not at all). Errors still raise as usual."""
-    from simulator.runtime import mi
+    from catadioptric.simulator.runtime import mi
     logger = mi.logger() if hasattr(mi, "logger") else mi.Thread.thread().logger()
     counts: collections.Counter = collections.Counter()
 

@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 
-from simulator.io import write_json, write_npz
+from catadioptric.simulator.io import write_json, write_npz
 
 ACCURACY_PROTOCOL = (
     "{folds}-fold stratified cross-validation over the scored pixels (one class, not mixed, "
@@ -24,8 +24,8 @@ def versions() -> dict:
     metadata: no package is imported for it)."""
     from importlib import metadata
 
-    from simulator import __version__
-    from simulator.runtime import dr, mi
+    from catadioptric.simulator import __version__
+    from catadioptric.simulator.runtime import dr, mi
 
     def dist(name):
         try:
@@ -100,9 +100,9 @@ def optical_table(check: dict) -> str:
 
 def demo_figures(out: str, setup, series, patterns, optical, settings) -> dict:
     """The demo's PNG figures (paper Figure 3); returns {name: file name}."""
-    from features.evaluation import KMeansClassifier
-    from simulator.patterns import ProjectorRaster
-    from simulator.scene import MIXED
+    from catadioptric.features.evaluation import KMeansClassifier
+    from catadioptric.simulator.patterns import ProjectorRaster
+    from catadioptric.simulator.scene import MIXED
 
     from . import figures
 

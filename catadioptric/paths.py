@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import os
 
-from simulator.errors import InputError
+from catadioptric.simulator.errors import InputError
 
 
 def _writable_folder(folder: str, what: str) -> None:

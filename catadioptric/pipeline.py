@@ -13,7 +13,7 @@ import sys
 
 import numpy as np
 
-from simulator.errors import InputError
+from catadioptric.simulator.errors import InputError
 
 from . import outputs
 from .progress import Progress

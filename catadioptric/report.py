@@ -12,7 +12,7 @@ import sys
 
 import numpy as np
 
-from simulator.io import write_json
+from catadioptric.simulator.io import write_json
 
 from . import figures, outputs
 from .experiment import ReportConfig, accuracy_curves, check_claims, second_object
@@ -44,7 +44,7 @@ def load_demo(out: str, scene: str | None, *, quiet: bool):
 
 
 def outputs_default(x):
-    from simulator.io import _jsonable
+    from catadioptric.simulator.io import _jsonable
     return _jsonable(x)
 
 
@@ -114,11 +114,11 @@ def run_report(out: str, *, scene: str | None = None, cfg: ReportConfig = Report
 def report_extras(out, setup, series, settings, stability, sweeps) -> dict:
     """The relighting data, the device drawing, and the stability and sweep results that
     exist."""
-    from features import FDA, PCA
-    from features.optical import pattern_pairs
+    from catadioptric.features import FDA, PCA
+    from catadioptric.features.optical import pattern_pairs
 
     from .device_figures import device_drawing
-    from simulator.device import DeviceOptics
+    from catadioptric.simulator.device import DeviceOptics
     G = series.reshape(series.shape[0], -1).T[setup.mask]
     fda = FDA(shrinkage=settings.fda_shrinkage).fit(G, setup.y)
     pca = PCA(n_components=min(settings.pca_components, G.shape[1])).fit(G)
@@ -148,9 +148,9 @@ def report_extras(out, setup, series, settings, stability, sweeps) -> dict:
 
 
 def report_figures(out, setup, acc, cross, settings, *, n) -> dict:
-    from features import FDA, PCA
-    from features.optical import pattern_pairs
-    from simulator.patterns import ProjectorRaster
+    from catadioptric.features import FDA, PCA
+    from catadioptric.features.optical import pattern_pairs
+    from catadioptric.simulator.patterns import ProjectorRaster
     paths = {}
     fig, axes = figures.plt.subplots(1, 2, figsize=(13, 4.4))
     figures.accuracy_chart(None, acc, n=n, title="cross-validated, one object", ax=axes[0])

@@ -17,7 +17,7 @@ import sys
 
 import numpy as np
 
-from simulator.errors import InputError
+from catadioptric.simulator.errors import InputError
 
 from .config import LIMITS, ConfigError, check, estimate, load_scene_config
 from .outputs import versions
@@ -82,7 +82,7 @@ def parse_patterns(spec: str, basis):
     row is split into a ± pair (eqs. 15–16).
 
     Returns (patterns, description for the metadata)."""
-    from simulator.patterns import Pattern, basis_series, split_pattern, uniform_pattern
+    from catadioptric.simulator.patterns import Pattern, basis_series, split_pattern, uniform_pattern
 
     if spec == "uniform":
         return [uniform_pattern()], {"kind": "uniform"}
@@ -174,7 +174,7 @@ def scene_config(args) -> dict:
 
 
 def camera_model(cfg):
-    from simulator.camera import CameraModel
+    from catadioptric.simulator.camera import CameraModel
     c = cfg["camera"]
     return CameraModel(exposure=c["exposure"], full_well=c["full_well"],
                        read_noise=c["read_noise"], bit_depth=c["bit_depth"],
@@ -233,7 +233,7 @@ def choose_method(args, setup, patterns) -> str:
 
 
 def make_renderer(method, setup, cfg, seed):
-    from simulator.render import OnePassRenderer, Renderer
+    from catadioptric.simulator.render import OnePassRenderer, Renderer
     r = cfg["render"]
     device = setup.rung in ("device", "collimated")
     if method == "one-pass":
@@ -257,7 +257,7 @@ def render_images(method, renderer, patterns, parts, *, quiet: bool,
         with Progress(n, "rendering (one pass)", unit="row", quiet=quiet) as bar:
             return renderer.render_basis(parts=parts, progress=bar.update,
                                          rows_per_part=rows_per_part)
-    from simulator.series import render_resumable
+    from catadioptric.simulator.series import render_resumable
     with Progress(len(patterns), "rendering", unit="pattern", quiet=quiet) as bar:
         return render_resumable(renderer, patterns, parts, progress=bar.update)
 
@@ -295,7 +295,7 @@ def choose_rung(cfg, *, bound: float, table_path: str | None, quiet: bool) -> di
     if not np.any(lab >= 0):
         raise InputError("--rung auto: the scene has no labelled pixels to size the object by")
     radius = float(np.hypot(pts[lab >= 0, 0], pts[lab >= 0, 1]).max())
-    from simulator.device import DeviceOptics
+    from catadioptric.simulator.device import DeviceOptics
     f0 = cfg["device"]["focal_length_mm"]
     a0 = DeviceOptics.from_dict(cfg["optics"]).mirror_alpha
     fk = min(table, key=lambda k: abs(float(k) - f0))
@@ -317,9 +317,9 @@ def choose_rung(cfg, *, bound: float, table_path: str | None, quiet: bool) -> di
 
 
 def cmd_render(args) -> int:
-    from simulator.exr import write_series
-    from simulator.io import remove_stale_temps
-    from simulator.series import SeriesParts
+    from catadioptric.simulator.exr import write_series
+    from catadioptric.simulator.io import remove_stale_temps
+    from catadioptric.simulator.series import SeriesParts
 
     from .mitsuba_log import collected_warnings
     from .workflow import build_setup
@@ -401,7 +401,7 @@ def cmd_info(args) -> int:
     if args.file is None and args.scene is None:
         raise InputError("info: give a series file, or --scene FILE")
     if args.file is not None:
-        from simulator.exr import read_series
+        from catadioptric.simulator.exr import read_series
         images, names, labels, meta = read_series(args.file)
         if not names:
             print(f"{args.file}: a catadioptric series with no pattern channels")
@@ -446,8 +446,8 @@ def describe_scene(setup) -> str:
 
 def cmd_export(args) -> int:
     """Write DIR/scene.xml (plain Mitsuba 3), DIR/meshes/*.ply and DIR/textures/*.exr."""
-    from simulator.export import write_scene_xml
-    from simulator.patterns import uniform_pattern
+    from catadioptric.simulator.export import write_scene_xml
+    from catadioptric.simulator.patterns import uniform_pattern
 
     from .workflow import build_setup
     out = check_output_dir(args.out, what="--out")
@@ -473,7 +473,7 @@ def cmd_export(args) -> int:
 def cmd_mitsuba(args) -> int:
     """Mitsuba's own command line with the libLLVM this package found (Debian 12's default
     one crashes the LLVM backend); the variant defaults to ``llvm_ad_mono``."""
-    from simulator import _llvm
+    from catadioptric.simulator import _llvm
     _llvm.configure()
     from mitsuba.cli import _main
     argv = list(args.mitsuba_args)
@@ -491,10 +491,10 @@ def cmd_mitsuba(args) -> int:
 def cmd_fit(args) -> int:
     """Fit FDA/PCA/NMF/FS on a rendered basis series; write the weights (k × m) as JSON
     that ``render --patterns`` takes."""
-    from features import FDA, NMF, PCA
-    from features.selection import ForwardSelection
-    from simulator.exr import read_series
-    from simulator.io import write_json
+    from catadioptric.features import FDA, NMF, PCA
+    from catadioptric.features.selection import ForwardSelection
+    from catadioptric.simulator.exr import read_series
+    from catadioptric.simulator.io import write_json
 
     out = check_output_file(args.out, suffix=".json", what="--out")
     images, names, labels, meta = read_series(args.series)
@@ -564,7 +564,7 @@ def score_images(images, names, meta) -> tuple[np.ndarray, list[str]]:
 
 def cmd_score(args) -> int:
     """A rendered pattern file → score images: ``DIR/scores.exr`` and one PNG per score."""
-    from simulator.exr import read_series, write_series
+    from catadioptric.simulator.exr import read_series, write_series
 
     from . import figures
     out = check_output_dir(args.out, what="--out")

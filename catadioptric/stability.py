@@ -5,7 +5,7 @@ than one point of its best accuracy, or where optical ≠ image-space beyond noi
 
 a. :func:`map_camera` — camera noise (read noise × full well) at a fixed budget: score SNR
    and accuracy, optical (noisy ± captures) against image-space (noisy basis captures, then
-   G·w): the multiplexing gain, against the prediction of :mod:`simulator.capture`;
+   G·w): the multiplexing gain, against the prediction of :mod:`catadioptric.simulator.capture`;
 b. :func:`map_projector` — projector bit depth and a gamma mismatch: optical-score error and
    accuracy;
 c. :func:`map_device` — object size and displacement from F on the device rung for three f
@@ -33,11 +33,11 @@ import time
 
 import numpy as np
 
-from features import FDA, PCA
-from features.evaluation import KMeansClassifier, cross_validated_accuracy
-from features.optical import pattern_pairs
-from simulator.capture import Sensor, capture, exposures, predicted_variance
-from simulator.errors import InputError
+from catadioptric.features import FDA, PCA
+from catadioptric.features.evaluation import KMeansClassifier, cross_validated_accuracy
+from catadioptric.features.optical import pattern_pairs
+from catadioptric.simulator.capture import Sensor, capture, exposures, predicted_variance
+from catadioptric.simulator.errors import InputError
 
 from .stability_config import MAPS, StabilityConfig  # noqa: F401  (re-exported)
 
@@ -103,7 +103,7 @@ def render_scene(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> Rend
 
 
 def _uniform():
-    from simulator.patterns import uniform_pattern
+    from catadioptric.simulator.patterns import uniform_pattern
     return uniform_pattern()
 
 
@@ -336,7 +336,7 @@ def projected_weights(w_part, scale, projector) -> np.ndarray:
 
 def map_projector(rd: Rendered, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
     """(b): optical-score error and accuracy against projector bits and gamma mismatch."""
-    from simulator.camera import ProjectorModel
+    from catadioptric.simulator.camera import ProjectorModel
 
     def scores(projector):
         out = []
@@ -401,9 +401,9 @@ def map_device(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
     displacement d from F (the field is rendered once; a small object at d sees what the
     pixels at d see)."""
     from .workflow import DemoSettings, Renderers, build_setup
-    from simulator.device import DeviceOptics
-    from simulator.validation import scaled_optics
-    from simulator.geometry import DeviceGeometry
+    from catadioptric.simulator.device import DeviceOptics
+    from catadioptric.simulator.validation import scaled_optics
+    from catadioptric.simulator.geometry import DeviceGeometry
     res = sc.device_resolution
     base = {**cfg_scene, "camera": {**cfg_scene["camera"], "resolution": res}}
     s = DemoSettings(seed=sc.seed)
@@ -676,7 +676,7 @@ def map_clustering(rd: Rendered, sc: StabilityConfig, *, log=lambda *a: None) ->
 # ---------------------------------------------------------------------------------------
 def band_coverage(basis, n: int = 20000) -> float:
     """Fraction of the band's solid angle inside at least one cap."""
-    from simulator.patterns import fibonacci_band
+    from catadioptric.simulator.patterns import fibonacci_band
     th, ph = fibonacci_band(n, basis.theta_min, basis.theta_max)
     return float(np.mean(basis.membership(th, ph).any(-1)))
 
@@ -692,7 +692,7 @@ SMOOTH_PATTERNS = {
 def truncation_error(basis, pattern, n: int = 20000) -> float:
     """Relative RMS (over solid angle) of the best approximation of a pattern by the caps
     (least squares over the band)."""
-    from simulator.patterns import fibonacci_band
+    from catadioptric.simulator.patterns import fibonacci_band
     th, ph = fibonacci_band(n, basis.theta_min, basis.theta_max)
     A = basis.membership(th, ph).astype(float)
     L = pattern(th, ph)

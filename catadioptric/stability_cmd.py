@@ -61,7 +61,7 @@ def cmd_stability(args) -> int:
     out = check_output_dir(args.out, what="--out")
     from .series_cmd import scene_config
     cfg = scene_config(argparse.Namespace(scene=args.scene))
-    from simulator.io import write_json
+    from catadioptric.simulator.io import write_json
 
     from .stability import run_stability
     from .stability_figures import NAMES, write_charts

@@ -6,7 +6,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from simulator.errors import InputError
+from catadioptric.simulator.errors import InputError
 
 MAPS = "abcdefg"
 

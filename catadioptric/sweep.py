@@ -62,7 +62,7 @@ import tomllib
 
 import numpy as np
 
-from simulator.errors import InputError
+from catadioptric.simulator.errors import InputError
 
 SECTIONS = ("device", "optics", "basis", "camera", "projector", "render", "pcb")
 SEARCHES = ("grid", "random", "bayes")
@@ -74,9 +74,9 @@ OBJECTIVE_DEFAULTS = {"radius_mm": 10.0, "spp": 64, "field_resolution": 32, "see
 # objectives: each takes (cfg, settings) and returns {name: value} (and "<name>_se")
 # ---------------------------------------------------------------------------------------
 def _geometry_optics(cfg):
-    from simulator.device import DeviceOptics
-    from simulator.geometry import DeviceGeometry
-    from simulator.validation import scaled_optics
+    from catadioptric.simulator.device import DeviceOptics
+    from catadioptric.simulator.geometry import DeviceGeometry
+    from catadioptric.simulator.validation import scaled_optics
     g = DeviceGeometry(**cfg["device"])
     optics = DeviceOptics.from_dict(cfg["optics"])
     if "lens_radius_mm" not in cfg["optics"] and optics.lens_radius_mm < g.rim_radius_mm:
@@ -86,7 +86,7 @@ def _geometry_optics(cfg):
 
 
 def obj_field(cfg, s):
-    from simulator.validation import field_profile
+    from catadioptric.simulator.validation import field_profile
     g, optics = _geometry_optics(cfg)
     r = field_profile(g, optics, resolution=s["field_resolution"], spp=s["spp"], samples=2,
                       object_radius_mm=min(s["radius_mm"], g.hole_radius_mm),
@@ -96,8 +96,8 @@ def obj_field(cfg, s):
 
 
 def obj_crosstalk(cfg, s):
-    from simulator.patterns import BasisPatterns
-    from simulator.validation import calibration_check
+    from catadioptric.simulator.patterns import BasisPatterns
+    from catadioptric.simulator.validation import calibration_check
     g, optics = _geometry_optics(cfg)
     basis = BasisPatterns.regular(g, m=cfg["basis"]["m"], delta_deg=cfg["basis"]["delta_deg"])
     outer = [int(np.argmax(basis.theta))]
@@ -113,15 +113,15 @@ def obj_crosstalk(cfg, s):
 
 
 def obj_parallax(cfg, s):
-    from simulator.validation import parallax
+    from catadioptric.simulator.validation import parallax
     g, _ = _geometry_optics(cfg)
     p = parallax(g, radii_mm=(s["radius_mm"],))
     return {"parallax_deg": p["max_deg"][0], "parallax_rms_deg": p["rms_deg"][0]}
 
 
 def obj_basis(cfg, s):
-    from simulator.geometry import DeviceGeometry
-    from simulator.patterns import BasisPatterns
+    from catadioptric.simulator.geometry import DeviceGeometry
+    from catadioptric.simulator.patterns import BasisPatterns
 
     from .stability import SMOOTH_PATTERNS, band_coverage, truncation_error
     g = DeviceGeometry(**cfg["device"])
@@ -134,7 +134,7 @@ def obj_basis(cfg, s):
 def obj_accuracy(cfg, s):
     """Cross-validated accuracy (5 folds) of uniform light, FDA (all discriminants), PCA
     (3), forward selection (4 images), with the series' time and worst-class noise."""
-    from simulator.patterns import uniform_pattern
+    from catadioptric.simulator.patterns import uniform_pattern
 
     from .outputs import se
     from .workflow import DemoSettings, Renderers, build_setup, method_accuracies
@@ -272,8 +272,8 @@ def _check_key(path, cfg, key):
     if section not in SECTIONS or not name:
         _fail(path, f"key {key!r}: expected '<section>.<key>' with a section of {list(SECTIONS)}")
     if section in ("optics", "pcb"):
-        from scenes.pcb import PCBParams
-        from simulator.device import DeviceOptics
+        from catadioptric.scenes.pcb import PCBParams
+        from catadioptric.simulator.device import DeviceOptics
         import dataclasses
         cls = DeviceOptics if section == "optics" else PCBParams
         if name not in {f.name for f in dataclasses.fields(cls)}:
@@ -287,9 +287,9 @@ def point_config(spec, values: dict) -> dict:
     """The scene configuration of one point (fixed keys, then the point's), validated. The
     lens follows the mirror — radius 1.05 × rim, focal length 3 × rim, the default's ratios
     (as ``validate-geometry`` does for other f) — unless the lens keys are given."""
-    from simulator.device import DeviceOptics
-    from simulator.geometry import DeviceGeometry
-    from simulator.validation import scaled_optics
+    from catadioptric.simulator.device import DeviceOptics
+    from catadioptric.simulator.geometry import DeviceGeometry
+    from catadioptric.simulator.validation import scaled_optics
 
     from .config import check
     cfg = copy.deepcopy(spec["base_config"])
@@ -339,7 +339,7 @@ def random_points(spec) -> list[dict]:
 
 def point_key(spec, values) -> str:
     """Content hash of a point: its configuration, objectives, settings, the version."""
-    from simulator import __version__
+    from catadioptric.simulator import __version__
     cfg = point_config(spec, values)
     blob = json.dumps({"config": cfg, "objectives": sorted(spec["objectives"]),
                        "settings": spec["settings"], "version": __version__},
@@ -350,7 +350,7 @@ def point_key(spec, values) -> str:
 def evaluate_point(spec, values, cache_dir: str | None = None) -> dict:
     """Compute one point's objectives (a pure function of its configuration); with
     ``cache_dir``, the result is written there atomically under its key."""
-    from simulator.io import write_json
+    from catadioptric.simulator.io import write_json
     t0 = time.perf_counter()
     row = {"point": values, "status": "ok"}
     try:
@@ -405,7 +405,7 @@ def _task(spec, values, cache_dir, cpus, kernel_cache_root):
     """A Ray task: Dr.Jit's thread count = the task's CPU share, its own kernel cache."""
     if "drjit" not in sys.modules:
         os.environ["DRJIT_CACHE_DIR"] = _worker_slot(kernel_cache_root)
-    from simulator.runtime import dr
+    from catadioptric.simulator.runtime import dr
     dr.set_thread_count(max(1, int(round(cpus))))
     return evaluate_point(spec, values, cache_dir)
 
@@ -714,7 +714,7 @@ def _bayes_trials(spec, cache, study, rows, *, address, workers, serial, log):
 def write_results(out: str, spec, result) -> dict:
     import csv
 
-    from simulator.io import atomic_path, write_json
+    from catadioptric.simulator.io import atomic_path, write_json
     keys = list(spec["axes"])
     objs = []
     for o in spec["objectives"]:

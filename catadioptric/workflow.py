@@ -15,9 +15,9 @@ import numpy as np
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from features import FDA, PCA
-from simulator.geometry import DeviceGeometry
-from simulator.patterns import BasisPatterns, uniform_pattern
+    from catadioptric.features import FDA, PCA
+from catadioptric.simulator.geometry import DeviceGeometry
+from catadioptric.simulator.patterns import BasisPatterns, uniform_pattern
 
 from .config import ConfigError
 
@@ -45,7 +45,7 @@ class Setup:
     geometry: DeviceGeometry
     basis: BasisPatterns
     obj: object  # scenes: PCB, GerberBoard or MeshObjects
-    scene: object  # simulator.scene.DistantScene or DeviceScene
+    scene: object  # catadioptric.simulator.scene.DistantScene or DeviceScene
     labels: np.ndarray  # (H, W) int8: class, MIXED (-1) or BACKGROUND (-2)
 
     @property
@@ -82,10 +82,10 @@ def build_setup(cfg: dict, *, rung: str | None = None, obj=None) -> Setup:
     """The scene of a validated configuration on ``rung`` (default: the file's
     ``[render] rung``). ``local`` is the distant scene rendered without shadow rays.
     ``obj``: another instance of the object (e.g. a second board) instead of the file's."""
-    from scenes import build_object
-    from simulator.camera import ProjectorModel
-    from simulator.device import DeviceOptics
-    from simulator.scene import DeviceScene, DistantScene
+    from catadioptric.scenes import build_object
+    from catadioptric.simulator.camera import ProjectorModel
+    from catadioptric.simulator.device import DeviceOptics
+    from catadioptric.simulator.scene import DeviceScene, DistantScene
 
     rung = rung or cfg["render"]["rung"]
     geometry = DeviceGeometry(**cfg["device"])
@@ -173,7 +173,7 @@ class Renderers:
     settings: DemoSettings
 
     def pattern(self, seed: int, emitter_samples: int, spp: int | None = None):
-        from simulator.render import Renderer
+        from catadioptric.simulator.render import Renderer
         s = self.settings
         if self.setup.rung in ("device", "collimated"):
             return Renderer(self.setup.scene, spp=spp or s.spp, seed=seed,
@@ -186,7 +186,7 @@ class Renderers:
                         seed=seed, emitter_samples=emitter_samples if direct else None)
 
     def series(self, seed: int, spp: int):
-        from simulator.render import OnePassRenderer
+        from catadioptric.simulator.render import OnePassRenderer
         kw = {}
         if self.setup.rung in ("device", "collimated"):
             kw["mirror_scatters"] = self.settings.mirror_scatters
@@ -256,8 +256,8 @@ class Patterns:
 def fit_patterns(X, y, basis: BasisPatterns, s: DemoSettings) -> Patterns:
     """FDA (c − 1 discriminants) and PCA (``pca_components``) on the scored pixels, each
     loading split into a ± pattern pair (eqs. 14–16)."""
-    from features import FDA, PCA
-    from features.optical import pattern_pairs
+    from catadioptric.features import FDA, PCA
+    from catadioptric.features.optical import pattern_pairs
     fda = FDA(shrinkage=s.fda_shrinkage).fit(X, y)
     pca = PCA(n_components=min(s.pca_components, X.shape[1])).fit(X)
     return Patterns(fda, pca, pattern_pairs(fda.loadings_, basis, prefix="fda_"),
@@ -266,7 +266,7 @@ def fit_patterns(X, y, basis: BasisPatterns, s: DemoSettings) -> Patterns:
 
 def render_optical(rr: Renderers, pairs, progress=None):
     """Optical score images of every pair from two independent renders: (l, H, W) each."""
-    from features.optical import optical_scores
+    from catadioptric.features.optical import optical_scores
     s = rr.settings
     half = max(1, s.spp // 2)
     ra = rr.pattern(s.seed + 1, s.optical_emitter_samples, spp=half)
@@ -278,8 +278,8 @@ def render_optical(rr: Renderers, pairs, progress=None):
 
 def compare_optical(pairs, opt_a, opt_b, series: Series, loadings: dict, mask) -> dict:
     """Per feature, optical vs image-space scores with the noise-derived bound
-    (:func:`features.optical.optical_check`). ``loadings``: pair name → w (m,)."""
-    from features.optical import optical_check
+    (:func:`catadioptric.features.optical.optical_check`). ``loadings``: pair name → w (m,)."""
+    from catadioptric.features.optical import optical_check
     out = {}
     ga, gb = Series.matrix(series.a), Series.matrix(series.b)
     shape = opt_a.shape[1:]
@@ -303,8 +303,8 @@ def image_counts(pairs) -> list[int]:
 def demo_accuracy(X, y, uniform_scored, patterns: Patterns, s: DemoSettings) -> dict:
     """k-means accuracy (k = classes) by cross-validation, patterns fitted on the training
     folds only; keys are numbers of captured images."""
-    from features import FDA, PCA
-    from features.evaluation import cross_validated_accuracy, cross_validated_curve
+    from catadioptric.features import FDA, PCA
+    from catadioptric.features.evaluation import cross_validated_accuracy, cross_validated_curve
     cv = dict(n_splits=s.n_splits, seed=s.seed)
     c = np.unique(y).size
     acc = {"uniform": {"1": cross_validated_accuracy(uniform_scored[:, None], y,
@@ -329,9 +329,9 @@ def method_accuracies(X, y, uniform_scored, *, shrinkage: float, n_splits: int,
     """Cross-validated k-means accuracy of uniform light, FDA (all c − 1 discriminants),
     PCA (3 components) and the first 4 forward-selected basis images: the short list the
     stability map (f) and the sweeps' ``accuracy_*`` objectives use."""
-    from features import FDA, PCA
-    from features.evaluation import cross_validated_accuracy
-    from features.selection import ForwardSelection
+    from catadioptric.features import FDA, PCA
+    from catadioptric.features.evaluation import cross_validated_accuracy
+    from catadioptric.features.selection import ForwardSelection
     cv = dict(n_splits=n_splits, seed=seed)
     m = X.shape[1]
     return {
@@ -350,8 +350,8 @@ def demo_recall(X, y, uniform_scored, classes, s: DemoSettings) -> dict:
     """Per-class recall of uniform light, of FDA (all c − 1 discriminants) and of the
     class-balanced FDA (every class weighs the same, for small classes), by the same
     cross-validation as :func:`demo_accuracy`: {method: {class name: recall}}."""
-    from features import FDA
-    from features.evaluation import cross_validated_recall
+    from catadioptric.features import FDA
+    from catadioptric.features.evaluation import cross_validated_recall
     cv = dict(n_splits=s.n_splits, seed=s.seed)
 
     def fda(weight):
@@ -368,8 +368,8 @@ def gap_to_distant(setup: Setup, series: Series, patterns: Patterns, s: DemoSett
     """The device-rung series against a distant-rung series of the same object and pixels:
     per basis image and overall (relative RMS over the scored pixels), the FDA/PCA scores
     of the device loadings on both, and FDA accuracy with all discriminants on each rung."""
-    from features import FDA, PCA
-    from features.evaluation import cross_validated_accuracy
+    from catadioptric.features import FDA, PCA
+    from catadioptric.features.evaluation import cross_validated_accuracy
     dist = build_setup(setup.cfg, rung="distant", obj=setup.obj)
     Gd = Renderers(dist, s).series(s.seed, s.series_spp).render_basis()
     m = setup.mask

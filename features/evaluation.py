@@ -18,7 +18,7 @@ from scipy.optimize import linear_sum_assignment
 from sklearn.cluster import KMeans
 from sklearn.model_selection import StratifiedKFold
 
-from simulator.errors import InputError
+from catadioptric.simulator.errors import InputError
 
 
 def match_clusters(clusters: np.ndarray, labels: np.ndarray, k: int) -> np.ndarray:

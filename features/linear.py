@@ -16,7 +16,7 @@ import scipy.linalg
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils.validation import check_array, check_is_fitted, check_X_y
 
-from simulator.errors import InputError
+from catadioptric.simulator.errors import InputError
 
 
 def _fix_signs(w: np.ndarray) -> np.ndarray:

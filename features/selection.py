@@ -15,7 +15,7 @@ import numpy as np
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils.validation import check_array, check_is_fitted, check_X_y
 
-from simulator.errors import InputError
+from catadioptric.simulator.errors import InputError
 
 from .evaluation import match_clusters
 

@@ -9,13 +9,13 @@ Every object offers the same small interface (what the application layer needs):
 - ``mitsuba_shapes()`` — ``{shape id: mi.Shape}`` with BSDFs attached;
 - ``shape_labels()`` — ``{shape id: class index}`` (shapes absent are background, not
   scored); the ground truth per pixel comes from what the camera sees
-  (:meth:`simulator.scene.DistantScene.pixel_labels`);
+  (:meth:`catadioptric.simulator.scene.DistantScene.pixel_labels`);
 - ``export_meshes(folder)`` — ``{shape id: (PLY path, BSDF dict)}`` for plain Mitsuba;
 - ``describe()`` — a JSON-able description for metadata.
 """
 from __future__ import annotations
 
-from simulator.errors import InputError
+from catadioptric.simulator.errors import InputError
 
 
 def normalise_object(kind: str, spec, *, base: str) -> dict:
@@ -57,7 +57,7 @@ def mitsuba_mesh(name: str, vertices, faces, bsdf: dict, *, uv=None, normals=Non
     (n, 3) (without normals Mitsuba shades each facet flat)."""
     import numpy as np
 
-    from simulator.runtime import mi
+    from catadioptric.simulator.runtime import mi
     v = np.asarray(vertices, np.float32)
     f = np.asarray(faces, np.uint32)
     props = mi.Properties()

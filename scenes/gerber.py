@@ -23,7 +23,7 @@ A scene file's ``[gerber]`` table::
     finish_um = 5.0
     silkscreen_um = 15.0
     centre = true                    # move the board centre to F
-    [gerber.materials]               # library names (scenes.materials) or BSDF tables
+    [gerber.materials]               # library names (catadioptric.scenes.materials) or BSDF tables
     mask = "solder_mask_green"; laminate = "fr4"; copper = "immersion_silver"
     finish = "enig_gold"; silkscreen = "paint_matte"
     [gerber.labels]                  # region → class name ("" = background)
@@ -46,8 +46,8 @@ import warnings
 
 import numpy as np
 
-from simulator import checks as ck
-from simulator.errors import InputError
+from catadioptric.simulator import checks as ck
+from catadioptric.simulator.errors import InputError
 
 from . import materials
 from .objects import VARIATION_CHECKS
@@ -350,7 +350,7 @@ class GerberBoard:
                 "labels": self.spec["labels"]}
 
     def export_meshes(self, folder) -> dict:
-        from simulator.export import write_ply
+        from catadioptric.simulator.export import write_ply
         out = {}
         bsdfs = self.bsdfs()
         for region, mesh in self.meshes.items():
@@ -374,14 +374,14 @@ def _fix_gerbonara_output(path: str) -> None:
     with open(path) as f:
         text = f.read()
     text = text.replace("\nG75\n", "\nG75*\n").replace("G01**", "G01*")
-    from simulator.io import atomic_path
+    from catadioptric.simulator.io import atomic_path
     with atomic_path(path, suffix=".gbr") as tmp:
         with open(tmp, "w") as f:
             f.write(text)
 
 
 def write_pcb(pcb, folder: str, *, name: str = "pcb") -> dict:
-    """The built-in board (:class:`scenes.pcb.PCB`) as Gerber layers in ``folder``: copper
+    """The built-in board (:class:`catadioptric.scenes.pcb.PCB`) as Gerber layers in ``folder``: copper
     (traces and pads, as regions; vias as circle flashes), mask openings (all copper is
     exposed on the built-in board), finish (the ENIG pads), outline. Returns
     {layer: path}; ``scene_table(paths)`` is the matching ``[gerber]`` table."""

@@ -14,7 +14,7 @@ his anisotropic Gaussian fit and maps onto ``beckmann`` (same peak D(0) = 1/(π�
 
 Within-class variation (:func:`bsdf`): the albedo is multiplied by 1 + r·N₁(x) and α by
 exp(s·N₂(x)), N₁, N₂ unit Gaussian random fields of correlation length ``scale_mm``
-(:func:`scenes.noise.gaussian_field`) over the object's texture coordinates. The defaults
+(:func:`catadioptric.scenes.noise.gaussian_field`) over the object's texture coordinates. The defaults
 (relative albedo std 0.15, α log-std 0.3) follow the rule ln(α_max/α_min)/4 over the ranges
 the sources span; no published within-class distributions were found.
 """
@@ -24,8 +24,8 @@ import dataclasses
 
 import numpy as np
 
-from simulator import checks as ck
-from simulator.errors import InputError
+from catadioptric.simulator import checks as ck
+from catadioptric.simulator.errors import InputError
 
 from .noise import gaussian_field
 
@@ -192,7 +192,7 @@ def lookup(spec) -> tuple[dict, Material | None]:
 
 
 def _texture(arr):
-    from simulator.runtime import mi
+    from catadioptric.simulator.runtime import mi
     return {"type": "bitmap", "bitmap": mi.Bitmap(np.ascontiguousarray(arr, np.float32)),
             "raw": True, "filter_type": "bilinear", "wrap_mode": "clamp"}
 

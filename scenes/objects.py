@@ -27,8 +27,8 @@ import os
 
 import numpy as np
 
-from simulator import checks as ck
-from simulator.errors import InputError
+from catadioptric.simulator import checks as ck
+from catadioptric.simulator.errors import InputError
 
 from . import materials
 
@@ -227,7 +227,7 @@ class MeshObjects:
                 "extent_mm": self.size_mm}
 
     def export_meshes(self, folder) -> dict:
-        from simulator.export import write_ply
+        from catadioptric.simulator.export import write_ply
         out = {}
         for o, mesh, bsdf in zip(self.spec["objects"], self.meshes, self.bsdfs()):
             path = os.path.join(folder, f"{o['name']}.ply")

@@ -31,9 +31,9 @@ import math
 
 import numpy as np
 
-from simulator import checks as ck
-from simulator.checks import check_fields
-from simulator.errors import InputError
+from catadioptric.simulator import checks as ck
+from catadioptric.simulator.checks import check_fields
+from catadioptric.simulator.errors import InputError
 
 from .noise import gaussian_field
 
@@ -246,9 +246,9 @@ class PCB:
 
     def pixel_labels(self, points) -> np.ndarray:
         """Label per pixel from (H, W, S, 2) board points of S subsamples each (e.g.
-        :meth:`simulator.scene.DistantScene.pixel_points`); MIXED where they disagree. This
+        :meth:`catadioptric.simulator.scene.DistantScene.pixel_points`); MIXED where they disagree. This
         is the layout's own ground truth, independent of the renderer's geometry (the
-        application uses the ray-traced :meth:`simulator.scene.DistantScene.pixel_labels`;
+        application uses the ray-traced :meth:`catadioptric.simulator.scene.DistantScene.pixel_labels`;
         the tests compare the two)."""
         points = np.asarray(points)
         lab = self.material_at(points[..., 0], points[..., 1])
@@ -257,7 +257,7 @@ class PCB:
 
     # -- Mitsuba -------------------------------------------------------------------------
     def _bitmap(self, arr):
-        from simulator.runtime import mi
+        from catadioptric.simulator.runtime import mi
         return {"type": "bitmap", "bitmap": mi.Bitmap(np.ascontiguousarray(arr, np.float32)),
                 "raw": True, "filter_type": "bilinear", "wrap_mode": "clamp"}
 
@@ -320,7 +320,7 @@ class PCB:
         used in Mitsuba, no normals) into ``directory``; returns {material: path}."""
         import os
 
-        from simulator.export import write_ply
+        from catadioptric.simulator.export import write_ply
         s = self.params.size_mm
         paths = {}
         for name, mesh in self.meshes().items():

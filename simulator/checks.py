@@ -4,7 +4,7 @@ acceptable, else what the value must be (for a one-line error naming the key).
 Every number that reaches the simulator from a file passes one of these: finite, in a
 stated range (no key accepts 10³⁰), of the right type (``True`` is not a number, ``1.0`` is
 not a seed). :func:`check_fields` applies a table of them and raises
-:class:`~simulator.errors.InputError` naming the first bad key.
+:class:`~catadioptric.simulator.errors.InputError` naming the first bad key.
 """
 from __future__ import annotations
 

@@ -4,7 +4,7 @@
 Fresnel lens (focal length, plane, radius, ideal or faceted), the mirror's GGX roughness and
 metal, the projector's resolution (its field of view follows from the lens), and the camera
 distance. :func:`mirror_transfer` is the device's radiometric transfer at F, derived from the
-mirror BSDF itself (``simulator.calibration`` turns it into a calibration).
+mirror BSDF itself (``catadioptric.simulator.calibration`` turns it into a calibration).
 
 The mirror ``z = f − r²/(4f)`` for r in [r_hole, r_rim] is tessellated on rings × segments
 with *analytic* vertex normals ``n ∝ −(x/2f, y/2f, 1)`` (pointing toward F, the reflecting
@@ -55,8 +55,8 @@ class DeviceOptics:
     lens_radius_mm:
         Clear radius of the lens [mm]; must cover the rim radius.
     lens:
-        ``"ideal"`` (thin lens, :mod:`simulator.lens`) or ``"faceted"`` (PMMA Fresnel mesh,
-        :mod:`simulator.fresnel_lens`).
+        ``"ideal"`` (thin lens, :mod:`catadioptric.simulator.lens`) or ``"faceted"`` (PMMA Fresnel mesh,
+        :mod:`catadioptric.simulator.fresnel_lens`).
     lens_pitch_mm:
         Groove pitch of the faceted lens [mm].
     mirror_alpha:
@@ -74,7 +74,7 @@ class DeviceOptics:
         1 = beam → mirror → object, the single-scatter transport that the calibration
         corrects; the default 3 adds two more anywhere (mirror → mirror, object → mirror →
         object). The light tracer (ptracer depth) and the camera-side renderers
-        (:mod:`simulator.device_field`) follow the same number. Each further event adds
+        (:mod:`catadioptric.simulator.device_field`) follow the same number. Each further event adds
         less: at α = 0.45 the second adds 5.6 % under the uniform pattern, the third
         0.7 %; at α = 0.2 all extra light at F is 0.04–0.35 % on the inner rings and 2.7 %
         on the outer one.

@@ -1,6 +1,6 @@
 """Mitsuba/Dr.Jit start-up: libLLVM discovery and variant selection.
 
-Every module that needs Mitsuba imports it through here (``from simulator.runtime import mi, dr``)
+Every module that needs Mitsuba imports it through here (``from catadioptric.simulator.runtime import mi, dr``)
 so that ``DRJIT_LIBLLVM_PATH`` is set before drjit loads and one variant is active.
 """
 from __future__ import annotations

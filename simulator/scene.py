@@ -51,16 +51,16 @@ class DeviceLight:
     with id ``mirror_id``, calibrated by ``calibration``."""
 
     basis: BasisPatterns
-    geometry: object  # simulator.geometry.DeviceGeometry
-    optics: object  # simulator.device.DeviceOptics
-    calibration: object  # simulator.calibration.Calibration
+    geometry: object  # catadioptric.simulator.geometry.DeviceGeometry
+    optics: object  # catadioptric.simulator.device.DeviceOptics
+    calibration: object  # catadioptric.simulator.calibration.Calibration
     lens: str  # "ideal", "faceted", or "none" (the collimated rung)
     direct_only: bool  # the object's own light is direct (max_depth 2)
     projector: object = None
     mirror_id: str = "mirror"
 
     def camera_side_problem(self) -> str | None:
-        """Why the camera-side transport (:mod:`simulator.integrators.device_field`) does
+        """Why the camera-side transport (:mod:`catadioptric.simulator.integrators.device_field`) does
         not apply, or None where it does."""
         if self.lens == "faceted":
             return ("the camera-side device renderer assumes the ideal lens; the faceted lens "
@@ -171,7 +171,7 @@ class DistantScene(_SceneWrapper):
     Parameters
     ----------
     object_shapes:
-        ``{name: mi.Shape or dict}`` of the object at F (e.g. :meth:`scenes.pcb.PCB.mitsuba_shapes`).
+        ``{name: mi.Shape or dict}`` of the object at F (e.g. :meth:`catadioptric.scenes.pcb.PCB.mitsuba_shapes`).
     basis:
         The basis patterns that :meth:`set_pattern` rasterises.
     resolution:
@@ -182,7 +182,7 @@ class DistantScene(_SceneWrapper):
         Width of the lat-long envmap bitmap [texels]; height is width/2 + 1.
     max_depth:
         Path depth of the scene's own ``path`` integrator (2 = direct light only, 3 = one
-        interreflection); :class:`simulator.render.Renderer` may use another integrator.
+        interreflection); :class:`catadioptric.simulator.render.Renderer` may use another integrator.
     sampler:
         Mitsuba sampler; ``multijitter`` (stratified) gave 3–5× less noise than
         ``independent`` at equal spp on the PCB under cap patterns.
@@ -199,7 +199,7 @@ class DistantScene(_SceneWrapper):
         self.field_mm = float(field_mm)
         self.max_depth = max_depth
         self.sampler = sampler
-        self.projector = projector  # simulator.camera.ProjectorModel or None (ideal)
+        self.projector = projector  # catadioptric.simulator.camera.ProjectorModel or None (ideal)
         self.raster = EnvmapRaster(basis, width=envmap_width)
         half = 0.5 * self.field_mm
         to_world = (mi.ScalarTransform4f().look_at(origin=[0, 0, 100.0], target=[0, 0, 0],
@@ -249,7 +249,7 @@ class DistantScene(_SceneWrapper):
         self.pattern = pattern
 
     def export_dict(self, shapes: dict) -> dict:
-        """The scene as a plain dictionary (for :func:`simulator.export.write_scene_xml`):
+        """The scene as a plain dictionary (for :func:`catadioptric.simulator.export.write_scene_xml`):
         camera, integrator and the envmap of the current pattern, plus ``shapes`` (which must
         be file-based, e.g. ``ply``)."""
         d = dict(self._base)
@@ -276,8 +276,8 @@ class DeviceScene(_SceneWrapper):
     basis:
         The basis patterns that :meth:`set_pattern` rasterises into the projector image.
     geometry, optics:
-        :class:`simulator.geometry.DeviceGeometry` (Φ, hole, rim) and
-        :class:`simulator.device.DeviceOptics` (lens, mirror roughness, projector, camera).
+        :class:`catadioptric.simulator.geometry.DeviceGeometry` (Φ, hole, rim) and
+        :class:`catadioptric.simulator.device.DeviceOptics` (lens, mirror roughness, projector, camera).
     rung:
         ``"device"``: ``projector`` emitter at the lens's focal point + lens (ideal thin lens
         or faceted PMMA mesh); ``"collimated"``: a ``directionalarea`` emitter in the lens
@@ -285,7 +285,7 @@ class DeviceScene(_SceneWrapper):
         produces: the two agree in expectation; the projector importance-samples its bright
         pixels, ``directionalarea`` samples its area uniformly).
     calibration:
-        :class:`simulator.calibration.Calibration`; default: derived from the mirror BSDF.
+        :class:`catadioptric.simulator.calibration.Calibration`; default: derived from the mirror BSDF.
         The projector image of a pattern is ``L(Φ⁻¹(p))·c(θ(p))`` with the beam irradiance
         E⊥ = 1/K(θ_min), so that L arrives at F.
     resolution, field_mm:
@@ -297,11 +297,11 @@ class DeviceScene(_SceneWrapper):
         scatters on top (the rough concave mirror re-scatters its own light: +3.3 % on the
         outer ring at α = 0.2).
     projector:
-        :class:`simulator.camera.ProjectorModel` (gamma, quantisation) or ``None`` (ideal).
+        :class:`catadioptric.simulator.camera.ProjectorModel` (gamma, quantisation) or ``None`` (ideal).
 
     Rendered with ``ptracer`` (light tracing): ``projector`` is a delta-position light that
     camera paths never hit, and ``directionalarea`` renders correctly only with a particle
-    tracer. :mod:`simulator.device_field` renders the same scene from the camera side.
+    tracer. :mod:`catadioptric.simulator.device_field` renders the same scene from the camera side.
     """
 
     def __init__(self, object_shapes: dict, basis: BasisPatterns, *, geometry, optics=None,

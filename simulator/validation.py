@@ -1,7 +1,7 @@
 """Checks of the device rung: Φ through lens and mirror, field homogeneity, parallax, and the
 calibration against the distant rung (``catadioptric validate-geometry`` charts them).
 
-Every function renders or traces the Mitsuba scene of :class:`simulator.scene.DeviceScene`
+Every function renders or traces the Mitsuba scene of :class:`catadioptric.simulator.scene.DeviceScene`
 (or its parts); none uses a closed form for what it checks. Lengths [mm], angles [deg] in
 the returned dictionaries, radiance [W/(sr·m²)] relative (calibrated unit radiance at F = 1).
 """
@@ -84,7 +84,7 @@ def field_profile(geometry: DeviceGeometry, optics: DeviceOptics, *, radius_mm: 
     """Irradiance on a white Lambertian disk at F under the calibrated uniform pattern,
     against the distance r from F (the focus spot and the field homogeneity).
 
-    Rendered from the camera side (:class:`simulator.render.Renderer`, ``method="camera_side"``).
+    Rendered from the camera side (:class:`catadioptric.simulator.render.Renderer`, ``method="camera_side"``).
     The disk's radius is ``radius_mm`` ≤ the hole radius, so it casts no shadow on the beam.
     Returns ``r_mm`` (bin centres, 0.5 mm bins), ``relative`` E(r)/E(0), ``spot_fwhm_mm``
     (diameter where E falls to half, or None if it does not within ``radius_mm``),
@@ -178,7 +178,7 @@ def _probe_means(scene, render, patterns, radius_mm):
 def raster_cap_radiance(scene, patterns, albedo: float = 1.0) -> np.ndarray:
     """What a Lambertian probe at F reflects under each pattern *as the projector raster
     holds it*: ρ/π·Σ_p T_p·cos θ_p·dω_p with dω_p = A_px·cos⁴(θ_p/2)/f² (the inverse of the
-    projection Jacobian, :func:`simulator.geometry.projection_jacobian`), T_p the raster's
+    projection Jacobian, :func:`catadioptric.simulator.geometry.projection_jacobian`), T_p the raster's
     coverage of pixel p and θ_p = Φ⁻¹ of its centre. With the calibration, pixel p sends
     radiance T_p to F; this removes the raster's discretisation (pixel coverage by s×s
     supersampling) from a comparison with the distant rung's closed form."""

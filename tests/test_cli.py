@@ -22,7 +22,7 @@ def test_demo_end_to_end(small_demo):
     assert s["classes"] == ["substrate", "silver", "gold"]
     assert set(s["optical_vs_digital"]) == {"fda_1", "fda_2", "pca_1", "pca_2", "pca_3"}
     # optical = image-space within the bound derived from the two renders of each side
-    # (features.optical.optical_check: the mean squared difference within 4 standard errors
+    # (catadioptric.features.optical.optical_check: the mean squared difference within 4 standard errors
     # of the two-render noise of the means)
     for name, c in s["optical_vs_digital"].items():
         assert c["passed"] and c["relative_rms"] <= c["bound"], (name, c)

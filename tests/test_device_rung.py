@@ -12,16 +12,16 @@ import math
 import numpy as np
 import pytest
 
-from scenes.pcb import PCB, PCBParams
-from simulator.calibration import Calibration
-from simulator.device import DeviceOptics, mirror_transfer
-from simulator.geometry import FLOAT32_EPS, DeviceGeometry
-from simulator.integrators import DeviceFieldIntegrator
-from simulator.patterns import BasisPatterns, Pattern, basis_series, uniform_pattern
-from simulator.render import OnePassRenderer, Renderer
-from simulator.runtime import mi
-from simulator.scene import DeviceScene
-from simulator.validation import (
+from catadioptric.scenes.pcb import PCB, PCBParams
+from catadioptric.simulator.calibration import Calibration
+from catadioptric.simulator.device import DeviceOptics, mirror_transfer
+from catadioptric.simulator.geometry import FLOAT32_EPS, DeviceGeometry
+from catadioptric.simulator.integrators import DeviceFieldIntegrator
+from catadioptric.simulator.patterns import BasisPatterns, Pattern, basis_series, uniform_pattern
+from catadioptric.simulator.render import OnePassRenderer, Renderer
+from catadioptric.simulator.runtime import mi
+from catadioptric.simulator.scene import DeviceScene
+from catadioptric.simulator.validation import (
     calibration_check,
     lit_side,
     probe_shapes,
@@ -234,7 +234,7 @@ def test_device_field_plugin_from_a_dictionary():
     parameters, the mirror found by id, the calibration derived from the mirror's own BSDF
     when none is given — and then equal to the scene's calibration (same images, bit for
     bit). Bad parameters and scenes are refused with errors that name them."""
-    from simulator.integrators.props import basis_props
+    from catadioptric.simulator.integrators.props import basis_props
     scene = DeviceScene(probe_shapes(4.0), BASIS, geometry=GEOM, resolution=4, field_mm=4.0)
     given = mi.load_dict({"type": "device_field", **basis_props(BASIS),
                           **scene.light.integrator_props()})
@@ -301,10 +301,10 @@ def test_device_optical_score_against_the_light_tracer():
     code shares nothing with the camera-side transport: the FDA pair of a two-material
     target, fitted on the camera-side one-pass series, rendered with ``ptracer`` through
     projector, lens and mirror (3 scattering events), combined s⁺g(L⁺) − s⁻g(L⁻), equals
-    G·w within the bound from two renders of each side (features.optical.optical_check);
+    G·w within the bound from two renders of each side (catadioptric.features.optical.optical_check);
     the same combination with the negative part's scale 20 % off does not (power)."""
-    from features import FDA
-    from features.optical import optical_check, pattern_pairs
+    from catadioptric.features import FDA
+    from catadioptric.features.optical import optical_check, pattern_pairs
     T = mi.ScalarTransform4f
     shapes = {"left": {"type": "rectangle",
                        "to_world": T().translate([-4, 0, 0]) @ T().scale([4, 8, 1]),

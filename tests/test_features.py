@@ -4,10 +4,10 @@ import pytest
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import FunctionTransformer
 
-from features import FDA, NMF, PCA
-from features.evaluation import cross_validated_accuracy, match_clusters
-from features.selection import ForwardSelection
-from simulator.errors import InputError
+from catadioptric.features import FDA, NMF, PCA
+from catadioptric.features.evaluation import cross_validated_accuracy, match_clusters
+from catadioptric.features.selection import ForwardSelection
+from catadioptric.simulator.errors import InputError
 
 RNG = np.random.default_rng(3)
 
@@ -128,7 +128,7 @@ def test_bad_parameters(est, kw):
 
 
 def test_classifier_handles_arbitrary_label_values():
-    from features.evaluation import KMeansClassifier
+    from catadioptric.features.evaluation import KMeansClassifier
     X, y = _three_classes()
     labels = np.array([5, 7, 9])[y]
     pred = KMeansClassifier(3, seed=0).fit(X[:, [2, 7]], labels).predict(X[:, [2, 7]])
@@ -162,7 +162,7 @@ def test_balanced_fda_equals_size_weighted_fda_on_equalised_classes():
 def test_recall_weighted_by_class_share_is_the_accuracy():
     """An identity of the pooled CV predictions, on imbalanced synthetic classes: Σ_c
     share_c · recall_c equals the accuracy of the same folds."""
-    from features.evaluation import cross_validated_recall
+    from catadioptric.features.evaluation import cross_validated_recall
     rng = np.random.default_rng(4)
     y = np.repeat([0, 1, 2], [900, 60, 40])
     X = rng.standard_normal((y.size, 3)) + np.array([[0, 0, 0], [1.2, 0, 0], [0, 3, 0]])[y]

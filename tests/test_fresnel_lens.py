@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from simulator.fresnel_lens import (
+from catadioptric.simulator.fresnel_lens import (
     FACET,
     FLAT,
     RIM,
@@ -50,7 +50,7 @@ def test_mesh_closed_and_outward(side):
 
 
 def test_lens_shape_is_a_dielectric_mesh():
-    from simulator.runtime import mi
+    from catadioptric.simulator.runtime import mi
     mesh = fresnel_lens_mesh(pitch_mm=5.0, segments=32)
     shape = lens_shape(mesh)
     assert shape.face_count() == len(mesh.faces) and not shape.has_vertex_normals()
@@ -106,7 +106,7 @@ def test_lost_fraction_is_the_draft_wall_fraction(pitch1):
 
 
 def test_fresnel_transmittance(pitch1):
-    from simulator.runtime import mi
+    from catadioptric.simulator.runtime import mi
     cos_i = np.linspace(0.05, 1.0, 7)
     for eta in (1 / N_PMMA, N_PMMA):  # the tracer's formula is Mitsuba's (unpolarised)
         ours = _fresnel_t(cos_i, 1 / eta)[0]

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from simulator.geometry import (
+from catadioptric.simulator.geometry import (
     DeviceGeometry,
     angle_between,
     angle_to_axis,

@@ -2,7 +2,7 @@ import os
 
 import pytest
 
-from simulator import _llvm
+from catadioptric.simulator import _llvm
 
 
 def test_finds_a_recent_libllvm():
@@ -45,7 +45,7 @@ def test_the_backend_runs_on_the_library_found():
     """The library found is the one Dr.Jit loaded, and a kernel with the operations that
     crash the LLVM 14/15 backend (minimum/maximum of floats: "Cannot select … fminimum")
     compiles and runs."""
-    from simulator.runtime import dr
+    from catadioptric.simulator.runtime import dr
     major = dr.detail.llvm_version()[0]
     assert major >= _llvm.MIN_VERSION
     assert str(major) in os.path.basename(os.environ[_llvm.ENV_VAR])

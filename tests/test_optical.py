@@ -13,13 +13,13 @@ scale (10 %) on the negative part fails it.
 import numpy as np
 import pytest
 
-from features import FDA
-from features.optical import optical_scores, pattern_pairs
-from scenes.pcb import PCB, PCBParams
-from simulator.geometry import DeviceGeometry
-from simulator.patterns import BasisPatterns, basis_series
-from simulator.render import Renderer
-from simulator.scene import DistantScene
+from catadioptric.features import FDA
+from catadioptric.features.optical import optical_scores, pattern_pairs
+from catadioptric.scenes.pcb import PCB, PCBParams
+from catadioptric.simulator.geometry import DeviceGeometry
+from catadioptric.simulator.patterns import BasisPatterns, basis_series
+from catadioptric.simulator.render import Renderer
+from catadioptric.simulator.scene import DistantScene
 
 FACTOR = 1.25
 
@@ -104,7 +104,7 @@ def test_optical_check_is_calibrated_and_has_power(tails):
     it passed 99.5 / 99.75 % of the null trials here, and failed 1 of 4 device-rung demos
     at 24² (seed pairs of the series) that the new rule passes). Deterministic (fixed
     seeds)."""
-    from features.optical import optical_check
+    from catadioptric.features.optical import optical_check
     rng = np.random.default_rng(7)
     n, noise = 283, 0.1
     ok = [optical_check(*_synthetic(rng, n, noise, tails=tails))["passed"]
@@ -116,8 +116,8 @@ def test_optical_check_is_calibrated_and_has_power(tails):
 
 
 def test_optical_check_refuses_too_few_pixels():
-    from features.optical import optical_check
-    from simulator.errors import InputError
+    from catadioptric.features.optical import optical_check
+    from catadioptric.simulator.errors import InputError
     a = np.arange(10.0)
     with pytest.raises(InputError, match="30 scored pixels"):
         optical_check(a, a, a, a)

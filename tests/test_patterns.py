@@ -3,8 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from simulator.geometry import DeviceGeometry, cap_solid_angle, central_angle
-from simulator.patterns import (
+from catadioptric.simulator.geometry import DeviceGeometry, cap_solid_angle, central_angle
+from catadioptric.simulator.patterns import (
     BasisPatterns,
     EnvmapRaster,
     Pattern,

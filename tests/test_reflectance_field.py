@@ -10,12 +10,12 @@ so this also checks the raster against the caps it approximates.
 import numpy as np
 import pytest
 
-from scenes.pcb import PCB, PCBParams
-from simulator.geometry import DeviceGeometry
-from simulator.patterns import BasisPatterns, basis_series
-from simulator.render import OnePassRenderer, Renderer
-from simulator.runtime import mi
-from simulator.scene import DistantScene
+from catadioptric.scenes.pcb import PCB, PCBParams
+from catadioptric.simulator.geometry import DeviceGeometry
+from catadioptric.simulator.patterns import BasisPatterns, basis_series
+from catadioptric.simulator.render import OnePassRenderer, Renderer
+from catadioptric.simulator.runtime import mi
+from catadioptric.simulator.scene import DistantScene
 
 CAPS = [0, 5, 11]
 

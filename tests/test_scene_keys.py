@@ -16,7 +16,7 @@ import pytest
 
 from catadioptric import config
 from catadioptric.cli import main
-from simulator.errors import InputError
+from catadioptric.simulator.errors import InputError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SHIPPED = [os.path.join(ROOT, "scenes", "pcb.toml")] + sorted(

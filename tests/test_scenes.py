@@ -12,9 +12,9 @@ import trimesh
 
 from catadioptric.config import ConfigError, load_scene_config
 from catadioptric.workflow import build_setup, check_classes
-from scenes import gerber, materials
-from scenes.pcb import PCB, PCBParams
-from simulator.runtime import mi
+from catadioptric.scenes import gerber, materials
+from catadioptric.scenes.pcb import PCB, PCBParams
+from catadioptric.simulator.runtime import mi
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -99,7 +99,7 @@ def test_units_and_transforms(tmp_path):
     toml.write_text('[[object]]\nmesh = "cm.ply"\nunits = "cm"\nlabel = "a"\n'
                     'transform = { rotate_deg = [0, 0, 90], translate_mm = [5, 0, 0] }\n'
                     '[[object]]\nmesh = "cm.ply"\nlabel = "b"\nname = "second"\n')
-    from scenes import build_object
+    from catadioptric.scenes import build_object
     obj = build_object(load_scene_config(str(toml))["object"])
     np.testing.assert_allclose(obj.meshes[0].bounds, [[-5, 0, 0], [5, 10, 0]], atol=1e-9)
     np.testing.assert_allclose(obj.meshes[1].bounds, [[0, 0, 0], [1, 1, 0]], atol=1e-9)
@@ -150,9 +150,9 @@ def test_ray_traced_labels_match_the_layout():
     """The PCB's labels two ways: from its 2-D layout (exact, analytic) and from the camera
     rays hitting its meshes; they differ only where the meshes approximate the layout (disks
     as 48-gons): ≤ 0.2 % of the pixels."""
-    from simulator.geometry import DeviceGeometry
-    from simulator.patterns import BasisPatterns
-    from simulator.scene import DistantScene
+    from catadioptric.simulator.geometry import DeviceGeometry
+    from catadioptric.simulator.patterns import BasisPatterns
+    from catadioptric.simulator.scene import DistantScene
     pcb = PCB(PCBParams(texture_res=32))
     scene = DistantScene(pcb.mitsuba_shapes(), BasisPatterns.regular(DeviceGeometry(), m=4),
                          resolution=96, max_depth=2)
@@ -164,10 +164,10 @@ def test_ray_traced_labels_match_the_layout():
 def test_gerber_round_trip(tmp_path):
     """The built-in board written out as Gerber (gerbonara) reads back to the same labels:
     every pixel that is pure in both has the same class."""
-    from scenes import build_object, normalise_object
-    from simulator.geometry import DeviceGeometry
-    from simulator.patterns import BasisPatterns
-    from simulator.scene import DistantScene
+    from catadioptric.scenes import build_object, normalise_object
+    from catadioptric.simulator.geometry import DeviceGeometry
+    from catadioptric.simulator.patterns import BasisPatterns
+    from catadioptric.simulator.scene import DistantScene
     pcb = PCB(PCBParams(texture_res=32))
     paths = gerber.write_pcb(pcb, str(tmp_path))
     board = build_object(normalise_object("gerber", gerber.scene_table(paths, pcb),
@@ -207,7 +207,7 @@ def test_gerber_clear_polarity_makes_holes(tmp_path):
     assert geom.area == pytest.approx(96.0, rel=1e-6)
     assert len(geom.interiors) == 1
     (tmp_path / "junk.gbr").write_text("this is not gerber")
-    from scenes import build_object, normalise_object
+    from catadioptric.scenes import build_object, normalise_object
     with pytest.raises(ValueError, match="junk.gbr"):
         build_object(normalise_object("gerber", {"copper": "junk.gbr", "mask": "c.gbr"},
                                       base=str(tmp_path)))
@@ -264,11 +264,11 @@ def test_fit_and_score_round_trip(tmp_path):
         r = cli("score", "--series", str(pat), "--out", str(out), "--quiet")
         assert r.returncode == 0, r.stderr
         assert (out / "fda_1.png").stat().st_size > 1000
-        from simulator.exr import read_series
+        from catadioptric.simulator.exr import read_series
         img, names, _, _ = read_series(out / "scores.exr")
         assert names == ["fda_1"]
         scores.append(img[0])
-    from simulator.exr import series_matrix
+    from catadioptric.simulator.exr import series_matrix
     G, y, _ = series_matrix(series)
     dig = (G @ np.array(fit["weights"][0])).reshape(16, 16)
     opt = 0.5 * (scores[0] + scores[1])

@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from simulator.exr import SeriesFileError, read_series, series_matrix, write_series
+from catadioptric.simulator.exr import SeriesFileError, read_series, series_matrix, write_series
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FAST = ["--res", "24", "--spp", "4", "--seed", "1", "--quiet"]
@@ -126,7 +126,7 @@ def test_camera_settings_are_not_part_of_the_resume_key(tmp_path):
 
 def test_same_command_same_bytes(tmp_path):
     """Two identical renders give byte-identical files (one pass and per pattern; the
-    light tracer is the one exception, see simulator.render)."""
+    light tracer is the one exception, see catadioptric.simulator.render)."""
     for extra in (["--patterns", "basis:12", "--delta", "25"],
                   ["--patterns", "uniform", "--method", "per-pattern"],
                   ["--patterns", "basis:12", "--delta", "25", "--rung", "device"]):
@@ -205,9 +205,9 @@ def test_export_opens_in_plain_mitsuba(tmp_path):
     """The exported XML loads with mi.load_file and renders what the in-memory scene renders."""
     from catadioptric.config import load_scene_config
     from catadioptric.workflow import build_setup
-    from simulator.patterns import uniform_pattern
-    from simulator.render import Renderer
-    from simulator.runtime import mi
+    from catadioptric.simulator.patterns import uniform_pattern
+    from catadioptric.simulator.render import Renderer
+    from catadioptric.simulator.runtime import mi
 
     toml = tmp_path / "s.toml"
     toml.write_text("[camera]\nresolution = 24\n[pcb]\ntexture_res = 64\n")
@@ -240,7 +240,7 @@ def test_camera_flags_quantise_the_series(tmp_path):
 
 
 def test_parts_folder_without_manifest_is_fresh(tmp_path):
-    from simulator.series import ResumeMismatchError, SeriesParts
+    from catadioptric.simulator.series import ResumeMismatchError, SeriesParts
     folder = tmp_path / "x.exr.parts"
     folder.mkdir()  # a run that died between mkdir and the manifest
     parts = SeriesParts(str(folder), {"a": 1})

@@ -13,7 +13,7 @@ from catadioptric.stability import (StabilityConfig, crossing, holdout_accuracy,
                                     map_cancellation,
                                     map_clustering, map_fda, map_projector, render_scene,
                                     band_coverage, truncation_error, SMOOTH_PATTERNS)
-from simulator.capture import Sensor, capture, predicted_variance
+from catadioptric.simulator.capture import Sensor, capture, predicted_variance
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -127,8 +127,8 @@ def test_fda_conditioning_and_clustering(rendered):
 def test_basis_coverage_and_truncation():
     """(f) coverage grows with δ; cos²θ is reproduced better by larger caps (the span of
     non-overlapping narrow caps leaves most of the band at zero)."""
-    from simulator.geometry import DeviceGeometry
-    from simulator.patterns import BasisPatterns
+    from catadioptric.simulator.geometry import DeviceGeometry
+    from catadioptric.simulator.patterns import BasisPatterns
     g = DeviceGeometry()
     narrow, wide = (BasisPatterns.regular(g, m=60, delta_deg=d) for d in (10.0, 30.0))
     assert band_coverage(narrow) < 0.3 < band_coverage(wide)

@@ -497,7 +497,7 @@ def test_no_cluster_at_the_address_is_a_one_line_error():
     import socket
 
     from catadioptric.sweep import ClusterLost, _check_head
-    from simulator.errors import InputError
+    from catadioptric.simulator.errors import InputError
     with socket.socket() as s:  # a port where nothing listens
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]

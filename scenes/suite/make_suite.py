@@ -1,8 +1,8 @@
-"""Make the suite of scenes that stress the method: ``python -m scenes.suite.make_suite``.
+"""Make the suite of scenes that stress the method: ``python -m catadioptric.scenes.suite.make_suite``.
 
 Writes the meshes (``meshes/*.ply``), the Gerber board (``gerber/*.gbr``) and the scene
 files of ``scenes/suite/`` (each states what it tests). The geometry is a design choice of
-this generator; every material comes from the library (:mod:`scenes.materials`) with its
+this generator; every material comes from the library (:mod:`catadioptric.scenes.materials`) with its
 published or stated parameters — nothing here is tuned for one method. The one number this
 script *computes* is the glossy paint's albedo in ``two_paints.toml``, set so that both paints
 are equally bright under the uniform pattern (so that uniform light cannot separate them by
@@ -21,7 +21,7 @@ GERBER = os.path.join(HERE, "gerber")
 
 
 def _ply(name, vertices, faces):
-    from simulator.export import write_ply
+    from catadioptric.simulator.export import write_ply
     os.makedirs(MESHES, exist_ok=True)
     write_ply(os.path.join(MESHES, name), np.asarray(vertices, float), np.asarray(faces, int))
     return f"meshes/{name}"
@@ -46,7 +46,7 @@ def uniform_radiance(bsdf_dict: dict, *, theta_min_deg: float, n_uv: int = 64,
     radiance over the band θ ∈ [θ_min, 90°]): ∫_band f(ω, +z)·cos θ dω [W/(sr·m²)], by
     midpoint quadrature in (cos θ, φ) with Mitsuba's own ``eval``, averaged over an
     n_uv × n_uv grid of texture positions (the within-class variation)."""
-    from simulator.runtime import dr, mi
+    from catadioptric.simulator.runtime import dr, mi
     bsdf = mi.load_dict(bsdf_dict)
     z0 = math.cos(math.radians(theta_min_deg))
     zs = (np.arange(n_dir) + 0.5) / n_dir * z0  # cos θ over [0, cos θ_min]
@@ -68,7 +68,7 @@ def uniform_radiance(bsdf_dict: dict, *, theta_min_deg: float, n_uv: int = 64,
 
 
 def two_paints(theta_min_deg: float) -> str:
-    from scenes import materials
+    from catadioptric.scenes import materials
     # a 5 × 5 checkerboard of 4 mm tiles: matte (even) and glossy (odd)
     tiles = {0: [], 1: []}
     for i in range(5):
@@ -273,7 +273,7 @@ def gerber_board() -> str:
     from gerbonara.apertures import CircleAperture
     from gerbonara.graphic_objects import Flash, Line, Region
 
-    from scenes.gerber import write_layers
+    from catadioptric.scenes.gerber import write_layers
 
     def rect(x0, y0, x1, y1):
         return Region([(x0, y0), (x1, y0), (x1, y1), (x0, y1)], unit=MM)
@@ -358,7 +358,7 @@ copper = ""
 
 
 def main():
-    from simulator.geometry import DeviceGeometry
+    from catadioptric.simulator.geometry import DeviceGeometry
     theta_min = DeviceGeometry().theta_min_deg
     files = {"two_paints.toml": two_paints(theta_min), "brushed_aluminium.toml": brushed(),
              "scratched_part.toml": scratched(), "pcb.toml": pcb(),

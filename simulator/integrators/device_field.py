@@ -51,7 +51,7 @@ distant rung (calibrated unit radiance arrives at F as 1).
    - Id of the mirror shape in the scene. (Default: ``mirror``)
  * - calibration_theta_deg, calibration_factor, beam_irradiance
    - string, |float|
-   - The calibration c(θ) on a grid of θ and E⊥ (:mod:`simulator.calibration`). (Default:
+   - The calibration c(θ) on a grid of θ and E⊥ (:mod:`catadioptric.simulator.calibration`). (Default:
      derived from the scene's mirror BSDF)
  * - mirror_scatters
    - |int|

@@ -1,5 +1,5 @@
 """Sample streams keyed by the *global* sample index, and the sampling helpers every
-integrator of :mod:`simulator.integrators` shares.
+integrator of :mod:`catadioptric.simulator.integrators` shares.
 
 Random numbers
 --------------
@@ -144,7 +144,7 @@ class SampleStream:
 def make_stream_sampler():
     """A ``mi.Sampler`` that draws from a :class:`SampleStream`: it lets Mitsuba's own C++
     integrators (``direct``, ``path``) take the layer's global-index samples. Registered as
-    ``catadioptric_stream``; :class:`simulator.integrators.deterministic` sets its stream."""
+    ``catadioptric_stream``; :class:`catadioptric.simulator.integrators.deterministic` sets its stream."""
 
     class StreamSampler(mi.Sampler):
         def __init__(self, props=None):
