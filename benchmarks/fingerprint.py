@@ -27,8 +27,8 @@ RUNS = {
     "uniform_per_pattern": ["render", "--patterns", "uniform", "--res", "32", "--spp", "16",
                             "--seed", "3", "--quiet"],
 }
-DEMO = ["demo", "--res", "32", "--spp", "64", "--series-spp", "128", "--m", "30", "--delta",
-        "20", "--quiet"]
+DEMO = ["demo", "--res", "32", "--spp", "16", "--optical-spp", "64", "--series-spp", "128",
+        "--m", "30", "--delta", "20", "--quiet"]
 
 
 def _cli(args):

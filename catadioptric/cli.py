@@ -82,10 +82,14 @@ def build_parser() -> argparse.ArgumentParser:
                         "+ lens + mirror, and the gap to a distant-rung series")
     d.add_argument("--res", type=_positive_int, default=None, help="image size [px]")
     d.add_argument("--spp", type=_positive_int, default=None,
-                   help="samples per pixel of the per-pattern renders: the uniform image, and the "
-                        "± patterns in two halves (default 256)")
+                   help="samples per pixel of the uniform image (default: the scene file's "
+                        "[render] spp, 64)")
     d.add_argument("--series-spp", type=_positive_int, default=None,
-                   help="samples per pixel of the one-pass series (default 1024)")
+                   help="samples per pixel of the one-pass series (default: [render] "
+                        "series_spp, 1024)")
+    d.add_argument("--optical-spp", type=_positive_int, default=None,
+                   help="samples per pixel of the ± pattern renders, two seeds of half each "
+                        "(default: [render] optical_spp, 256)")
     d.add_argument("--seed", type=_nonneg_int, default=1, help="render seed")
     d.add_argument("--m", type=_positive_int, default=None, help="number of basis patterns")
     d.add_argument("--delta", type=_finite(0, open_lo=True), default=None,
@@ -268,12 +272,12 @@ def _dispatch(args) -> int:
         from .series_cmd import check_request
         check_output_dir(args.out, what="--out")
         cfg = scene_config(ns)
-        kw = {k: v for k, v in (("spp", args.spp), ("series_spp", args.series_spp),
-                                ("seed", args.seed)) if v is not None}
-        settings = DemoSettings(**kw)
+        flags = dict(spp=args.spp, series_spp=args.series_spp, optical_spp=args.optical_spp)
+        settings = DemoSettings.from_scene(cfg, seed=args.seed, **flags)
+        sources = DemoSettings.sources(cfg, **flags)
         check_request(cfg, images=cfg["basis"]["m"], spp=settings.series_spp, one_pass=True,
                       force=args.force, quiet=args.quiet)
-        run_demo(args.out, cfg, settings, rung=args.rung, quiet=args.quiet)
+        run_demo(args.out, cfg, settings, rung=args.rung, quiet=args.quiet, sources=sources)
     elif args.command == "report":
         from .paths import check_output_dir
         from .report import ReportConfig, run_report

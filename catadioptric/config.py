@@ -38,8 +38,14 @@ DEFAULTS = {
     "camera": {"resolution": 96, "field_mm": 18.0, "exposure": 1.0, "full_well": 0.0,
                "read_noise": 0.0, "bit_depth": 0, "hdr_exposures": []},
     "projector": {"gamma": 1.0, "bits": 0, "true_gamma": None},
+    # sample counts: spp / emitter_samples per-pattern renders (`render`, the demo's uniform
+    # image), series_spp the one-pass basis series of demo, report and stability,
+    # optical_spp / optical_emitter_samples the broad ± patterns of demo and stability (two
+    # seeds of optical_spp/2 each: few light samples over many camera samples, see
+    # catadioptric.workflow.DemoSettings)
     "render": {"rung": "distant", "spp": 64, "emitter_samples": 16, "max_depth": 2,
-               "envmap_width": 512, "series_spp": 1024, "label_supersample": 4},
+               "envmap_width": 512, "series_spp": 1024, "optical_spp": 256,
+               "optical_emitter_samples": 8, "label_supersample": 4},
 }
 RUNGS = ("distant", "local", "collimated", "device")
 OBJECT_SECTIONS = ("pcb", "gerber", "object")
@@ -67,6 +73,8 @@ SCHEMA = {
     "render": {"rung": ck.one_of(*RUNGS), "spp": ck.int_in(1, 1 << 20),
                "emitter_samples": ck.int_in(1, 4096), "max_depth": ck.int_in(2, 64),
                "envmap_width": ck.int_in(8, 1 << 15), "series_spp": ck.int_in(1, 1 << 20),
+               "optical_spp": ck.int_in(2, 1 << 20),
+               "optical_emitter_samples": ck.int_in(1, 4096),
                "label_supersample": ck.int_in(1, 16)},
 }
 
@@ -134,6 +142,7 @@ def load_scene_config(path: str | None = None) -> dict:
         if not isinstance(user["description"], str):
             raise ConfigError(f"{where}: description must be a string")
         cfg["description"] = user.pop("description")
+    given = {}
     for section, values in user.items():
         if section not in cfg:
             raise ConfigError(f"{where}: unknown section [{section}]; expected one of "
@@ -148,13 +157,23 @@ def load_scene_config(path: str | None = None) -> dict:
                 raise ConfigError(f"{where}: unknown key '{key}' in [{section}]; expected one "
                                   f"of {sorted(cfg[section])}")
             cfg[section][key] = value
+            given.setdefault(section, []).append(key)
     kind, spec = next(iter(objects.items())) if objects else ("pcb", {})
     try:
         cfg["object"] = normalise_object(kind, spec, base=base)
     except (ValueError, TypeError) as e:
         raise ConfigError(f"{where}: {e}") from None
     cfg["scene_file"] = os.path.abspath(path) if path else None
+    cfg["scene_file_keys"] = {k: sorted(v) for k, v in given.items()}
     return check(cfg, where)
+
+
+def source_of(cfg: dict, section: str, key: str, overridden: bool = False) -> str:
+    """Where a setting's value came from: ``"flag"``, ``"scene file"`` or ``"default"``."""
+    if overridden:
+        return "flag"
+    return ("scene file" if key in cfg.get("scene_file_keys", {}).get(section, ())
+            else "default")
 
 
 def override(cfg: dict, section: str, key: str, value, where: str) -> None:

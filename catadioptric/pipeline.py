@@ -40,11 +40,16 @@ def _log(msg, quiet):
 
 
 def run_demo(out: str, cfg: dict, settings: DemoSettings = DemoSettings(), *,
-             rung: str | None = None, quiet: bool = False) -> dict:
+             rung: str | None = None, quiet: bool = False, sources: dict | None = None
+             ) -> dict:
     """Run the slice on the scene ``cfg`` (:func:`catadioptric.config.load_scene_config`);
     write ``out/summary.json``, ``out/demo_summary.json`` (the report's input),
-    ``out/series.npz`` and PNG figures. Returns the summary."""
+    ``out/series.npz`` and PNG figures. ``sources``: where each sample count came from
+    (:meth:`DemoSettings.sources`; default: from ``cfg`` alone). Returns the summary."""
     s = settings
+    sources = sources or DemoSettings.sources(cfg)
+    _log("samples per pixel: " + ", ".join(
+        f"{k} {getattr(s, k)} ({sources[k]})" for k in sources), quiet)
     timings = Timings()
     with timings.stage("build_scene"):
         setup = build_setup(cfg, rung=rung)
@@ -104,6 +109,7 @@ def run_demo(out: str, cfg: dict, settings: DemoSettings = DemoSettings(), *,
         "fda_eigenvalues": patterns.fda.eigenvalues_.tolist(),
         "pca_explained_variance_ratio": patterns.pca.explained_variance_ratio_.tolist(),
         "settings": dataclasses.asdict(s),
+        "settings_source": sources,
         "scene_config": cfg,
         "render": {**series.describe, "optical": optical_desc},
         "figures": figs,

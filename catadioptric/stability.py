@@ -66,10 +66,11 @@ def render_scene(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> Rend
     from .workflow import DemoSettings, Renderers, build_setup
     cfg = {**cfg_scene, "camera": {**cfg_scene["camera"], "resolution": sc.resolution}}
     setup = build_setup(cfg, rung="distant")
-    s = DemoSettings(series_spp=sc.series_spp, seed=sc.seed, fda_shrinkage=sc.fda_shrinkage)
+    s = DemoSettings.from_scene(cfg_scene, series_spp=sc.series_spp, seed=sc.seed,
+                                fda_shrinkage=sc.fda_shrinkage)
     rr = Renderers(setup, s)
-    log(f"  rendering the series ({sc.resolution}² px, 2 × spp {sc.series_spp // 2}) …")
-    half = max(1, sc.series_spp // 2)
+    log(f"  rendering the series ({sc.resolution}² px, 2 × spp {s.series_spp // 2}) …")
+    half = max(1, s.series_spp // 2)
     a = rr.series(sc.seed, half).render_basis()
     b = rr.series(sc.seed + 7919, half).render_basis()
     m = setup.mask
@@ -82,8 +83,8 @@ def render_scene(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> Rend
     pairs = (pattern_pairs(fda.loadings_, setup.basis, prefix="fda_")
              + pattern_pairs(pca.loadings_, setup.basis, prefix="pca_"))
     log(f"  rendering {sum(p.n_images for p in pairs)} ± pattern images (2 seeds) …")
-    ra = rr.pattern(sc.seed + 1, s.optical_emitter_samples, spp=128)
-    rb = rr.pattern(sc.seed + 2, s.optical_emitter_samples, spp=128)
+    ra = rr.pattern(sc.seed + 1, s.optical_emitter_samples, spp=max(1, s.optical_spp // 2))
+    rb = rr.pattern(sc.seed + 2, s.optical_emitter_samples, spp=max(1, s.optical_spp // 2))
     parts_all = [p for pair in pairs for p in pair.patterns]
     ia = ra.render(parts_all)
     ib = rb.render(parts_all)
@@ -97,7 +98,7 @@ def render_scene(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> Rend
         train[rng.choice(idx, idx.size // 2, replace=False)] = True
     r_ref = float(np.percentile(U, 99))
     return Rendered(setup, G, np.abs(Ga - Gb) / 2, U, y, train, pairs, parts, parts_noise,
-                    r_ref, {"resolution": sc.resolution, "series_spp": sc.series_spp,
+                    r_ref, {"resolution": sc.resolution, "series_spp": s.series_spp,
                             "optical": ra.describe(), "pixels": int(y.size),
                             "classes": list(setup.classes)})
 
@@ -406,7 +407,7 @@ def map_device(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
     from catadioptric.simulator.geometry import DeviceGeometry
     res = sc.device_resolution
     base = {**cfg_scene, "camera": {**cfg_scene["camera"], "resolution": res}}
-    s = DemoSettings(seed=sc.seed)
+    s = DemoSettings.from_scene(cfg_scene, seed=sc.seed, fda_shrinkage=sc.fda_shrinkage)
     obj = build_setup(base, rung="distant").obj
     rows, table = [], {}
 
@@ -705,7 +706,7 @@ def map_basis(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
     uniform, FDA, PCA (3), the first 4 forward-selected images, all basis images."""
     from .workflow import DemoSettings, Renderers, build_setup, method_accuracies
     rows = []
-    s = DemoSettings(seed=sc.seed)
+    s = DemoSettings.from_scene(cfg_scene, seed=sc.seed, fda_shrinkage=sc.fda_shrinkage)
     U = None
     for m, delta in sc.basis_configs:
         cfg = {**cfg_scene, "basis": {"m": m, "delta_deg": delta},

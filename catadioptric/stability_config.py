@@ -36,7 +36,7 @@ class StabilityConfig:
     kmeans_seeds: int = 20
     imbalance: tuple = (1.0, 3.0, 10.0, 30.0, 100.0)
     resolution: int = 96
-    series_spp: int = 1024
+    series_spp: int | None = None  # None: the scene file's [render] series_spp
     device_resolution: int = 48
     device_spp: int = 256
     basis_resolution: int = 48

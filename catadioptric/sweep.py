@@ -142,7 +142,7 @@ def obj_accuracy(cfg, s):
     c["camera"]["resolution"] = s["accuracy_resolution"]
     rung = c["render"]["rung"] if c["render"]["rung"] in ("distant", "device") else "distant"
     setup = build_setup(c, rung=rung)
-    settings = DemoSettings(seed=1)
+    settings = DemoSettings.from_scene(c, seed=1)
     rr = Renderers(setup, settings)
     t0 = time.perf_counter()
     a = rr.series(1, s["series_spp"]).render_basis()
@@ -155,7 +155,7 @@ def obj_accuracy(cfg, s):
     rel = np.abs(a - b).reshape(a.shape[0], -1).T[m] / np.sqrt(2)
     noise = max(float(np.sqrt(np.mean(rel[lab == k] ** 2)) / X[lab == k].mean())
                 for k in np.unique(lab))
-    U = rr.pattern(1, 16).render([uniform_pattern()])[0].ravel()[m]
+    U = rr.pattern(1, settings.emitter_samples).render([uniform_pattern()])[0].ravel()[m]
     acc = method_accuracies(X, y, U, shrinkage=settings.fda_shrinkage, seed=1,
                             n_splits=max(2, min(5, int(np.bincount(y).min()))))
     out = {f"accuracy_{k}": v for k, v in acc.items()}

@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 from catadioptric.simulator.geometry import DeviceGeometry
 from catadioptric.simulator.patterns import BasisPatterns, uniform_pattern
 
-from .config import ConfigError
+from .config import DEFAULTS, ConfigError
 
 
 class Timings(dict):
@@ -129,21 +129,29 @@ def check_classes(setup: Setup, *, minimum: int = 2) -> None:
 # ---------------------------------------------------------------------------------------
 # 2. renderers and the series
 # ---------------------------------------------------------------------------------------
+#: The sample counts a study reads from the scene file's ``[render]`` section.
+RENDER_KEYS = ("spp", "series_spp", "emitter_samples", "optical_spp", "optical_emitter_samples")
+_R = DEFAULTS["render"]
+
+
 @dataclasses.dataclass(frozen=True)
 class DemoSettings:
-    """What the demo and report render and fit (the scene comes from the scene file)."""
+    """What the demo and report render and fit. The sample counts are the scene file's
+    ``[render]`` keys (:data:`catadioptric.config.DEFAULTS`; :meth:`from_scene`), the rest
+    the study's own."""
 
-    #: per-pattern renders (uniform image; the ± patterns, two seeds of spp/2 each)
-    spp: int = 256
-    series_spp: int = 1024  # the one-pass basis series
-    #: light samples per camera sample: the uniform image, the broad ± patterns. Few light
-    #: samples over many camera samples: on the distant rung, ``direct`` unrolls its light
-    #: samples into one kernel (128 → 56 000 operations, traced and generated anew for
-    #: every pattern), and the pixel footprint needs camera samples too. Measured on the
-    #: default board at 32² (Intel Xeon 2.0 GHz, 2 cores, per ± pattern): light × camera
-    #: samples 128 × 32 → noise 1.53 % in 2.0 s, 8 × 128 → 1.48 % in 0.31 s.
-    emitter_samples: int = 4
-    optical_emitter_samples: int = 8
+    spp: int = _R["spp"]  # per-pattern renders: the uniform image
+    series_spp: int = _R["series_spp"]  # the one-pass basis series (two seeds of half each)
+    emitter_samples: int = _R["emitter_samples"]  # uniform image: light samples per sample
+    #: the broad ± patterns: two seeds of optical_spp/2 camera samples, each with
+    #: optical_emitter_samples light samples. Few light samples over many camera samples: on
+    #: the distant rung ``direct`` unrolls its light samples into one kernel (128 → 56 000
+    #: operations, traced and generated anew for every pattern), and the pixel footprint
+    #: needs camera samples too. Measured on the default board at 32² (Intel Xeon 2.0 GHz,
+    #: 2 cores, per ± pattern): light × camera samples 128 × 32 → noise 1.53 % in 2.0 s,
+    #: 8 × 128 → 1.48 % in 0.31 s.
+    optical_spp: int = _R["optical_spp"]
+    optical_emitter_samples: int = _R["optical_emitter_samples"]
     fda_shrinkage: float = 0.3
     pca_components: int = 3
     n_splits: int = 10
@@ -152,9 +160,25 @@ class DemoSettings:
     #: ≤ 0.6 % of the light at α = 0.2 but doubles the variance of the camera-side estimate
     mirror_scatters: int = 2
 
+    @classmethod
+    def from_scene(cls, cfg: dict, **overrides) -> "DemoSettings":
+        """The settings of a validated configuration: its ``[render]`` sample counts, then
+        ``overrides`` (plain values; None leaves a key as the file has it)."""
+        given = {k: v for k, v in overrides.items() if v is not None}
+        kw = {k: cfg["render"][k] for k in RENDER_KEYS}
+        return cls(**{**kw, **given})
+
+    @staticmethod
+    def sources(cfg: dict, **overrides) -> dict:
+        """Per ``[render]`` sample count, where its value came from (flag, scene file,
+        default)."""
+        from .config import source_of
+        return {k: source_of(cfg, "render", k, overrides.get(k) is not None)
+                for k in RENDER_KEYS}
+
     def __post_init__(self):
-        for name in ("spp", "series_spp", "emitter_samples", "optical_emitter_samples",
-                     "pca_components", "mirror_scatters"):
+        for name in ("spp", "series_spp", "emitter_samples", "optical_spp",
+                     "optical_emitter_samples", "pca_components", "mirror_scatters"):
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 1):
                 raise ConfigError(f"{name} must be an integer >= 1, got {v!r}")
@@ -268,7 +292,7 @@ def render_optical(rr: Renderers, pairs, progress=None):
     """Optical score images of every pair from two independent renders: (l, H, W) each."""
     from catadioptric.features.optical import optical_scores
     s = rr.settings
-    half = max(1, s.spp // 2)
+    half = max(1, s.optical_spp // 2)
     ra = rr.pattern(s.seed + 1, s.optical_emitter_samples, spp=half)
     rb = rr.pattern(s.seed + 2, s.optical_emitter_samples, spp=half)
     oa = optical_scores(pairs, ra, progress=progress)

@@ -63,7 +63,8 @@ def test_demo_device_rung(tmp_path):
     """The slice on the device rung: series and optical images through projector, lens and
     mirror (camera side), with the gap to a distant-rung series beside them."""
     out = tmp_path / "dev"
-    r = run("demo", "--rung", "device", "--out", str(out), "--res", "24", "--spp", "64",
+    r = run("demo", "--rung", "device", "--out", str(out), "--res", "24", "--spp", "16",
+            "--optical-spp", "64",
             "--series-spp", "128", "--m", "12", "--delta", "25", "--quiet")
     assert r.returncode == 0, r.stderr
     s = json.loads((out / "summary.json").read_text())

@@ -1,0 +1,82 @@
+"""One settings model: the scene file's ``[render]`` sample counts reach every command that
+renders (``render``, ``demo`` and the ``report`` that reuses it, ``stability``), a flag
+overrides them, and the metadata says which; ``scenes/pcb.toml`` is the defaults."""
+import json
+import os
+import subprocess
+import sys
+
+import tomllib
+
+from catadioptric.config import DEFAULTS, load_scene_config
+from catadioptric.workflow import RENDER_KEYS, DemoSettings
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def cli(*args):
+    return subprocess.run([sys.executable, "-m", "catadioptric.cli", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=900)
+
+
+def test_the_shipped_default_scene_is_the_defaults():
+    """Every default of every section is in scenes/pcb.toml with the same value (None: no
+    TOML value, left out), and loading the file gives the same configuration as none."""
+    with open(os.path.join(ROOT, "scenes", "pcb.toml"), "rb") as f:
+        raw = tomllib.load(f)
+    for section, values in DEFAULTS.items():
+        for key, v in values.items():
+            if v is not None:
+                assert raw.get(section, {}).get(key) == v, (section, key, v)
+    a = load_scene_config(os.path.join(ROOT, "scenes", "pcb.toml"))
+    b = load_scene_config(None)
+    for k in DEFAULTS:
+        assert a[k] == b[k], k
+
+
+def test_settings_come_from_the_file_then_flags(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text("[render]\nspp = 8\noptical_spp = 12\n")
+    cfg = load_scene_config(str(p))
+    s = DemoSettings.from_scene(cfg, series_spp=32, spp=None)
+    assert (s.spp, s.optical_spp, s.series_spp) == (8, 12, 32)
+    assert s.emitter_samples == DEFAULTS["render"]["emitter_samples"]
+    src = DemoSettings.sources(cfg, series_spp=32, spp=None)
+    assert src == {"spp": "scene file", "optical_spp": "scene file", "series_spp": "flag",
+                   "emitter_samples": "default", "optical_emitter_samples": "default"}
+    assert set(src) == set(RENDER_KEYS)
+    # the dataclass's own defaults are the scene file's defaults
+    assert DemoSettings() == DemoSettings.from_scene(load_scene_config(None))
+
+
+def test_render_counts_in_the_file_reach_demo_report_stability_and_render(tmp_path):
+    """End to end, read back from what each command's renderers recorded."""
+    scene = tmp_path / "s.toml"
+    scene.write_text("[camera]\nresolution = 24\n[basis]\nm = 12\ndelta_deg = 25.0\n"
+                     "[render]\nspp = 6\nseries_spp = 40\noptical_spp = 20\n"
+                     "optical_emitter_samples = 2\nemitter_samples = 3\n")
+    out = tmp_path / "demo"
+    r = cli("demo", "--scene", str(scene), "--out", str(out), "--series-spp", "48")
+    assert r.returncode == 0, r.stderr
+    assert "optical_spp 20 (scene file)" in r.stderr and "series_spp 48 (flag)" in r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["settings_source"]["optical_spp"] == "scene file"
+    assert s["settings_source"]["series_spp"] == "flag"
+    rd = s["render"]
+    assert rd["uniform"]["spp"] == 6 and "emitter_samples=3" in rd["uniform"]["integrator"]
+    assert rd["optical"]["spp"] == 10 and "emitter_samples=2" in rd["optical"]["integrator"]
+    assert rd["series"]["spp"] == 24  # two seeds of 48/2
+    # stability --quick sets its own series spp (a flag); the ± patterns follow the file
+    st = tmp_path / "st"
+    r = cli("stability", "--quick", "--maps", "b", "--scene", str(scene), "--out", str(st),
+            "--quiet")
+    assert r.returncode == 0, r.stderr
+    d = json.loads((st / "stability.json").read_text())["render"]
+    assert d["optical"]["spp"] == 10 and "emitter_samples=2" in d["optical"]["integrator"]
+    assert d["series_spp"] == 256
+    # render takes [render] spp and emitter_samples for a per-pattern render
+    r = cli("render", "--scene", str(scene), "--patterns", "uniform", "--out",
+            str(tmp_path / "u.exr"), "--quiet")
+    assert r.returncode == 0, r.stderr
+    info = cli("info", str(tmp_path / "u.exr"))
+    assert info.returncode == 0 and "spp: 6" in info.stdout.splitlines(), info.stdout
