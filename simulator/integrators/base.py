@@ -77,17 +77,25 @@ class CameraSamples:
 def camera_samples(scene, p: Pass, r0: int, r1: int) -> CameraSamples:
     """Rays through the pixels of crop rows [r0, r1) (``spp`` per pixel, box filter) and their
     first intersections."""
-    w, spp = p.width, p.spp
-    n = (r1 - r0) * w * spp
+    n = (r1 - r0) * p.width * p.spp
+    # the image's sizes and the block's first row enter the kernels as opaque values, not
+    # literals: one compiled kernel serves every resolution, spp and block (a new machine's
+    # empty kernel cache otherwise compiles each anew; the values, hence the bits, are the
+    # same)
+    w, spp, row0, fw, ox, oy = (dr.opaque(mi.UInt32, v) for v in (
+        p.width, p.spp, r0, p.film_width, p.offset[0], p.offset[1]))
+    # Dr.Jit turns a division by a literal into a product with its float32 reciprocal: the
+    # same product, with an opaque reciprocal, keeps the bits
+    inv_w, inv_h = dr.opaque(mi.Float, 1.0 / p.width), dr.opaque(mi.Float, 1.0 / p.height)
     idx = dr.arange(mi.UInt32, n)
     local = idx // spp
     s = idx % spp
     x = local % w
-    y = local // w + r0
-    pixel = (y + p.offset[1]) * p.film_width + (x + p.offset[0])
-    stream = SampleStream(pixel, s, spp=spp, seed=p.seed, stratified=p.stratified)
+    y = local // w + row0
+    pixel = (y + oy) * fw + (x + ox)
+    stream = SampleStream(pixel, s, spp=p.spp, seed=p.seed, stratified=p.stratified)
     j = stream.pixel_offset()
-    pos = mi.Point2f((mi.Float(x) + j.x) / w, (mi.Float(y) + j.y) / p.height)
+    pos = mi.Point2f((mi.Float(x) + j.x) * inv_w, (mi.Float(y) + j.y) * inv_h)
     ray, weight = p.sensor.sample_ray(0.0, 0.5, pos, mi.Point2f(0.5))
     weight = mi.Float(weight[0])  # mono: the sensor's importance weight (1 for our cameras)
     si = scene.ray_intersect(ray)
@@ -177,8 +185,9 @@ class CameraPassIntegrator(mi.SamplingIntegrator):
                 # hit's textures and shading frame) is traced once and computed once
                 weighted = [v * cs.weight for v in group]
                 dr.eval(*weighted, cs.stream.state())
+                inv_spp = dr.opaque(mi.Float, 1.0 / p.spp)  # as the literal division did
                 for v in weighted:
-                    px = dr.block_sum(v, p.spp, mode="evaluated") / p.spp
+                    px = dr.block_sum(v, p.spp, mode="evaluated") * inv_spp
                     dr.scatter(out, px, pix * c + count)
                     count += 1
                 dr.eval(out)
