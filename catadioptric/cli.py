@@ -19,8 +19,24 @@ BUG_REPORT = ("catadioptric: this is a bug, not a problem with your input; pleas
               "with the command line and the traceback above")
 
 
+class _Formatter(argparse.HelpFormatter):
+    """Help that shows every option's default (unless its text already says it)."""
+
+    def _get_help_string(self, action):
+        h = action.help or ""
+        d = action.default
+        if ("default" in h or d is None or d is False or d == argparse.SUPPRESS
+                or not action.option_strings or action.required):
+            return h
+        return f"{h} (default: {action.default})" if h else f"default: {action.default}"
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (the usage is one ``--help`` away)."""
+    """argparse with one-line errors (the usage is one ``--help`` away) and defaults shown."""
+
+    def __init__(self, *args, **kw):
+        kw.setdefault("formatter_class", _Formatter)
+        super().__init__(*args, **kw)
 
     def error(self, message):
         print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
@@ -66,8 +82,13 @@ def _scene(p):
     p.add_argument("--scene", default=None, help=SCENE_HELP)
 
 
+def _quiet(p):
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress output (errors and the final line still print)")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="catadioptric", description=__doc__.split("\n\n")[0])
+    p = _Parser(prog="catadioptric", description=__doc__.split("\n\n")[0].replace("``", ""))
     p.add_argument("--variant", choices=["llvm_ad_mono", "cuda_ad_mono"], default=None,
                    help="Mitsuba variant (default: cuda_ad_mono where a CUDA GPU is present, "
                         "else llvm_ad_mono)")
@@ -96,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="cap diameter δ [deg]")
     d.add_argument("--force", action="store_true",
                    help="run even above the size limits (catadioptric.config.LIMITS)")
-    d.add_argument("--quiet", action="store_true", help="no progress output")
+    _quiet(d)
 
     rp = sub.add_parser("report", help="the paper's experiment in full + report.html "
                                        "(reuses the demo's series in --out)")
@@ -109,7 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a stability folder to include (default: out/stability if it exists)")
     rp.add_argument("--sweeps", default=None,
                     help="a folder of sweep folders to include (default: out/sweeps)")
-    rp.add_argument("--quiet", action="store_true")
+    _quiet(rp)
 
     r = sub.add_parser("render", help="render an illumination series into one OpenEXR file")
     _scene(r)
@@ -138,8 +159,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "mirror (spp × emitter_samples paths per pixel)")
     r.add_argument("--camera-side", action="store_true",
                    help="(the default on the device rungs; kept for old command lines)")
-    r.add_argument("--res", type=_positive_int, default=None, help="image size [px]")
-    r.add_argument("--spp", type=_positive_int, default=None, help="samples per pixel")
+    r.add_argument("--res", type=_positive_int, default=None,
+                   help="image size [px] (default: the scene file's [camera] resolution, 96)")
+    r.add_argument("--spp", type=_positive_int, default=None,
+                   help="samples per pixel (default: the scene file's [render] spp, 64)")
     r.add_argument("--seed", type=_nonneg_int, default=0, help="render seed")
     r.add_argument("--out", required=True, help="output .exr (written atomically)")
     r.add_argument("--rows-per-part", type=_positive_int, default=None,
@@ -147,7 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "the image does not depend on it")
     r.add_argument("--force", action="store_true",
                    help="render even above the size limits (see catadioptric.config.LIMITS)")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    _quiet(r)
     cam = r.add_argument_group("camera and projector models (override [camera]/[projector])")
     cam.add_argument("--exposure", type=_finite(0, open_lo=True),
                      help="gain radiance → signal (1 = full scale)")
@@ -174,38 +197,41 @@ def build_parser() -> argparse.ArgumentParser:
                    help="mirror GGX roughness α (default: the scene file's, 0.2)")
     v.add_argument("--quick", action="store_true",
                    help="fewer samples and chart points (for tests); the numbers are noisier")
-    v.add_argument("--quiet", action="store_true")
+    _quiet(v)
 
     e = sub.add_parser("export", help="write the scene as plain Mitsuba XML + PLY meshes")
     _scene(e)
     e.add_argument("--out", required=True, help="output folder")
-    e.add_argument("--quiet", action="store_true")
+    _quiet(e)
 
     i = sub.add_parser("info", help="print a series file's metadata and channels, or a "
                                     "scene's object, classes and basis")
     i.add_argument("file", nargs="?", default=None, help="a series .exr")
     _scene(i)
+    i.add_argument("--caps", action="store_true", help="--scene: also the table of the caps")
 
     f = sub.add_parser("fit", help="fit FDA/PCA/NMF/forward selection on a basis series; "
                                    "write weights that 'render --patterns' takes")
     f.add_argument("--series", required=True, help="a basis series .exr (render --patterns "
                                                    "basis:N)")
-    f.add_argument("--method", required=True, choices=["fda", "pca", "nmf", "fs"])
+    f.add_argument("--method", required=True, choices=["fda", "pca", "nmf", "fs"],
+                   help="fda: Fisher discriminants (eq. 17); pca; nmf: non-negative "
+                        "factors; fs: forward selection of basis images")
     f.add_argument("--components", type=_positive_int, default=None,
                    help="number of patterns (FDA: ≤ classes − 1, default all)")
     f.add_argument("--shrinkage", type=_finite(0), default=0.3, help="FDA shrinkage γ")
     f.add_argument("--class-weight", choices=["size", "balanced"], default="size",
                    help="FDA: classes weighed by their pixels (eq. 17) or equally (for small "
                         "classes such as defects)")
-    f.add_argument("--seed", type=_nonneg_int, default=0)
+    f.add_argument("--seed", type=_nonneg_int, default=0, help="seed of forward selection (its cross-validation folds)")
     f.add_argument("--out", required=True, help="output .json")
-    f.add_argument("--quiet", action="store_true")
+    _quiet(f)
 
     s = sub.add_parser("score", help="turn a rendered pattern file into score images "
                                      "(EXR + PNG)")
     s.add_argument("--series", required=True, help="an .exr rendered with --patterns w.json")
     s.add_argument("--out", required=True, help="output folder")
-    s.add_argument("--quiet", action="store_true")
+    _quiet(s)
 
     st = sub.add_parser("stability", help="where each method fails: stability maps a–g at a "
                                           "fixed photon budget")
@@ -222,7 +248,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--workers", type=_positive_int, default=None,
                     help="local cluster: CPUs (default: all cores)")
     sw.add_argument("--serial", action="store_true", help="no Ray: every point in this process")
-    sw.add_argument("--quiet", action="store_true")
+    _quiet(sw)
 
     mt = sub.add_parser("mitsuba", help="Mitsuba's own command line with the right libLLVM "
                                         "(e.g. to render an exported scene.xml)")

@@ -419,11 +419,11 @@ def cmd_info(args) -> int:
     if args.scene is not None or args.file is None:
         from .workflow import build_setup
         setup = build_setup(scene_config(args))
-        print(describe_scene(setup))
+        print(describe_scene(setup, caps=getattr(args, "caps", False)))
     return 0
 
 
-def describe_scene(setup) -> str:
+def describe_scene(setup, *, caps: bool = False) -> str:
     from .outputs import scene_line, table
     b = setup.basis
     c = setup.pixel_counts()
@@ -431,17 +431,37 @@ def describe_scene(setup) -> str:
              f"  {scene_line(setup)}"]
     if setup.cfg.get("description"):
         lines.append(f"  {setup.cfg['description'].strip()}")
+    lines.append(table(["object", "mesh", "material", "label", "pixels seen"],
+                       object_rows(setup), "objects (each seen by the camera; field "
+                       f"{setup.cfg['camera']['field_mm']:g} mm square around F)"))
     g = setup.geometry
     lines.append(f"device: f = {g.focal_length_mm:g} mm, hole {g.hole_radius_mm:g} mm, "
                  f"θ ∈ [{g.theta_min_deg:.2f}°, {g.theta_max_deg:.2f}°]")
     lines.append(f"pixels: {c['scored']} scored, {c['mixed']} mixed, {c['background']} "
                  f"background; " + ", ".join(f"{k}: {v}" for k, v in c["per_class"].items()))
-    rows = [[j, f"{math.degrees(t):.2f}", f"{math.degrees(p):.2f}"]
-            for j, (t, p) in enumerate(zip(b.theta, b.phi))]
-    lines.append(table(["cap", "θ [deg]", "φ [deg]"], rows,
-                       f"basis: m = {b.m} caps of δ = {math.degrees(b.delta):.4g}°"
-                       f"{' (overlapping)' if b.overlapping else ''}"))
+    head = (f"basis: m = {b.m} caps of δ = {math.degrees(b.delta):.4g}°"
+            f"{' (overlapping)' if b.overlapping else ''}")
+    if caps:
+        rows = [[j, f"{math.degrees(t):.2f}", f"{math.degrees(p):.2f}"]
+                for j, (t, p) in enumerate(zip(b.theta, b.phi))]
+        lines.append(table(["cap", "θ [deg]", "φ [deg]"], rows, head))
+    else:
+        lines.append("basis: the table of its caps with --caps")
     return "\n".join(lines)
+
+
+def object_rows(setup) -> list:
+    """Per labelled shape: id, mesh, material, label, pixels (camera rays / supersample²)."""
+    spec = {o.get("name"): o for o in setup.obj.describe().get("objects", [])}
+    s2 = setup.cfg["render"]["label_supersample"] ** 2
+    rows = []
+    for sid, k in setup.obj.shape_labels().items():
+        o = spec.get(sid, {})
+        mesh = os.path.basename(str(o["mesh"])) if o.get("mesh") else "(built in)"
+        mat = o.get("material") if isinstance(o.get("material"), str) else (
+            "(inline BSDF)" if o.get("material") else sid.removeprefix("pcb_"))
+        rows.append([sid, mesh, mat, setup.classes[k], f"{setup.seen.get(sid, 0) / s2:.1f}"])
+    return rows
 
 
 def cmd_export(args) -> int:

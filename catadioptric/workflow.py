@@ -47,6 +47,8 @@ class Setup:
     obj: object  # scenes: PCB, GerberBoard or MeshObjects
     scene: object  # catadioptric.simulator.scene.DistantScene or DeviceScene
     labels: np.ndarray  # (H, W) int8: class, MIXED (-1) or BACKGROUND (-2)
+    #: labelled shape id → camera rays (label_supersample² per pixel) that hit it first
+    seen: dict = dataclasses.field(default_factory=dict)
 
     @property
     def classes(self) -> tuple:
@@ -108,9 +110,31 @@ def build_setup(cfg: dict, *, rung: str | None = None, obj=None) -> Setup:
     else:
         raise ConfigError(f"unknown rung {rung!r}; expected distant, local, collimated or "
                           "device")
+    seen = check_in_view(scene, obj, cfg)
     labels = scene.pixel_labels(obj.shape_labels(), r["label_supersample"])
-    setup = Setup(cfg, rung, geometry, basis, obj, scene, labels)
-    return setup
+    return Setup(cfg, rung, geometry, basis, obj, scene, labels, seen)
+
+
+def check_in_view(scene, obj, cfg: dict) -> dict:
+    """Every labelled object must be seen by the camera: refused before anything renders,
+    by name, with the field's extent. Returns ``{shape id: camera rays that hit it}``."""
+    hits = scene.shape_hits(list(obj.shape_labels()), cfg["render"]["label_supersample"])
+    unseen = [k for k, n in hits.items() if n == 0]
+    if unseen:
+        import os
+        spec = {o.get("name"): o for o in obj.describe().get("objects", [])}
+
+        def name(k):
+            o = spec.get(k, {})
+            what = [os.path.basename(str(o["mesh"]))] if o.get("mesh") else []
+            what += [f"label {o['label']!r}"] if o.get("label") else []
+            return repr(k) + (f" ({', '.join(what)})" if what else "")
+        h = 0.5 * cfg["camera"]["field_mm"]
+        raise ConfigError(
+            f"object(s) {', '.join(name(k) for k in unseen)} not seen by the camera: outside "
+            f"the field of view, x, y in [{-h:g}, {h:g}] mm around F ([camera] field_mm = "
+            f"{cfg['camera']['field_mm']:g}), or hidden behind another object")
+    return hits
 
 
 def check_classes(setup: Setup, *, minimum: int = 2) -> None:

@@ -125,6 +125,20 @@ class _SceneWrapper:
         xy = (o[:2] + t * dvec[:2]).T
         return xy.reshape(n, n, s * s, 2)
 
+    def shape_hits(self, shape_ids, supersample: int = 4) -> dict:
+        """How many of the camera's rays (an s×s grid in each pixel) hit each of the shapes
+        ``shape_ids`` first: ``{id: count}`` (0: the camera does not see it)."""
+        ptrs = {}
+        for shape in self.scene.shapes():
+            if shape.id() in shape_ids:
+                ptrs[int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(shape))[0])] = shape.id()
+        si = self.scene.ray_intersect(self._subsample_rays(supersample))
+        hit = np.array(dr.reinterpret_array(mi.UInt32, si.shape)).astype(np.int64)
+        hit = hit[np.array(si.is_valid())]
+        keys, counts = np.unique(hit, return_counts=True)
+        found = {ptrs[int(k)]: int(c) for k, c in zip(keys, counts) if int(k) in ptrs}
+        return {i: found.get(i, 0) for i in shape_ids}
+
     def pixel_labels(self, shape_labels: dict, supersample: int = 4) -> np.ndarray:
         """Ground truth from what the camera sees: the class of the first surface that camera
         rays through an s×s grid in each pixel hit (the sensor's own rays).

@@ -144,6 +144,14 @@ def test_mesh_without_faces_and_object_outside_the_field(tmp_path):
             "--quiet")
     assert r.returncode == 2 and "far" in r.stderr and "field of view" in r.stderr
     assert not (tmp_path / "d" / "summary.json").exists()
+    # every command that reads the scene refuses it before rendering, naming the object
+    # and the field's extent
+    for args in (["info"], ["render", "--out", str(tmp_path / "x.exr"), "--quiet"]):
+        r = cli(*args, "--scene", str(toml))
+        assert r.returncode == 2, (args, r.stderr)
+        assert "'object_0' (far.ply, label 'far') not seen" in r.stderr, r.stderr
+        assert "[-9, 9] mm" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "x.exr").exists()
 
 
 def test_ray_traced_labels_match_the_layout():
@@ -234,10 +242,21 @@ def test_the_readme_scene_file_works(tmp_path):
 
 
 def test_info_shows_scene_and_basis(tmp_path):
+    """info --scene leads with the objects (mesh, material, label, pixels seen) and the
+    device; the cap table comes with --caps; the basis is named once."""
     r = cli("info", "--scene", str(_two_plates(tmp_path)))
     assert r.returncode == 0, r.stderr
-    assert "left" in r.stdout and "right" in r.stdout and "m = 60 caps" in r.stdout
-    assert "θ [deg]" in r.stdout
+    out = r.stdout
+    assert out.index("objects") < out.index("device:") and "θ [deg]" not in out
+    rows = {line.split()[0]: line.split() for line in out.splitlines()
+            if line.startswith("object_")}
+    assert rows["object_0"][1:4] == ["a.ply", "paint_matte", "left"]
+    assert rows["object_1"][1:4] == ["b.stl", "ceramic", "right"]
+    # each plate is half of the 32² px field: ≈ 512 pixels seen
+    assert all(400 < float(v[4]) < 520 for v in rows.values()), rows
+    assert out.count("m = 60 caps") == 1
+    r = cli("info", "--scene", str(_two_plates(tmp_path)), "--caps")
+    assert r.returncode == 0 and "θ [deg]" in r.stdout and len(r.stdout.splitlines()) > 60
 
 
 def test_fit_and_score_round_trip(tmp_path):
