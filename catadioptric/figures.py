@@ -56,6 +56,34 @@ def uniform_image(path, image, *, field_mm, title="under uniform illumination"):
     return _save(fig, path)
 
 
+def labelled_score(path, score, labels, classes, *, field_mm, title):
+    """One score image with the unscored pixels (background, mixed) masked (grey), a colour
+    bar in the score's units
+    and a legend of each class's mean score (its colour on the bar's scale)."""
+    fig, ax = plt.subplots(figsize=(5.6, 4.5))
+    h = 0.5 * field_mm
+    lab = None if labels is None else np.asarray(labels)
+    shown = score if lab is None else np.ma.masked_where(lab < 0, score)
+    vals = np.asarray(score)[lab >= 0] if lab is not None and np.any(lab >= 0) else score
+    lo, hi = np.percentile(vals, [0.5, 99.5])
+    cmap = plt.get_cmap("viridis").copy()
+    cmap.set_bad("0.75")
+    im = ax.imshow(shown, cmap=cmap, extent=(-h, h, -h, h), vmin=lo, vmax=max(hi, lo + 1e-12))
+    fig.colorbar(im, ax=ax, label="score [W/(sr·m²)], relative")
+    if lab is not None and classes:
+        handles = []
+        for k, name in enumerate(classes):
+            sel = lab == k
+            if np.any(sel):
+                m = float(np.mean(score[sel]))
+                handles.append(Patch(color=cmap(im.norm(m)), label=f"{name}: mean {m:.4g}"))
+        handles.append(Patch(color="0.75", label="background, mixed (not scored)"))
+        ax.legend(handles=handles, loc="lower right", fontsize=7, title="classes",
+                  title_fontsize=7)
+    ax.set(title=title, xlabel="x [mm]", ylabel="y [mm]")
+    return _save(fig, path)
+
+
 def score_images(path, scores, pairs, raster, *, field_mm, title="FDA"):
     n = len(scores)
     fig, axes = plt.subplots(1, n, figsize=(5.4 * n, 4.6), squeeze=False)

@@ -545,16 +545,38 @@ def cmd_fit(args) -> int:
         est = ForwardSelection(n_features=l or 4, random_state=args.seed).fit(X, y)
     W = est.loadings_.T
     prefix = {"fda": "fda_", "pca": "pca_", "nmf": "nmf_", "fs": "fs_"}[args.method]
+    names_out = [f"{prefix}{k + 1}" for k in range(W.shape[0])]
+    report = None
+    if labels is not None and np.unique(y).size >= 2:
+        from catadioptric.features.evaluation import feature_report
+        report = feature_report(X, y, est, classes=meta.get("classes"), seed=args.seed)
     write_json(out, {"method": args.method, "components": int(W.shape[0]),
-                     "names": [f"{prefix}{k + 1}" for k in range(W.shape[0])],
-                     "weights": W.tolist(), "m": m, "basis": basis,
+                     "names": names_out, "weights": W.tolist(), "m": m, "basis": basis,
                      "series": os.path.abspath(args.series),
-                     "classes": meta.get("classes"),
+                     "classes": meta.get("classes"), "evaluation": report,
                      "parameters": est.get_params(), "versions": versions()})
     if not args.quiet:
         print(f"wrote {out}: {W.shape[0]} {args.method.upper()} pattern(s) over m = {m}",
               file=sys.stderr)
+        print(fit_lines(report, names_out), file=sys.stderr)
     return 0
+
+
+def fit_lines(report, names) -> str:
+    """The console's account of a fit: accuracy and recall, and each pattern's sides."""
+    if report is None:
+        return "no labelled classes in the series: no accuracy to report"
+    from .outputs import table
+    acc, rec = report["accuracy"], report["recall"]
+    classes = list(rec["kmeans"])
+    rows = [[clf, f"{acc[clf]:.4f}", *(f"{rec[clf][c]:.4f}" for c in classes)]
+            for clf in acc]
+    lines = [table(["classifier", "accuracy", *(f"recall {c}" for c in classes)], rows,
+                   f"cross-validated ({report['protocol']})")]
+    for n, sd in zip(names, report["sides"]):
+        lines.append(f"{n}: + side {sd['positive']}, − side {sd['negative']} (class means "
+                     + ", ".join(f"{c} {v:.4g}" for c, v in sd["class_means"].items()) + ")")
+    return "\n".join(lines)
 
 
 def score_images(images, names, meta) -> tuple[np.ndarray, list[str]]:
@@ -595,12 +617,35 @@ def cmd_score(args) -> int:
                  metadata={"format": "catadioptric score images 1", "source": os.path.abspath(
                      args.series), "rows": meta["patterns"]["rows"], "units":
                      "score [W/(sr·m²)], relative", "versions": versions()})
+    classes = meta.get("classes")
     for s, n in zip(scores, score_names):
-        figures.uniform_image(os.path.join(out, f"{n}.png"), s - s.min(), field_mm=field,
-                              title=f"score {n} (minimum subtracted)")
+        figures.labelled_score(os.path.join(out, f"{n}.png"), s, labels, classes,
+                               field_mm=field, title=f"score {n}")
+    report = score_report(scores, labels, classes)
+    if report is not None:
+        from catadioptric.simulator.io import write_json
+        write_json(os.path.join(out, "scores.json"), report)
     if not args.quiet:
-        print(f"wrote {out}/scores.exr and {len(scores)} PNGs", file=sys.stderr)
+        print(f"wrote {os.path.join(out, 'scores.exr')} and {len(scores)} PNGs"
+              + (" and scores.json" if report is not None else ""), file=sys.stderr)
+        if report is not None:
+            print(fit_lines(report, score_names), file=sys.stderr)
     return 0
+
+
+def score_report(scores, labels, classes):
+    """With the series' label channel: how well the captured scores separate the classes
+    (cross-validated k-means and linear classifier on the score images themselves, and the
+    class means of each score); None without labels."""
+    if labels is None:
+        return None
+    from catadioptric.features.evaluation import feature_report
+    lab = np.asarray(labels).ravel()
+    keep = lab >= 0
+    if np.unique(lab[keep]).size < 2:
+        return None
+    Z = np.stack([s.ravel() for s in scores], 1)[keep]
+    return feature_report(Z, lab[keep], None, classes=classes)
 
 
 __all__ = ["cmd_render", "cmd_info", "cmd_export", "cmd_fit", "cmd_score", "cmd_mitsuba",

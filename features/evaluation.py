@@ -8,6 +8,10 @@ Protocol (section 4 of the paper, made leak-free):
   on the training pixels' scores; clusters are matched to labels by the Hungarian algorithm on
   the training confusion matrix; test pixels are assigned to the nearest centre and scored.
 - Accuracy is the fraction of test pixels classified correctly, pooled over the folds.
+
+Beside k-means, ``classifier="linear"`` fits a supervised linear classifier on the training
+folds' scores (multinomial logistic regression on standardised scores): what an inspection
+system that knows its classes would deploy on the captured features.
 """
 from __future__ import annotations
 
@@ -57,43 +61,63 @@ class KMeansClassifier:
         return out
 
 
+CLASSIFIERS = ("kmeans", "linear")
+
+
+def _linear_classifier(seed: int):
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import StandardScaler
+    return make_pipeline(StandardScaler(), LogisticRegression(max_iter=2000, random_state=seed))
+
+
 def cross_validated_predictions(X: np.ndarray, y: np.ndarray,
                                 features: Callable[[np.ndarray, np.ndarray], Callable],
-                                *, n_splits: int = 10, seed: int = 0) -> np.ndarray:
-    """Every pixel's k-means label predicted while it was in the test fold (stratified
-    k-fold CV, features and clusters fitted on the training folds only)."""
+                                *, n_splits: int = 10, seed: int = 0,
+                                classifier: str = "kmeans") -> np.ndarray:
+    """Every pixel's label predicted while it was in the test fold (stratified k-fold CV,
+    features and classifier fitted on the training folds only): k-means matched to the
+    labels (the paper's protocol), or ``"linear"`` (module docstring)."""
     X = np.asarray(X, dtype=float)
     y = np.asarray(y)
     if X.shape[0] != y.shape[0]:
         raise InputError("X and y must have the same number of rows")
+    if classifier not in CLASSIFIERS:
+        raise InputError(f"classifier must be one of {CLASSIFIERS}, got {classifier!r}")
     k = np.unique(y).size
     pred = np.empty_like(y)
     folds = StratifiedKFold(n_splits=n_splits, shuffle=True, random_state=seed)
     for train, test in folds.split(X, y):
         transform = features(X[train], y[train])
-        clf = KMeansClassifier(k, seed=seed).fit(transform(X[train]), y[train])
+        clf = (KMeansClassifier(k, seed=seed) if classifier == "kmeans"
+               else _linear_classifier(seed))
+        clf.fit(transform(X[train]), y[train])
         pred[test] = clf.predict(transform(X[test]))
     return pred
 
 
 def cross_validated_accuracy(X: np.ndarray, y: np.ndarray,
                              features: Callable[[np.ndarray, np.ndarray], Callable],
-                             *, n_splits: int = 10, seed: int = 0) -> float:
+                             *, n_splits: int = 10, seed: int = 0,
+                             classifier: str = "kmeans") -> float:
     """Pooled test accuracy of k-means on features, by stratified k-fold CV (module docstring).
 
     ``features(X_train, y_train)`` returns a function mapping pixel rows of X to score vectors
     (fitted on the training fold only).
     """
-    pred = cross_validated_predictions(X, y, features, n_splits=n_splits, seed=seed)
+    pred = cross_validated_predictions(X, y, features, n_splits=n_splits, seed=seed,
+                                       classifier=classifier)
     return int(np.sum(pred == np.asarray(y))) / len(pred)
 
 
 def cross_validated_recall(X: np.ndarray, y: np.ndarray, features: Callable,
-                           *, n_splits: int = 10, seed: int = 0) -> dict:
+                           *, n_splits: int = 10, seed: int = 0,
+                           classifier: str = "kmeans") -> dict:
     """Per-class recall {label: share of the class's pixels predicted as it} of the same
     pooled CV predictions (what pixel accuracy hides when one class dominates)."""
     y = np.asarray(y)
-    pred = cross_validated_predictions(X, y, features, n_splits=n_splits, seed=seed)
+    pred = cross_validated_predictions(X, y, features, n_splits=n_splits, seed=seed,
+                                       classifier=classifier)
     return {int(c): float(np.mean(pred[y == c] == c)) for c in np.unique(y)}
 
 
@@ -114,3 +138,46 @@ def cross_validated_curve(X: np.ndarray, y: np.ndarray, features: Callable, leve
             clf = KMeansClassifier(k, seed=seed).fit(transform(X[train], l), y[train])
             correct[l] += int(np.sum(clf.predict(transform(X[test], l)) == y[test]))
     return {l: correct[l] / y.shape[0] for l in levels}
+
+
+def feature_report(X: np.ndarray, y: np.ndarray, estimator, *, classes=None,
+                   n_splits: int = 10, seed: int = 0) -> dict:
+    """How well a fitted linear feature extractor separates labelled pixels, for ``fit``.
+
+    ``estimator``: fitted, with ``loadings_`` (m × l), scikit-learn's API (it is cloned and
+    refitted on the training folds only); None: the columns of X are the scores already. Cross-validated accuracy and per-class recall of
+    the scores X·W for k-means (the paper's protocol) and a linear classifier; ``sides``: per
+    feature, the class means of its score with the class of the highest on the positive
+    side (the L⁺ image outweighs L⁻ there) and the lowest on the negative. ``n_splits`` is
+    capped by the smallest class."""
+    from sklearn.base import clone
+    X = np.asarray(X, dtype=float)
+    y = np.asarray(y)
+    labels = np.unique(y)
+    names = [str(classes[int(c)]) if classes is not None else str(int(c)) for c in labels]
+    folds = int(min([n_splits] + [int(np.sum(y == c)) for c in labels]))
+    if labels.size < 2 or folds < 2:
+        raise InputError("the feature report needs two classes of at least two pixels each")
+
+    def features(A, b):
+        if estimator is None:
+            return lambda Z: Z
+        e = clone(estimator).fit(A, b)
+        return lambda Z: Z @ e.loadings_
+    out = {"protocol": f"{folds}-fold stratified CV (seed {seed}); patterns refitted on the "
+                       "training folds only", "accuracy": {}, "recall": {}}
+    for clf in CLASSIFIERS:
+        pred = cross_validated_predictions(X, y, features, n_splits=folds, seed=seed,
+                                           classifier=clf)
+        out["accuracy"][clf] = round(float(np.mean(pred == y)), 4)
+        out["recall"][clf] = {n: round(float(np.mean(pred[y == c] == c)), 4)
+                              for n, c in zip(names, labels)}
+    Z = X if estimator is None else X @ estimator.loadings_
+    sides = []
+    for k in range(Z.shape[1]):
+        means = {n: float(Z[y == c, k].mean()) for n, c in zip(names, labels)}
+        order = sorted(means, key=means.get)
+        sides.append({"positive": order[-1], "negative": order[0],
+                      "class_means": {n: round(v, 6) for n, v in means.items()}})
+    out["sides"] = sides
+    return out

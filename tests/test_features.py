@@ -172,3 +172,25 @@ def test_recall_weighted_by_class_share_is_the_accuracy():
     share = np.bincount(y) / y.size
     assert sum(share[c] * rec[c] for c in rec) == pytest.approx(acc, abs=1e-12)
     assert rec[2] > 0.9  # the small class 3σ away from the others is found
+
+
+def test_feature_report_against_the_bayes_rate():
+    """fit's account of a feature, against a closed form: two classes N(0, 1) and N(d, 1)
+    along the score (equal priors) are told apart at best with accuracy Φ(d/2) — what the
+    cross-validated linear classifier and k-means (threshold at the midpoint) reach within
+    4 standard errors (n = 4000: SE ≈ 0.006); the positive side is the class with the
+    higher mean."""
+    import math
+    from catadioptric.features.evaluation import feature_report
+    rng = np.random.default_rng(3)
+    n, d = 2000, 2.0
+    y = np.repeat([0, 1], n)
+    X = np.column_stack([rng.standard_normal(2 * n) + d * y, rng.standard_normal(2 * n)])
+    bayes = 0.5 * (1 + math.erf(d / 2 / math.sqrt(2)))
+    se = math.sqrt(bayes * (1 - bayes) / (2 * n))
+    r = feature_report(X[:, :1], y, None, classes=["a", "b"])
+    for clf in ("kmeans", "linear"):
+        assert abs(r["accuracy"][clf] - bayes) < 4 * se + 0.005, (clf, r["accuracy"], bayes)
+        assert set(r["recall"][clf]) == {"a", "b"}
+    assert r["sides"][0]["positive"] == "b" and r["sides"][0]["negative"] == "a"
+    assert "10-fold" in r["protocol"]

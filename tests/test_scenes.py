@@ -260,8 +260,10 @@ def test_info_shows_scene_and_basis(tmp_path):
 
 
 def test_fit_and_score_round_trip(tmp_path):
-    """fit writes weights that render takes; score turns the rendered ± pairs into score
-    images that equal G·w of the series within noise (two renders of each)."""
+    """fit writes weights that render takes, and says how well they separate the classes
+    (cross-validated k-means and linear classifier, recall per class, the class on each
+    side of each ± pattern); score turns the rendered ± pairs into score images that equal
+    G·w of the series within noise (two renders of each), with the same account."""
     toml = _two_plates(tmp_path, res=16)
     series = tmp_path / "s.exr"
     common = ["--scene", str(toml), "--res", "16", "--delta", "25", "--quiet"]
@@ -269,10 +271,24 @@ def test_fit_and_score_round_trip(tmp_path):
             "--out", str(series), *common)
     assert r.returncode == 0, r.stderr
     w = tmp_path / "w.json"
-    r = cli("fit", "--series", str(series), "--method", "fda", "--out", str(w), "--quiet")
+    r = cli("fit", "--series", str(series), "--method", "fda", "--out", str(w))
     assert r.returncode == 0, r.stderr
+    assert "recall left" in r.stderr and "fda_1: + side" in r.stderr
     fit = json.loads(w.read_text())
     assert fit["components"] == 1 and len(fit["weights"][0]) == 12
+    ev = fit["evaluation"]
+    assert set(ev["accuracy"]) == {"kmeans", "linear"}
+    assert set(ev["recall"]["linear"]) == {"left", "right"}
+    # two paints that differ in colour: the one FDA score separates them
+    assert ev["accuracy"]["linear"] > 0.9 and ev["accuracy"]["kmeans"] > 0.9, ev
+    from catadioptric.simulator.exr import series_matrix
+    G, y, _ = series_matrix(series)
+    # the sides against an oracle: the class means of G·w computed here
+    gw = G @ np.array(fit["weights"][0])
+    means = {c: gw[y == k].mean() for k, c in enumerate(["left", "right"])}
+    side = ev["sides"][0]
+    assert means[side["positive"]] > means[side["negative"]]
+    assert side["class_means"]["left"] == pytest.approx(means["left"], rel=1e-4)
     scores = []
     for seed in ("2", "3"):
         pat = tmp_path / f"p{seed}.exr"
@@ -283,12 +299,13 @@ def test_fit_and_score_round_trip(tmp_path):
         r = cli("score", "--series", str(pat), "--out", str(out), "--quiet")
         assert r.returncode == 0, r.stderr
         assert (out / "fda_1.png").stat().st_size > 1000
+        sj = json.loads((out / "scores.json").read_text())
+        assert sj["sides"][0]["positive"] == side["positive"], sj
+        assert sj["accuracy"]["linear"] > 0.9
         from catadioptric.simulator.exr import read_series
         img, names, _, _ = read_series(out / "scores.exr")
         assert names == ["fda_1"]
         scores.append(img[0])
-    from catadioptric.simulator.exr import series_matrix
-    G, y, _ = series_matrix(series)
     dig = (G @ np.array(fit["weights"][0])).reshape(16, 16)
     opt = 0.5 * (scores[0] + scores[1])
     m = (y >= 0).reshape(16, 16)
