@@ -86,13 +86,20 @@ def _geometry_optics(cfg):
 
 
 def obj_field(cfg, s):
+    """Field homogeneity (irradiance at the object's edge over the centre) and the share of
+    the projector's power on the object: the mean over ``seeds`` renders, with its SE."""
     from catadioptric.simulator.validation import field_profile
     g, optics = _geometry_optics(cfg)
-    r = field_profile(g, optics, resolution=s["field_resolution"], spp=s["spp"], samples=2,
-                      object_radius_mm=min(s["radius_mm"], g.hole_radius_mm),
-                      radius_mm=g.hole_radius_mm)
-    return {"field_homogeneity": r["relative_at_object_edge"],
-            "power_on_object": r["efficiency"]}
+    runs = [field_profile(g, optics, resolution=s["field_resolution"], spp=s["spp"],
+                          samples=2, object_radius_mm=min(s["radius_mm"], g.hole_radius_mm),
+                          radius_mm=g.hole_radius_mm, seed=k) for k in range(max(2, s["seeds"]))]
+    out = {}
+    for name, key in (("field_homogeneity", "relative_at_object_edge"),
+                      ("power_on_object", "efficiency")):
+        v = np.array([r[key] for r in runs])
+        out[name] = float(v.mean())
+        out[name + "_se"] = float(v.std(ddof=1) / math.sqrt(v.size))
+    return out
 
 
 def obj_crosstalk(cfg, s):
