@@ -790,7 +790,9 @@ def _pareto_chart(path, spec, ok, a, b, colour):
     if c is not None:
         fig.colorbar(sc, ax=ax, label=colour)
     fr = sorted(front, key=lambda i: pts[i][0])
-    ax.plot([pts[i][0] for i in fr], [pts[i][1] for i in fr], "r-", lw=1, label="Pareto front")
+    # the front's points ringed and joined: a front of one point is drawn too
+    ax.plot([pts[i][0] for i in fr], [pts[i][1] for i in fr], "r-", lw=1, marker="o", ms=9,
+            mfc="none", zorder=3, label=f"Pareto front ({len(fr)} point{'s' * (len(fr) != 1)})")
     for n, i in enumerate(fr):
         ax.annotate(", ".join(f"{_short(k)}={ok[i]['point'][k]:g}" for k in keys), pts[i],
                     xytext=(4, 6 if n % 2 else -10), textcoords="offset points", fontsize=7)
@@ -819,16 +821,25 @@ def charts(out, spec, rows) -> list[str]:
             groups = {}
             for r in ok:
                 groups.setdefault(tuple(r["point"].get(x) for x in others), []).append(r)
+            xs_all = sorted({r["point"][k] for r in ok})
+            span = (xs_all[-1] - xs_all[0]) or 1.0
+            ng = len(groups)
             for n, (g, rs) in enumerate(sorted(groups.items(), key=lambda t: str(t[0]))):
                 rs = sorted(rs, key=lambda r: r["point"][k])
-                ax.errorbar([r["point"][k] for r in rs], [r[o] for r in rs],
-                            yerr=[r.get(o + "_se", 0) for r in rs], fmt="o-", ms=3, capsize=2,
+                # groups side by side (a small offset along x) and in their own marker, so
+                # that a line equal to another (an objective that ignores a key) stays seen
+                dx = (n - (ng - 1) / 2) * 0.012 * span
+                ax.errorbar([r["point"][k] + dx for r in rs], [r[o] for r in rs],
+                            yerr=[r.get(o + "_se", 0) for r in rs], fmt="-",
+                            marker="osD^v<>ph*"[n % 10], ms=3.5, capsize=2, alpha=0.85,
                             label=", ".join(f"{x.split('.')[-1]}={v}" for x, v in zip(others, g))
                             if others else None, color=f"C{n % 10}")
             ax.set(xlabel=k, ylabel=o)
             ax.grid(alpha=0.3)
-            if others and i == 0 and j == 0:
-                ax.legend(fontsize=6)
+            if others and i == 0:  # one legend per column: its colours mean its groups
+                ax.legend(fontsize=6, title="lines: " + ", ".join(_short(x) for x in others),
+                          title_fontsize=6)
+    fig.tight_layout()
     files.append(_save(fig, os.path.join(out, "slices.png")))
     # Pareto fronts: the first two objectives (the third as colour), and time against
     # the first error or accuracy objective where the sweep measures time
