@@ -641,6 +641,10 @@ def run_sweep(spec, out: str, *, address: str | None = None, workers: int | None
                            for i in todo}
                 pending = list(futures)
                 failed = 0
+                # points that run at once: the cluster's CPUs over each point's share
+                slots = max(1, int((engine.get("cluster_cpus") or 1)
+                                   // max(spec["cpus_per_point"], 1e-9)))
+                bar.bar.set_postfix_str(f"running {min(len(pending), slots)}, failed 0")
                 head = _HeadWatch()
                 while pending:
                     ready, pending = ray.wait(pending, num_returns=1, timeout=1.0)
@@ -658,8 +662,8 @@ def run_sweep(spec, out: str, *, address: str | None = None, workers: int | None
                                        "error": f"worker failed: {type(e).__name__}: {e}"}
                         failed += rows[i]["status"] != "ok"
                         bar.update()
-                    running = min(len(pending), int(engine.get('cluster_cpus') or 1))
-                    bar.bar.set_postfix_str(f"running {running}, failed {failed}")
+                    bar.bar.set_postfix_str(f"running {min(len(pending), slots)}, "
+                                            f"failed {failed}")
     finally:
         bar.close()
     table = [rows[i] for i in range(len(points))]
