@@ -305,9 +305,12 @@ def _dispatch(args) -> int:
                       force=args.force, quiet=args.quiet)
         run_demo(args.out, cfg, settings, rung=args.rung, quiet=args.quiet, sources=sources)
     elif args.command == "report":
+        from .config import load_scene_config
         from .paths import check_output_dir
-        from .report import ReportConfig, run_report
         check_output_dir(args.out, what="--out")
+        if args.scene is not None:
+            load_scene_config(args.scene)  # a bad scene file before the heavy imports
+        from .report import ReportConfig, run_report
         run_report(args.out, scene=args.scene, cfg=ReportConfig(
             pca_max=args.pca_max, nmf_max=args.nmf_max, fs_max=args.fs_max),
             stability=args.stability, sweeps=args.sweeps, quiet=args.quiet)

@@ -18,14 +18,14 @@ def cmd_validate_geometry(args) -> int:
     from catadioptric.simulator.io import atomic_path, write_json
     from catadioptric.simulator.patterns import BasisPatterns
 
-    from .device_checks import validate_device
-    from .device_figures import write_charts
     from .paths import check_output_dir
     from .series_cmd import scene_config
 
     t0 = time.perf_counter()
     out = check_output_dir(args.out, what="--out")
-    cfg = scene_config(args)
+    cfg = scene_config(args)  # a bad scene file is reported before the renderer loads
+    from .device_checks import validate_device
+    from .device_figures import write_charts
     g = DeviceGeometry(**cfg["device"])
     optics = DeviceOptics.from_dict(cfg["optics"])
     changes = {k: v for k, v in (("mirror_rings", args.rings), ("mirror_segments", args.segments),

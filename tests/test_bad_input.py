@@ -237,3 +237,34 @@ def test_a_bug_shows_its_traceback(monkeypatch, capsys):
     err = capsys.readouterr().err
     assert "Traceback" in err and "ZeroDivisionError" in err and "bug" in err
 
+
+
+HEAVY = ("mitsuba", "drjit", "sklearn", "matplotlib", "ray", "trimesh")
+PROBE = """
+import sys
+from catadioptric.cli import main
+try:
+    rc = main(sys.argv[1:])
+except SystemExit as e:
+    rc = e.code
+print("RC", rc, "LOADED", *[m for m in {heavy!r} if m in sys.modules])
+"""
+
+
+@pytest.mark.parametrize("command", [["render", "--out", "{t}/x.exr"], ["demo", "--out", "{t}/d"],
+                                     ["stability", "--out", "{t}/s"], ["info"],
+                                     ["report", "--out", "{t}/r"], ["export", "--out", "{t}/e"],
+                                     ["validate-geometry", "--out", "{t}/v"]])
+def test_a_scene_file_error_comes_before_the_renderer_loads(tmp_path, command):
+    """A misspelt key is reported in one line before Mitsuba, Dr.Jit, scikit-learn,
+    matplotlib, Ray or trimesh are imported — what makes the error quick (≈ 1 s measured on
+    the 2-core Xeon, against 4–6 s with the renderer loaded; the time itself is not
+    asserted: wall-clock bounds fail under load)."""
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[render]\nspp_typo = 3\n")
+    args = [a.replace("{t}", str(tmp_path)) for a in command] + ["--scene", str(bad)]
+    r = subprocess.run([sys.executable, "-c", PROBE.format(heavy=HEAVY), *args], cwd=str(tmp_path),
+                       capture_output=True, text=True, timeout=300)
+    assert "spp_typo" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    last = r.stdout.strip().splitlines()[-1].split()
+    assert last[:2] == ["RC", "2"] and last[2:] == ["LOADED"], r.stdout

@@ -299,6 +299,12 @@ def test_fit_and_score_round_trip(tmp_path):
         r = cli("score", "--series", str(pat), "--out", str(out), "--quiet")
         assert r.returncode == 0, r.stderr
         assert (out / "fda_1.png").stat().st_size > 1000
+        # the unscored pixels (background and mixed: ≈ 1/3 of this field) are masked, drawn
+        # in the mask's grey, which the score's colour map (viridis) never takes
+        import matplotlib.image
+        png = matplotlib.image.imread(str(out / "fda_1.png"))[..., :3]
+        grey = np.all(np.abs(png - 191 / 255) < 1.5 / 255, axis=-1)
+        assert grey.mean() > 0.05, grey.mean()
         sj = json.loads((out / "scores.json").read_text())
         assert sj["sides"][0]["positive"] == side["positive"], sj
         assert sj["accuracy"]["linear"] > 0.9

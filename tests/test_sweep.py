@@ -92,6 +92,13 @@ def test_ray_equals_serial_and_leaves_nothing_running(tmp_path, ray_tmp):
             assert a[k][o] == pytest.approx(b[k][o], rel=1e-6), (k, o)
     csv = (tmp_path / "ray" / "results.csv").read_text().splitlines()
     assert len(csv) == 5 and csv[0].startswith("optics.mirror_alpha,device.focal_length_mm")
+    # every Monte Carlo objective has its SE column (the geometric parallax has none)
+    head = csv[0].split(",")
+    assert {"field_homogeneity_se", "power_on_object_se"} <= set(head)
+    assert "parallax_deg_se" not in head
+    for line in csv[1:]:
+        row = dict(zip(head, line.split(",")))
+        assert 0 < float(row["field_homogeneity_se"]) < 0.1, row
     assert (tmp_path / "ray" / "pareto.png").stat().st_size > 1000
     deadline = time.time() + 30
     while time.time() < deadline and _ray_processes(ray_tmp):
