@@ -452,12 +452,13 @@ def describe_scene(setup, *, caps: bool = False) -> str:
 
 def object_rows(setup) -> list:
     """Per labelled shape: id, mesh, material, label, pixels (camera rays / supersample²)."""
-    spec = {o.get("name"): o for o in setup.obj.describe().get("objects", [])}
+    from .workflow import object_specs
+    spec = object_specs(setup.obj)
     s2 = setup.cfg["render"]["label_supersample"] ** 2
     rows = []
     for sid, k in setup.obj.shape_labels().items():
         o = spec.get(sid, {})
-        mesh = os.path.basename(str(o["mesh"])) if o.get("mesh") else "(built in)"
+        mesh = o.get("mesh_file") or "(built in)"
         mat = o.get("material") if isinstance(o.get("material"), str) else (
             "(inline BSDF)" if o.get("material") else sid.removeprefix("pcb_"))
         rows.append([sid, mesh, mat, setup.classes[k], f"{setup.seen.get(sid, 0) / s2:.1f}"])

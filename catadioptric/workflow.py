@@ -115,18 +115,26 @@ def build_setup(cfg: dict, *, rung: str | None = None, obj=None) -> Setup:
     return Setup(cfg, rung, geometry, basis, obj, scene, labels, seen)
 
 
+def object_specs(obj) -> dict:
+    """Shape id → the scene file's entry of a mesh object (with ``mesh_file``, its file's
+    name); empty for the built-in boards."""
+    import os
+    return {o.get("name"): {**o, "mesh_file": os.path.basename(str(o["mesh"]))
+                            if o.get("mesh") else None}
+            for o in obj.describe().get("objects", [])}
+
+
 def check_in_view(scene, obj, cfg: dict) -> dict:
     """Every labelled object must be seen by the camera: refused before anything renders,
     by name, with the field's extent. Returns ``{shape id: camera rays that hit it}``."""
     hits = scene.shape_hits(list(obj.shape_labels()), cfg["render"]["label_supersample"])
     unseen = [k for k, n in hits.items() if n == 0]
     if unseen:
-        import os
-        spec = {o.get("name"): o for o in obj.describe().get("objects", [])}
+        spec = object_specs(obj)
 
         def name(k):
             o = spec.get(k, {})
-            what = [os.path.basename(str(o["mesh"]))] if o.get("mesh") else []
+            what = [o["mesh_file"]] if o.get("mesh_file") else []
             what += [f"label {o['label']!r}"] if o.get("label") else []
             return repr(k) + (f" ({', '.join(what)})" if what else "")
         h = 0.5 * cfg["camera"]["field_mm"]

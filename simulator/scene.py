@@ -125,6 +125,18 @@ class _SceneWrapper:
         xy = (o[:2] + t * dvec[:2]).T
         return xy.reshape(n, n, s * s, 2)
 
+    def _first_hits(self, supersample: int):
+        """The shape (pointer, int64) each camera subsample ray hits first, and whether it hits
+        one: traced once per supersample (the shapes never change after construction, only
+        the emitter's texture; :meth:`shape_hits` and :meth:`pixel_labels` share it)."""
+        cache = self.__dict__.setdefault("_hits_cache", {})
+        if supersample not in cache:
+            si = self.scene.ray_intersect(self._subsample_rays(supersample))
+            cache[supersample] = (
+                np.array(dr.reinterpret_array(mi.UInt32, si.shape)).astype(np.int64),
+                np.array(si.is_valid()))
+        return cache[supersample]
+
     def shape_hits(self, shape_ids, supersample: int = 4) -> dict:
         """How many of the camera's rays (an s×s grid in each pixel) hit each of the shapes
         ``shape_ids`` first: ``{id: count}`` (0: the camera does not see it)."""
@@ -132,10 +144,8 @@ class _SceneWrapper:
         for shape in self.scene.shapes():
             if shape.id() in shape_ids:
                 ptrs[int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(shape))[0])] = shape.id()
-        si = self.scene.ray_intersect(self._subsample_rays(supersample))
-        hit = np.array(dr.reinterpret_array(mi.UInt32, si.shape)).astype(np.int64)
-        hit = hit[np.array(si.is_valid())]
-        keys, counts = np.unique(hit, return_counts=True)
+        hit, valid = self._first_hits(supersample)
+        keys, counts = np.unique(hit[valid], return_counts=True)
         found = {ptrs[int(k)]: int(c) for k, c in zip(keys, counts) if int(k) in ptrs}
         return {i: found.get(i, 0) for i in shape_ids}
 
@@ -156,9 +166,7 @@ class _SceneWrapper:
         missing = set(shape_labels) - {sh.id() for sh in self.scene.shapes()}
         if missing:
             raise InputError(f"pixel_labels: no shapes with ids {sorted(missing)} in the scene")
-        si = self.scene.ray_intersect(self._subsample_rays(s))
-        hit = np.array(dr.reinterpret_array(mi.UInt32, si.shape)).astype(np.int64)
-        valid = np.array(si.is_valid())
+        hit, valid = self._first_hits(s)
         lut_keys = np.array(sorted(ids), dtype=np.int64)
         lab = np.full(hit.shape, BACKGROUND, np.int64)
         if lut_keys.size:
