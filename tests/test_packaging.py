@@ -2,6 +2,7 @@
 ``catadioptric.scenes``, ``catadioptric.features``), so it lives beside an unrelated
 package named ``features`` or ``scenes`` in the same environment."""
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -20,10 +21,15 @@ def run(*args, **kw):
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory):
     """The project's wheel, built offline (no build isolation: setuptools and wheel come from
-    the test environment, ``pip install -e '.[test]'``)."""
+    the test environment, ``pip install -e '.[test]'``) from a copy of the source tree:
+    setuptools reuses a checkout's ``build/`` folder, and one left there by an older layout
+    would put its modules into the wheel (a clean clone has none)."""
     out = tmp_path_factory.mktemp("wheel")
+    src = tmp_path_factory.mktemp("src") / "catadioptric"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
+        ".git", ".venv", "build", "out", "*.egg-info", "__pycache__", ".pytest_cache"))
     run(sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "--no-build-isolation",
-        "--wheel-dir", str(out), ROOT, cwd=str(out))
+        "--wheel-dir", str(out), str(src), cwd=str(out))
     (whl,) = [p for p in out.iterdir() if p.suffix == ".whl"]
     return whl
 
