@@ -290,14 +290,12 @@ def _report_interrupt(e: BaseException) -> int:
 def _dispatch(args) -> int:
     if args.command == "demo":
         from .pipeline import run_demo
-        from .series_cmd import scene_config
-        from .workflow import DemoSettings
-        ns = argparse.Namespace(scene=args.scene, res=args.res, delta=args.delta,
-                                patterns=f"basis:{args.m}" if args.m else "")
         from .paths import check_output_dir
-        from .series_cmd import check_request
+        from .series_cmd import check_request, configure
+        from .workflow import DemoSettings
         check_output_dir(args.out, what="--out")
-        cfg = scene_config(ns)
+        cfg = configure(args.scene, res=args.res, delta=args.delta,
+                        patterns=f"basis:{args.m}" if args.m else "")
         flags = dict(spp=args.spp, series_spp=args.series_spp, optical_spp=args.optical_spp)
         settings = DemoSettings.from_scene(cfg, seed=args.seed, **flags)
         sources = DemoSettings.sources(cfg, **flags)

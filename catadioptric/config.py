@@ -42,10 +42,12 @@ DEFAULTS = {
     # image), series_spp the one-pass basis series of demo, report and stability,
     # optical_spp / optical_emitter_samples the broad ± patterns of demo and stability (two
     # seeds of optical_spp/2 each: few light samples over many camera samples, see
-    # catadioptric.workflow.DemoSettings)
+    # catadioptric.workflow.DemoSettings); mirror_scatters the scattering events the
+    # device rung's camera-side renders follow (the light tracer follows [optics]
+    # mirror_bounces)
     "render": {"rung": "distant", "spp": 64, "emitter_samples": 16, "max_depth": 2,
                "envmap_width": 512, "series_spp": 1024, "optical_spp": 256,
-               "optical_emitter_samples": 8, "label_supersample": 4},
+               "optical_emitter_samples": 8, "label_supersample": 4, "mirror_scatters": 2},
 }
 RUNGS = ("distant", "local", "collimated", "device")
 OBJECT_SECTIONS = ("pcb", "gerber", "object")
@@ -75,7 +77,7 @@ SCHEMA = {
                "envmap_width": ck.int_in(8, 1 << 15), "series_spp": ck.int_in(1, 1 << 20),
                "optical_spp": ck.int_in(2, 1 << 20),
                "optical_emitter_samples": ck.int_in(1, 4096),
-               "label_supersample": ck.int_in(1, 16)},
+               "label_supersample": ck.int_in(1, 16), "mirror_scatters": ck.int_in(1, 8)},
 }
 
 

@@ -170,3 +170,28 @@ def accuracy_chart(path, accuracy: dict, *, n: int | None = None, title="accurac
     if own:
         return _save(fig, path)
     return None
+
+
+def demo_figures(out: str, setup, series, patterns, optical, predicted) -> dict:
+    """The demo's PNG figures (paper Figure 3): the uniform image, the FDA score images with
+    their patterns, their joint histogram and the labels ``predicted`` per pixel (
+    :func:`catadioptric.workflow.fda_segmentation`); returns {name: file name}."""
+    field = setup.cfg["camera"]["field_mm"]
+    raster = ProjectorRaster(setup.basis, setup.geometry, resolution=128, supersample=4)
+    n_fda = len(patterns.fda_pairs)
+    fda_opt = optical[:n_fda]
+    mask = setup.mask.reshape(setup.labels.shape)
+    names = {}
+    names["uniform"] = uniform_image(os.path.join(out, "uniform.png"), series.uniform,
+                                     field_mm=field)
+    names["fda_scores"] = score_images(os.path.join(out, "fda_scores.png"), fda_opt,
+                                       patterns.fda_pairs, raster, field_mm=field)
+    if n_fda >= 2:
+        names["fda_joint_histogram"] = joint_histogram(
+            os.path.join(out, "fda_joint_histogram.png"), fda_opt[0][mask], fda_opt[1][mask],
+            setup.y, setup.classes)
+    names["fda_segmentation"] = segmentation(
+        os.path.join(out, "fda_segmentation.png"), predicted, setup.labels, setup.classes,
+        field_mm=field, title=f"k-means on the FDA scores "
+        f"({sum(p.n_images for p in patterns.fda_pairs)} images)")
+    return names

@@ -98,39 +98,6 @@ def optical_table(check: dict) -> str:
                  "optical vs image-space scores")
 
 
-def demo_figures(out: str, setup, series, patterns, optical, settings) -> dict:
-    """The demo's PNG figures (paper Figure 3); returns {name: file name}."""
-    from catadioptric.features.evaluation import KMeansClassifier
-    from catadioptric.simulator.patterns import ProjectorRaster
-    from catadioptric.simulator.scene import MIXED
-
-    from . import figures
-
-    field = setup.cfg["camera"]["field_mm"]
-    raster = ProjectorRaster(setup.basis, setup.geometry, resolution=128, supersample=4)
-    n_fda = len(patterns.fda_pairs)
-    fda_opt = optical[:n_fda]
-    mask = setup.mask.reshape(setup.labels.shape)
-    names = {}
-    names["uniform"] = figures.uniform_image(os.path.join(out, "uniform.png"), series.uniform,
-                                             field_mm=field)
-    names["fda_scores"] = figures.score_images(os.path.join(out, "fda_scores.png"), fda_opt,
-                                               patterns.fda_pairs, raster, field_mm=field)
-    if n_fda >= 2:
-        names["fda_joint_histogram"] = figures.joint_histogram(
-            os.path.join(out, "fda_joint_histogram.png"), fda_opt[0][mask], fda_opt[1][mask],
-            setup.y, setup.classes)
-    feats = np.stack([f[mask] for f in fda_opt], 1)
-    clf = KMeansClassifier(len(setup.classes), seed=settings.seed).fit(feats, setup.y)
-    pred = np.where(setup.labels == -2, -2, MIXED).astype(np.int8)
-    pred[mask] = clf.predict(feats)
-    names["fda_segmentation"] = figures.segmentation(
-        os.path.join(out, "fda_segmentation.png"), pred, setup.labels, setup.classes,
-        field_mm=field, title=f"k-means on the FDA scores "
-        f"({sum(p.n_images for p in patterns.fda_pairs)} images)")
-    return names
-
-
 def write_demo(out: str, summary: dict, *, series, labels, fda_optical, pca_optical) -> None:
     """``summary.json``, ``demo_summary.json`` (the report's input: the demo's own summary,
     never a report's) and ``series.npz`` (both half-spp series, uniform, labels, scores)."""

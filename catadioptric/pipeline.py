@@ -26,6 +26,7 @@ from .workflow import (
     compare_optical,
     demo_accuracy,
     demo_recall,
+    fda_segmentation,
     fit_patterns,
     gap_to_distant,
     image_counts,
@@ -85,7 +86,9 @@ def run_demo(out: str, cfg: dict, settings: DemoSettings = DemoSettings(), *,
 
     optical = 0.5 * (opt_a + opt_b)
     with timings.stage("figures"):
-        figs = outputs.demo_figures(out, setup, series, patterns, optical, s)
+        from . import figures  # matplotlib: loaded once there is something to draw
+        predicted = fda_segmentation(setup, optical[:len(patterns.fda_pairs)], s.seed)
+        figs = figures.demo_figures(out, setup, series, patterns, optical, predicted)
     gap = None
     if setup.rung == "device":
         with timings.stage("distant_series"):

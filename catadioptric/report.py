@@ -24,13 +24,12 @@ def load_demo(out: str, scene: str | None, *, quiet: bool):
     """(summary, arrays) of the demo in ``out``; the demo is run first when there is none,
     or when ``scene`` (a scene file) differs from the one it was made from."""
     from .pipeline import run_demo
-    from .series_cmd import scene_config
-    import argparse
+    from .series_cmd import configure
     path_npz = os.path.join(out, "series.npz")
     path_json = os.path.join(out, "demo_summary.json")
     wanted = None
     if scene is not None:
-        wanted = scene_config(argparse.Namespace(scene=scene))
+        wanted = configure(scene)
     if os.path.isfile(path_npz) and os.path.isfile(path_json):
         with open(path_json, encoding="utf-8") as f:
             summary = json.load(f)
@@ -38,7 +37,7 @@ def load_demo(out: str, scene: str | None, *, quiet: bool):
                                           summary["scene_config"] == json.loads(
                                               json.dumps(wanted))):
             return summary, dict(np.load(path_npz))
-    cfg = wanted if wanted is not None else scene_config(argparse.Namespace(scene=None))
+    cfg = wanted if wanted is not None else configure(None)
     summary = run_demo(out, cfg, quiet=quiet)
     return json.loads(json.dumps(summary, default=outputs_default)), dict(np.load(path_npz))
 

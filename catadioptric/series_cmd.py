@@ -131,37 +131,48 @@ def parse_patterns(spec: str, basis):
 # ---------------------------------------------------------------------------------------
 # render
 # ---------------------------------------------------------------------------------------
-def scene_config(args) -> dict:
-    """The scene file with the command line's overrides, validated."""
-    cfg = load_scene_config(getattr(args, "scene", None))
-    for flag, section, key in (("res", "camera", "resolution"), ("spp", "render", "spp"),
-                               ("delta", "basis", "delta_deg"), ("rung", "render", "rung"),
-                               ("exposure", "camera", "exposure"),
-                               ("full_well", "camera", "full_well"),
-                               ("read_noise", "camera", "read_noise"),
-                               ("bit_depth", "camera", "bit_depth"),
-                               ("projector_gamma", "projector", "gamma"),
-                               ("projector_bits", "projector", "bits"),
-                               ("focal_length", "device", "focal_length_mm"),
-                               ("hole_radius", "device", "hole_radius_mm")):
-        v = getattr(args, flag, None)
-        if v is not None:
-            cfg[section][key] = v
-    if getattr(args, "hdr", None):
+#: The plain values that override a scene file's keys (the commands' flags of the same
+#: names): name → (section, key).
+SCENE_OVERRIDES = {
+    "res": ("camera", "resolution"), "spp": ("render", "spp"),
+    "delta": ("basis", "delta_deg"), "rung": ("render", "rung"),
+    "exposure": ("camera", "exposure"), "full_well": ("camera", "full_well"),
+    "read_noise": ("camera", "read_noise"), "bit_depth": ("camera", "bit_depth"),
+    "projector_gamma": ("projector", "gamma"), "projector_bits": ("projector", "bits"),
+    "focal_length": ("device", "focal_length_mm"), "hole_radius": ("device", "hole_radius_mm"),
+}
+
+
+def configure(scene: str | None = None, *, patterns: str = "", hdr: str | None = None,
+              **values) -> dict:
+    """The scene file ``scene`` (None: the defaults) with plain-value overrides, validated.
+
+    ``values``: names of :data:`SCENE_OVERRIDES` (None leaves the file's value); ``hdr``:
+    comma-separated exposures; ``patterns``: ``basis:N`` sets m, a weights file from ``fit``
+    sets the basis it was fitted on."""
+    unknown = set(values) - set(SCENE_OVERRIDES)
+    if unknown:
+        raise TypeError(f"configure(): unknown override(s) {sorted(unknown)}")
+    cfg = load_scene_config(scene)
+    for name, (section, key) in SCENE_OVERRIDES.items():
+        if values.get(name) is not None:
+            cfg[section][key] = values[name]
+    if hdr:
         try:
-            cfg["camera"]["hdr_exposures"] = [float(x) for x in args.hdr.split(",")]
+            cfg["camera"]["hdr_exposures"] = [float(x) for x in hdr.split(",")]
         except ValueError:
             raise ConfigError(f"--hdr: expected comma-separated exposures, got "
-                              f"{args.hdr!r}") from None
-    patterns = getattr(args, "patterns", "") or ""
+                              f"{hdr!r}") from None
+    patterns = patterns or ""
     if patterns.endswith(".json") and os.path.isfile(patterns):
         # a weights file from `fit` carries its basis: render over that basis
         _, extra = read_weights(patterns)
         b = extra.get("basis")
         if isinstance(b, dict) and "theta_deg" in b:
             m, delta = len(b["theta_deg"]), float(b["delta_deg"])
-            if getattr(args, "delta", None) is not None and not math.isclose(args.delta, delta):
-                raise ConfigError(f"--delta {args.delta} differs from the δ = {delta:g}° of "
+            given = values.get("delta")
+            if given is not None and not math.isclose(given, delta):
+                raise ConfigError(f"--delta {given} differs from the δ = {delta:g}° of "
                                   f"the basis {patterns} was fitted on")
             cfg["basis"]["m"], cfg["basis"]["delta_deg"] = m, delta
     if patterns.startswith("basis:"):
@@ -171,6 +182,14 @@ def scene_config(args) -> dict:
             raise ConfigError(f"--patterns {patterns}: expected basis:N with an integer "
                               "N") from None
     return check(cfg, "command line")
+
+
+def scene_config(args) -> dict:
+    """The command line's scene (the command layer's adapter of :func:`configure`: the
+    parsed flags a command has)."""
+    return configure(getattr(args, "scene", None), patterns=getattr(args, "patterns", ""),
+                     hdr=getattr(args, "hdr", None),
+                     **{k: getattr(args, k, None) for k in SCENE_OVERRIDES})
 
 
 def camera_model(cfg):
@@ -230,23 +249,6 @@ def choose_method(args, setup, patterns) -> str:
         raise InputError("the local rung renders the basis series in one pass only "
                          "(--patterns basis:N, no projector model)")
     return "per-pattern"
-
-
-def make_renderer(method, setup, cfg, seed):
-    from catadioptric.simulator.render import OnePassRenderer, Renderer
-    r = cfg["render"]
-    device = setup.rung in ("device", "collimated")
-    if method == "one-pass":
-        return OnePassRenderer(setup.scene, spp=r["spp"], seed=seed,
-                               shadow_rays=setup.rung != "local")
-    if method == "light-tracer":  # spp × emitter_samples light paths per pixel
-        return Renderer(setup.scene, spp=r["spp"] * r["emitter_samples"], seed=seed)
-    if device:
-        return Renderer(setup.scene, spp=r["spp"], seed=seed,
-                        emitter_samples=r["emitter_samples"], method="camera_side")
-    direct = r["max_depth"] == 2
-    return Renderer(setup.scene, spp=r["spp"] * (1 if direct else r["emitter_samples"]),
-                    seed=seed, emitter_samples=r["emitter_samples"] if direct else None)
 
 
 def render_images(method, renderer, patterns, parts, *, quiet: bool,
@@ -322,7 +324,7 @@ def cmd_render(args) -> int:
     from catadioptric.simulator.series import SeriesParts
 
     from .mitsuba_log import collected_warnings
-    from .workflow import build_setup
+    from .workflow import DemoSettings, build_setup, make_renderer
 
     out = check_output_file(args.out, suffix=".exr", what="--out")
     remove_stale_temps(out)  # what a killed earlier run of this output left
@@ -344,7 +346,8 @@ def cmd_render(args) -> int:
         setup = build_setup(cfg)
         patterns, pattern_info = parse_patterns(args.patterns, setup.basis)
         method = choose_method(args, setup, patterns)
-        renderer = make_renderer(method, setup, cfg, args.seed)
+        renderer = make_renderer(setup, DemoSettings.from_scene(cfg), method=method,
+                                 seed=args.seed)
         # the job: everything that changes the rendered pixels (not the camera model)
         job = {"scene": {k: v for k, v in cfg.items() if k != "camera"},
                "resolution": cfg["camera"]["resolution"], "field_mm": cfg["camera"]["field_mm"],

@@ -161,8 +161,9 @@ def check_classes(setup: Setup, *, minimum: int = 2) -> None:
 # ---------------------------------------------------------------------------------------
 # 2. renderers and the series
 # ---------------------------------------------------------------------------------------
-#: The sample counts a study reads from the scene file's ``[render]`` section.
-RENDER_KEYS = ("spp", "series_spp", "emitter_samples", "optical_spp", "optical_emitter_samples")
+#: The render settings a study reads from the scene file's ``[render]`` section.
+RENDER_KEYS = ("spp", "series_spp", "emitter_samples", "optical_spp", "optical_emitter_samples",
+               "mirror_scatters")
 _R = DEFAULTS["render"]
 
 
@@ -188,9 +189,10 @@ class DemoSettings:
     pca_components: int = 3
     n_splits: int = 10
     seed: int = 1
-    #: device rung: scattering events followed (optics.mirror_bounces is 3); the third adds
-    #: ≤ 0.6 % of the light at α = 0.2 but doubles the variance of the camera-side estimate
-    mirror_scatters: int = 2
+    #: device rung: scattering events the camera-side renders follow (the light tracer
+    #: follows optics.mirror_bounces, 3); the third adds ≤ 0.6 % of the light at α = 0.2 but
+    #: doubles the variance of the camera-side estimate
+    mirror_scatters: int = _R["mirror_scatters"]
 
     @classmethod
     def from_scene(cls, cfg: dict, **overrides) -> "DemoSettings":
@@ -220,35 +222,76 @@ class DemoSettings:
             raise ConfigError(f"fda_shrinkage must be in [0, 1], got {self.fda_shrinkage!r}")
 
 
+#: What :func:`make_renderer` builds: one renderer per pattern, the basis series in one pass,
+#: or the light tracer (``ptracer``, full transport).
+METHODS = ("per-pattern", "one-pass", "light-tracer")
+#: The second of two independent renders is seeded ``seed + SECOND_SEED`` (a prime, so that
+#: the two seeds' sample streams never coincide with another study's ``seed + k``).
+SECOND_SEED = 7919
+
+
+def make_renderer(setup: Setup, settings: DemoSettings, *, method: str = "per-pattern",
+                  seed: int, spp: int | None = None, emitter_samples: int | None = None):
+    """The application's one renderer factory (every command's renders come from here).
+
+    ``per-pattern``: the device and collimated rungs' camera-side estimator
+    (``settings.mirror_scatters`` scattering events), on the distant rung ``direct`` (spp
+    camera samples × emitter_samples light samples) or, for ``max_depth`` > 2, ``path``
+    (spp × emitter_samples samples); ``one-pass``: every basis image in one pass (spp camera
+    samples); ``light-tracer``: ``ptracer``, spp × emitter_samples light paths per pixel.
+    ``spp`` and ``emitter_samples`` default to the settings' per-pattern counts."""
+    from catadioptric.simulator.render import OnePassRenderer, Renderer
+    if method not in METHODS:
+        raise ValueError(f"method {method!r}: must be one of {', '.join(METHODS)}")
+    s = settings
+    spp = spp or s.spp
+    es = emitter_samples or s.emitter_samples
+    device = setup.rung in ("device", "collimated")
+    if method == "one-pass":
+        kw = {"mirror_scatters": s.mirror_scatters} if device else {}
+        return OnePassRenderer(setup.scene, spp=spp, seed=seed,
+                               shadow_rays=setup.rung != "local", **kw)
+    if method == "light-tracer":
+        return Renderer(setup.scene, spp=spp * es, seed=seed)
+    if device:
+        return Renderer(setup.scene, spp=spp, seed=seed, emitter_samples=es,
+                        method="camera_side", mirror_scatters=s.mirror_scatters)
+    if setup.rung == "local":
+        raise ConfigError("the local rung renders basis series (one pass) only")
+    direct = setup.scene.max_depth == 2
+    return Renderer(setup.scene, spp=spp * (1 if direct else es), seed=seed,
+                    emitter_samples=es if direct else None)
+
+
 @dataclasses.dataclass
 class Renderers:
-    """Per-pattern renderers (``make(seed, emitter_samples)``) and the one-pass series
-    renderer (``series(seed, spp)``) for a setup."""
+    """The renderers of a setup at its settings (:func:`make_renderer`): per pattern
+    (``pattern(seed, emitter_samples, spp)``), the one-pass series (``series(seed, spp)``),
+    and the two independent renders whose difference is their noise (``series_pair``,
+    ``pattern_pair``: seeds s and s + :data:`SECOND_SEED`, or s + 1 and s + 2 for the ±
+    patterns, half the samples each)."""
 
     setup: Setup
     settings: DemoSettings
 
     def pattern(self, seed: int, emitter_samples: int, spp: int | None = None):
-        from catadioptric.simulator.render import Renderer
-        s = self.settings
-        if self.setup.rung in ("device", "collimated"):
-            return Renderer(self.setup.scene, spp=spp or s.spp, seed=seed,
-                            emitter_samples=emitter_samples, method="camera_side",
-                            mirror_scatters=s.mirror_scatters)
-        if self.setup.rung == "local":
-            raise ConfigError("the local rung renders basis series (one pass) only")
-        direct = self.setup.scene.max_depth == 2
-        return Renderer(self.setup.scene, spp=(spp or s.spp) * (1 if direct else emitter_samples),
-                        seed=seed, emitter_samples=emitter_samples if direct else None)
+        return make_renderer(self.setup, self.settings, seed=seed, spp=spp,
+                             emitter_samples=emitter_samples)
 
     def series(self, seed: int, spp: int):
-        from catadioptric.simulator.render import OnePassRenderer
-        kw = {}
-        if self.setup.rung in ("device", "collimated"):
-            kw["mirror_scatters"] = self.settings.mirror_scatters
-        if self.setup.rung == "local":
-            kw["shadow_rays"] = False
-        return OnePassRenderer(self.setup.scene, spp=spp, seed=seed, **kw)
+        return make_renderer(self.setup, self.settings, method="one-pass", seed=seed, spp=spp)
+
+    def series_pair(self, spp: int, seed: int | None = None) -> tuple:
+        """Two one-pass renderers of ``spp``/2 camera samples each (at least 1)."""
+        seed = self.settings.seed if seed is None else seed
+        half = max(1, spp // 2)
+        return self.series(seed, half), self.series(seed + SECOND_SEED, half)
+
+    def pattern_pair(self, spp: int, emitter_samples: int, seed: int | None = None) -> tuple:
+        """Two per-pattern renderers of ``spp``/2 camera samples each (seeds s + 1, s + 2)."""
+        seed = self.settings.seed if seed is None else seed
+        half = max(1, spp // 2)
+        return tuple(self.pattern(seed + k, emitter_samples, spp=half) for k in (1, 2))
 
 
 @dataclasses.dataclass
@@ -281,8 +324,7 @@ def render_series(rr: Renderers, progress=None) -> Series:
     uniform = uni.render([uniform_pattern()])[0]
     if progress:
         progress(1)
-    half = max(1, s.series_spp // 2)
-    ra, rb = rr.series(s.seed, half), rr.series(s.seed + 7919, half)
+    ra, rb = rr.series_pair(s.series_spp)
     a = ra.render_basis()
     if progress:
         progress(1)
@@ -290,8 +332,8 @@ def render_series(rr: Renderers, progress=None) -> Series:
     if progress:
         progress(1)
     return Series(a, b, uniform, {"uniform": uni.describe(), "series": ra.describe(),
-                                  "series_second_seed": s.seed + 7919,
-                                  "series_note": f"two one-pass renders of spp {half} each"})
+                                  "series_second_seed": rb.seed,
+                                  "series_note": f"two one-pass renders of spp {ra.spp} each"})
 
 
 # ---------------------------------------------------------------------------------------
@@ -324,9 +366,7 @@ def render_optical(rr: Renderers, pairs, progress=None):
     """Optical score images of every pair from two independent renders: (l, H, W) each."""
     from catadioptric.features.optical import optical_scores
     s = rr.settings
-    half = max(1, s.optical_spp // 2)
-    ra = rr.pattern(s.seed + 1, s.optical_emitter_samples, spp=half)
-    rb = rr.pattern(s.seed + 2, s.optical_emitter_samples, spp=half)
+    ra, rb = rr.pattern_pair(s.optical_spp, s.optical_emitter_samples)
     oa = optical_scores(pairs, ra, progress=progress)
     ob = optical_scores(pairs, rb, progress=progress)
     return oa, ob, ra.describe()
@@ -418,6 +458,20 @@ def demo_recall(X, y, uniform_scored, classes, s: DemoSettings) -> dict:
          "fda": cross_validated_recall(X, y, fda("size"), **cv),
          "fda_balanced": cross_validated_recall(X, y, fda("balanced"), **cv)}
     return {m: {classes[k]: round(v, 4) for k, v in rec.items()} for m, rec in r.items()}
+
+
+def fda_segmentation(setup: Setup, fda_scores, seed: int) -> np.ndarray:
+    """Labels per pixel (H, W) from k-means (one cluster per class, matched to the classes)
+    on the FDA score images ``fda_scores`` (l, H, W), fitted on the scored pixels; the
+    background keeps -2 and mixed pixels :data:`MIXED`."""
+    from catadioptric.features.evaluation import KMeansClassifier
+    from catadioptric.simulator.scene import MIXED
+    mask = setup.mask.reshape(setup.labels.shape)
+    feats = np.stack([f[mask] for f in fda_scores], 1)
+    clf = KMeansClassifier(len(setup.classes), seed=seed).fit(feats, setup.y)
+    pred = np.where(setup.labels == -2, -2, MIXED).astype(np.int8)
+    pred[mask] = clf.predict(feats)
+    return pred
 
 
 def gap_to_distant(setup: Setup, series: Series, patterns: Patterns, s: DemoSettings) -> dict:

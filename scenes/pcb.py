@@ -182,7 +182,13 @@ class PCB:
 
     # -- geometry ------------------------------------------------------------------------
     def meshes(self) -> dict:
-        """One trimesh per material, in [mm]."""
+        """One trimesh per material, in [mm] (built once per board: a new dict of the same
+        meshes on every call; the board's parameters and layout are fixed)."""
+        if getattr(self, "_meshes", None) is None:
+            self._meshes = self._build_meshes()
+        return dict(self._meshes)
+
+    def _build_meshes(self) -> dict:
         import trimesh  # here, not at import: loading a scene file must not wait for it
         p = self.params
         cu = p.copper_um * 1e-3

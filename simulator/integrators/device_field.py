@@ -89,11 +89,16 @@ import math
 
 import numpy as np
 
+from ..device import DeviceOptics
 from ..errors import InputError
+from ..geometry import DeviceGeometry
 from ..runtime import dr, mi
 from . import props as P
 from .base import CameraPassIntegrator, register
 from .sampling import disk_sample
+
+#: The plugins' defaults are the simulator's own: the default paraboloid and optics.
+_GEOMETRY, _OPTICS = DeviceGeometry(), DeviceOptics()
 
 
 def connect(scene, si, bsdf, ctx, valid, px, py, *, f: float, z_lens: float, mirror_ptr):
@@ -154,16 +159,17 @@ class _DeviceIntegrator(CameraPassIntegrator):
         pl = self.plugin
         pos = dict(plugin=pl, what="a positive number [mm]",
                    check=lambda v: v > 0 and math.isfinite(v))
-        self.f = P.get(props, "focal_length_mm", 50.0, float, **pos)
-        self.hole = P.get(props, "hole_radius_mm", 13.0, float, plugin=pl,
+        self.f = P.get(props, "focal_length_mm", _GEOMETRY.focal_length_mm, float, **pos)
+        self.hole = P.get(props, "hole_radius_mm", _GEOMETRY.hole_radius_mm, float, plugin=pl,
                           what="a number >= 0 [mm]", check=lambda v: v >= 0)
         self.rim = P.get(props, "rim_radius_mm", 2 * self.f, float, **pos)
         if not self.hole < self.rim:
             raise InputError(f"{pl}: hole_radius_mm must be < rim_radius_mm")
-        self.z_lens = P.get(props, "lens_z_mm", -20.0, float, plugin=pl,
+        self.z_lens = P.get(props, "lens_z_mm", _OPTICS.lens_z_mm, float, plugin=pl,
                             what="a number < 0 [mm]", check=lambda v: v < 0)
         self.mirror_id = str(props.get("mirror", "mirror"))
-        self.mirror_scatters = P.get(props, "mirror_scatters", 3, int, plugin=pl,
+        self.mirror_scatters = P.get(props, "mirror_scatters", _OPTICS.mirror_bounces, int,
+                                     plugin=pl,
                                      what="an integer in [1, 8]", check=lambda v: 1 <= v <= 8)
         th = P.array(props, "calibration_theta_deg", plugin=pl)
         fac = P.array(props, "calibration_factor", plugin=pl)

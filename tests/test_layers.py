@@ -1,0 +1,110 @@
+"""The layers, read from the source (every ``import``, at module level or inside a function):
+data flows one way — ``simulator`` → ``scenes`` → ``features`` → the application
+(``catadioptric``) — so no module imports one of a higher layer, and no two modules import
+each other, directly or through others (a package's ``__init__`` re-exporting its modules
+is not a cycle). The renderer factory is one: every command's renders come from
+``catadioptric.workflow.make_renderer``."""
+import ast
+import os
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+#: import name → folder in the repository (pyproject's package-dir mapping)
+FOLDERS = {"catadioptric.simulator": "simulator", "catadioptric.scenes": "scenes",
+           "catadioptric.features": "features", "catadioptric": "catadioptric"}
+LAYER = {"catadioptric.simulator": 0, "catadioptric.scenes": 1, "catadioptric.features": 2,
+         "catadioptric": 3}
+
+
+def _modules() -> dict:
+    """Module name → (path, is_package) for every module of the four packages."""
+    out = {}
+    for pkg, folder in FOLDERS.items():
+        top = os.path.join(ROOT, folder)
+        for d, dirs, files in os.walk(top):
+            dirs[:] = [x for x in dirs if x != "__pycache__"]
+            for f in files:
+                if not f.endswith(".py"):
+                    continue
+                parts = os.path.relpath(os.path.join(d, f), top)[:-3].split(os.sep)
+                is_pkg = parts[-1] == "__init__"
+                name = ".".join([pkg] + (parts[:-1] if is_pkg else parts))
+                out[name] = (os.path.join(d, f), is_pkg)
+    return out
+
+
+MODULES = _modules()
+
+
+def _imports(name: str) -> set:
+    path, is_pkg = MODULES[name]
+    with open(path, encoding="utf-8") as f:
+        tree = ast.parse(f.read(), path)
+    here = name if is_pkg else name.rsplit(".", 1)[0]
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = here
+            for _ in range(max(node.level - 1, 0)):
+                base = base.rsplit(".", 1)[0]
+            mod = (base + ("." + node.module if node.module else "")) if node.level \
+                else node.module
+            found.add(mod)
+            found.update(f"{mod}.{a.name}" for a in node.names)
+    return {m for m in found if m in MODULES and m != name}
+
+
+GRAPH = {m: _imports(m) for m in MODULES}
+
+
+def _layer(name: str) -> int:
+    """The layer of the longest package name that ``name`` is in."""
+    pkg = max((k for k in LAYER if name == k or name.startswith(k + ".")), key=len)
+    return LAYER[pkg]
+
+
+def test_the_scan_sees_the_packages():
+    """The oracle for the scan itself: modules known to import each other are found."""
+    assert "catadioptric.workflow" in GRAPH["catadioptric.pipeline"]
+    assert "catadioptric.simulator.render" in GRAPH["catadioptric.workflow"]
+    assert "catadioptric.simulator.geometry" in GRAPH["catadioptric.simulator.device"]
+    assert len(MODULES) > 60
+    assert _layer("catadioptric.simulator.render") == 0 and _layer("catadioptric.cli") == 3
+
+
+def test_no_module_imports_a_higher_layer():
+    up = [(m, y) for m, ys in GRAPH.items() for y in ys if _layer(y) > _layer(m)]
+    assert not up, up
+
+
+def test_no_import_cycles():
+    packages = {m for m, (_, is_pkg) in MODULES.items() if is_pkg}
+    graph = {m: ys - packages for m, ys in GRAPH.items() if m not in packages}
+
+    def reaches(a):
+        seen, stack = set(), [a]
+        while stack:
+            for y in graph.get(stack.pop(), ()):
+                if y not in seen:
+                    seen.add(y)
+                    stack.append(y)
+        return seen
+    cycles = sorted({tuple(sorted((m, y))) for m, ys in graph.items() for y in ys
+                     if m in reaches(y)})
+    assert not cycles, cycles
+
+
+def test_one_renderer_factory():
+    """Only the factory (and the simulator's own checks) construct renderers."""
+    makers = []
+    for m, (path, _) in MODULES.items():
+        if _layer(m) < 3:
+            continue
+        with open(path, encoding="utf-8") as f:
+            tree = ast.parse(f.read(), path)
+        for node in ast.walk(tree):
+            if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+                    and node.func.id in ("Renderer", "OnePassRenderer")):
+                makers.append(m)
+    assert set(makers) == {"catadioptric.workflow"}, makers
