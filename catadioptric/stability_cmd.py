@@ -1,5 +1,5 @@
 """``catadioptric stability``: every stability map (:mod:`.stability`) of a scene, with
-charts (:mod:`.stability_figures`): ``DIR/stability.json`` (with ``boundaries``: one entry
+charts (:mod:`.stability.figures`): ``DIR/stability.json`` (with ``boundaries``: one entry
 per map), ``DIR/map_<x>_<name>.json`` and ``.png`` per map, and ``DIR/rung_errors.json``
 (map c: the distant rung's error against the device by object radius, for
 ``render --rung auto``)."""
@@ -51,7 +51,7 @@ def add_arguments(p):
 
 
 def cmd_stability(args) -> int:
-    from .stability_config import StabilityConfig
+    from .stability.config import StabilityConfig
 
     overrides = {k: v for k, v in (("maps", args.maps), ("read_noise", args.read_noise),
                                    ("full_well", args.full_well), ("bits", args.bits),
@@ -62,12 +62,12 @@ def cmd_stability(args) -> int:
     sc = (StabilityConfig.quick(**overrides) if args.quick
           else StabilityConfig(**overrides)).check()
     out = check_output_dir(args.out, what="--out")
-    from .series_cmd import scene_config
-    cfg = scene_config(argparse.Namespace(scene=args.scene))
+    from .series_cmd import configure
+    cfg = configure(args.scene)
     from catadioptric.simulator.io import write_json
 
-    from .stability import run_stability
-    from .stability_figures import NAMES, write_charts
+    from .stability.runner import run_stability
+    from .stability.figures import NAMES, write_charts
     log = (lambda *a: None) if args.quiet else (
         lambda *a: print(*a, file=sys.stderr, flush=True))
     result = run_stability(cfg, sc, log=log)

@@ -130,7 +130,7 @@ def obj_basis(cfg, s):
     from catadioptric.simulator.geometry import DeviceGeometry
     from catadioptric.simulator.patterns import BasisPatterns
 
-    from .stability import SMOOTH_PATTERNS, band_coverage, truncation_error
+    from .stability.basis import SMOOTH_PATTERNS, band_coverage, truncation_error
     g = DeviceGeometry(**cfg["device"])
     b = BasisPatterns.regular(g, m=cfg["basis"]["m"], delta_deg=cfg["basis"]["delta_deg"])
     return {"band_coverage": band_coverage(b),

@@ -9,10 +9,12 @@ import sys
 import numpy as np
 import pytest
 
-from catadioptric.stability import (StabilityConfig, crossing, holdout_accuracy, map_camera,
-                                    map_cancellation,
-                                    map_clustering, map_fda, map_projector, render_scene,
-                                    band_coverage, truncation_error, SMOOTH_PATTERNS)
+from catadioptric.stability.basis import SMOOTH_PATTERNS, band_coverage, truncation_error
+from catadioptric.stability.camera import map_camera, map_cancellation
+from catadioptric.stability.config import StabilityConfig
+from catadioptric.stability.fda import map_clustering, map_fda
+from catadioptric.stability.projector import map_projector
+from catadioptric.stability.rendered import crossing, holdout_accuracy, render_scene
 from catadioptric.simulator.capture import Sensor, capture, predicted_variance
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

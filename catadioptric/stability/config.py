@@ -1,4 +1,4 @@
-"""The settings of ``catadioptric stability`` (:mod:`.stability`): the grids and sizes of
+"""The settings of ``catadioptric stability`` (:mod:`catadioptric.stability`): the grids and sizes of
 the maps a–g, validated at the boundary. Light to import (NumPy-free): a bad flag is
 reported before the renderer and scikit-learn load."""
 from __future__ import annotations

@@ -1,9 +1,9 @@
-"""Charts of the stability maps (one PNG per map; from :mod:`.stability` results)."""
+"""Charts of the stability maps (one PNG per map; from :mod:`catadioptric.stability` results)."""
 from __future__ import annotations
 
 import os
 
-from .figures import _save, plt
+from ..figures import _save, plt
 
 
 def _boundary_line(ax, b, axis="x"):
