@@ -269,7 +269,7 @@ class TwoNodes:
             self.cluster.shutdown()
 
     def head_alive(self):
-        from catadioptric.sweep import _gcs_answers, _split
+        from catadioptric.sweep.engine import _gcs_answers, _split
         return (self.cluster.head_node is not None
                 and self.cluster.head_node.remaining_processes_alive()
                 and _gcs_answers(*_split(self.address)))
@@ -503,7 +503,7 @@ def test_no_cluster_at_the_address_is_a_one_line_error():
     connect would wait forever; the sweep says so in one line (exit code 2) instead."""
     import socket
 
-    from catadioptric.sweep import ClusterLost, _check_head
+    from catadioptric.sweep.engine import ClusterLost, _check_head
     from catadioptric.simulator.errors import InputError
     with socket.socket() as s:  # a port where nothing listens
         s.bind(("127.0.0.1", 0))
