@@ -5,7 +5,6 @@ import math
 
 import numpy as np
 
-from catadioptric.features import FDA, PCA
 from catadioptric.features.evaluation import cross_validated_accuracy
 
 from .config import StabilityConfig
@@ -18,14 +17,12 @@ def band_coverage(basis, n: int = 20000) -> float:
     th, ph = fibonacci_band(n, basis.theta_min, basis.theta_max)
     return float(np.mean(basis.membership(th, ph).any(-1)))
 
-
 SMOOTH_PATTERNS = {
     "cos²θ": lambda th, ph: np.cos(th) ** 2,
     "cos θ": lambda th, ph: np.cos(th),
     "sin θ·cos φ (a tilt)": lambda th, ph: 1 + np.sin(th) * np.cos(ph),
     "1 + cos 2φ·sin²θ": lambda th, ph: 1 + np.cos(2 * ph) * np.sin(th) ** 2,
 }
-
 
 def truncation_error(basis, pattern, n: int = 20000) -> float:
     """Relative RMS (over solid angle) of the best approximation of a pattern by the caps
@@ -36,7 +33,6 @@ def truncation_error(basis, pattern, n: int = 20000) -> float:
     L = pattern(th, ph)
     w, *_ = np.linalg.lstsq(A, L, rcond=None)
     return float(np.sqrt(np.mean((A @ w - L) ** 2) / np.mean(L ** 2)))
-
 
 def map_basis(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
     """(f): per (m, δ), band coverage, truncation error of smooth patterns, accuracy of

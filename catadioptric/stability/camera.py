@@ -5,7 +5,6 @@ import math
 
 import numpy as np
 
-from catadioptric.features import FDA
 from catadioptric.simulator.capture import Sensor, capture, exposures, predicted_variance
 
 from .config import StabilityConfig
@@ -50,7 +49,6 @@ def _scores_at(rd: Rendered, sensor: Sensor, budget: float, rng, draws: int):
         clean[f"{tag}_digital"] = np.stack([rd.G @ p.weights for p in pairs], 1)
     return out, clean
 
-
 def optical_clean(rd: Rendered, pair) -> np.ndarray:
     """s⁺·g(L⁺) − s⁻·g(L⁻) of the rendered part images (no camera noise)."""
     out = np.zeros(rd.y.size)
@@ -59,7 +57,6 @@ def optical_clean(rd: Rendered, pair) -> np.ndarray:
     if pair.scale_neg > 0:
         out -= pair.scale_neg * rd.parts[pair.negative.name]
     return out
-
 
 def _predicted_snr(rd: Rendered, sensor: Sensor, budget: float) -> dict:
     """Per feature and side, the score SNR the capture model predicts: std over pixels of
@@ -90,7 +87,6 @@ def _predicted_snr(rd: Rendered, sensor: Sensor, budget: float) -> dict:
                                    + pair.scale_neg * rd.parts.get(pair.negative.name, 0 * clean).mean())
                                   / max(abs(clean.mean()), 1e-30))}
     return out
-
 
 def map_camera(rd: Rendered, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
     """(a): accuracy and score SNR per method over read noise × full well (module doc)."""
@@ -150,7 +146,6 @@ def map_camera(rd: Rendered, sc: StabilityConfig, *, log=lambda *a: None) -> dic
                         "uniform pattern at the same budget (None: not within the grid)"}
     return {"grid": grid, "per_full_well": per_fw, "budget_t_fw": sc.budget,
             "r_ref": rd.r_ref, "boundary": boundary}
-
 
 def map_cancellation(rd: Rendered, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
     """(e): per ± pattern the predicted score SNR (capture model) against the measured one,

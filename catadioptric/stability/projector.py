@@ -3,8 +3,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from catadioptric.features import FDA, PCA
-
 from .config import StabilityConfig
 from .rendered import Rendered, holdout_accuracy
 
@@ -14,7 +12,6 @@ def projected_weights(w_part, scale, projector) -> np.ndarray:
     the model, times s (the cap-level model: every projector pixel of a cap shows its
     weight)."""
     return scale * np.asarray(projector.emitted(np.asarray(w_part) / scale), dtype=np.float64)
-
 
 def map_projector(rd: Rendered, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
     """(b): optical-score error and accuracy against projector bits and gamma mismatch."""
