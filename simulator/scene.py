@@ -320,6 +320,13 @@ class DeviceScene(_SceneWrapper):
         outer ring at α = 0.2).
     projector:
         :class:`catadioptric.simulator.camera.ProjectorModel` (gamma, quantisation) or ``None`` (ideal).
+    sampler:
+        Mitsuba sampler of the sensor. ``multijitter`` (stratified; the default, as for
+        :class:`DistantScene`): the camera-side integrators stratify every dimension of a
+        pixel's samples — the footprint, the cap samples, the walk — over its spp samples;
+        on the default board at 48² (6 caps, 2 scattering events) that is 2.6× (substrate),
+        5× (silver) and 11× (gold) less variance per camera sample than ``independent``
+        (``benchmarks/variance.py``). The light tracer is unbiased with either.
 
     Rendered with ``ptracer`` (light tracing): ``projector`` is a delta-position light that
     camera paths never hit, and ``directionalarea`` renders correctly only with a particle
@@ -329,7 +336,7 @@ class DeviceScene(_SceneWrapper):
     def __init__(self, object_shapes: dict, basis: BasisPatterns, *, geometry, optics=None,
                  rung: str = "device", calibration=None, resolution: int = 64,
                  field_mm: float = 18.0, max_depth: int = 2, projector=None,
-                 sampler: str = "independent"):
+                 sampler: str = "multijitter"):
         import dataclasses
         import math
 

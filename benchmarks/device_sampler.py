@@ -1,0 +1,84 @@
+"""The device rung's camera-side series with the sensor's samples stratified against
+independent, at matched noise (issue: the device as the default).
+
+The 60-image basis series of the default board on the default device at 128² (``--res``),
+``device_field`` in one pass with 2 scattering events (the scene file's default), rendered
+with an ``independent`` and a ``multijitter`` sensor sampler at several spp, two seeds per
+point (three with ``--seeds 3``). Noise per class as in ``benchmarks/run.py``
+(:func:`benchmarks.run.class_noise`), the time to a matched noise interpolated on both
+measured curves (log–log, :func:`benchmarks.run.interp_time`, never extrapolated) at every
+noise level both curves cover. Writes ``OUT/device_sampler.json``; run with
+``python -m benchmarks.device_sampler --out out/bench``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+import numpy as np
+
+from catadioptric.scenes.pcb import LABELS, PCB
+from catadioptric.simulator.geometry import DeviceGeometry
+from catadioptric.simulator.io import write_json
+from catadioptric.simulator.patterns import BasisPatterns
+from catadioptric.simulator.render import OnePassRenderer
+from catadioptric.simulator.scene import DeviceScene
+
+from .run import curve_point, interp_time
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="out/bench")
+    ap.add_argument("--res", type=int, default=128)
+    ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--quick", action="store_true")
+    a = ap.parse_args(argv)
+    log = lambda *m: print(*m, file=sys.stderr, flush=True)  # noqa: E731
+    res = 24 if a.quick else a.res
+    spps = {"independent": (8, 16) if a.quick else (16, 32, 64),
+            "multijitter": (4, 8) if a.quick else (4, 8, 16, 32)}
+    g = DeviceGeometry()
+    basis = BasisPatterns.regular(g)
+    pcb = PCB()
+    seeds = tuple(range(1, a.seeds + 1))
+    curves = {}
+    for sampler, counts in spps.items():
+        scene = DeviceScene(pcb.mitsuba_shapes(), basis, geometry=g, resolution=res,
+                            sampler=sampler)
+        labels = scene.pixel_labels(pcb.shape_labels())
+        curves[sampler] = []
+        for spp in counts:
+            p = curve_point(f"{sampler} spp {spp}", lambda seed, spp=spp, sc=scene: (
+                lambda: OnePassRenderer(sc, spp=spp, seed=seed, mirror_scatters=2)
+                .render_basis()), labels, seeds=seeds)
+            p["spp"] = spp
+            curves[sampler].append(p)
+            log(p["config"], round(p["series_seconds"]["median"], 1), "s",
+                {k: round(v, 4) for k, v in p["noise"].items()})
+    matched = {}
+    for cls in LABELS:
+        lo = max(min(q["noise"][cls] for q in c) for c in curves.values())
+        hi = min(max(q["noise"][cls] for q in c) for c in curves.values())
+        rows = []
+        for target in (np.geomspace(lo, hi, 4) if lo <= hi else []):
+            ti = interp_time(curves["independent"], cls, float(target))
+            ts = interp_time(curves["multijitter"], cls, float(target))
+            if ti and ts:
+                rows.append({"noise": float(target), "independent_s": ti, "multijitter_s": ts,
+                             "speedup": ti / ts})
+        matched[cls] = rows
+    worst = min((r["speedup"] for rows in matched.values() for r in rows), default=None)
+    result = {"resolution": res, "m": basis.m, "mirror_scatters": 2, "seeds": seeds,
+              "curves": curves, "matched": matched, "speedup_worst": worst}
+    os.makedirs(a.out, exist_ok=True)
+    write_json(os.path.join(a.out, "device_sampler.json"), result)
+    log("matched-noise speed-up (multijitter / independent):",
+        {c: [round(r["speedup"], 2) for r in rows] for c, rows in matched.items()},
+        "worst", worst)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
