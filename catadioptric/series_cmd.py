@@ -324,7 +324,7 @@ def cmd_render(args) -> int:
     from catadioptric.simulator.series import SeriesParts
 
     from .mitsuba_log import collected_warnings
-    from .workflow import DemoSettings, build_setup, make_renderer
+    from .workflow import DemoSettings, basis_of, build_setup, make_renderer
 
     out = check_output_file(args.out, suffix=".exr", what="--out")
     remove_stale_temps(out)  # what a killed earlier run of this output left
@@ -342,9 +342,11 @@ def cmd_render(args) -> int:
     check_request(cfg, images=images_requested or 8, spp=cfg["render"]["spp"],
                   one_pass=args.patterns.startswith("basis:"), force=args.force,
                   quiet=args.quiet)
+    # the patterns are checked against the basis before the scene is built (a bad weights
+    # file is reported at once)
+    patterns, pattern_info = parse_patterns(args.patterns, basis_of(cfg))
     with collected_warnings(quiet=args.quiet):
         setup = build_setup(cfg)
-        patterns, pattern_info = parse_patterns(args.patterns, setup.basis)
         method = choose_method(args, setup, patterns)
         renderer = make_renderer(setup, DemoSettings.from_scene(cfg), method=method,
                                  seed=args.seed)

@@ -80,6 +80,13 @@ class Setup:
                 "pixels": self.pixel_counts(), "description": self.cfg.get("description", "")}
 
 
+def basis_of(cfg: dict) -> BasisPatterns:
+    """The basis of a validated configuration (m caps of δ over the device's band): cheap,
+    so that patterns can be checked against it before the scene is built."""
+    return BasisPatterns.regular(DeviceGeometry(**cfg["device"]), m=cfg["basis"]["m"],
+                                 delta_deg=cfg["basis"]["delta_deg"])
+
+
 def build_setup(cfg: dict, *, rung: str | None = None, obj=None) -> Setup:
     """The scene of a validated configuration on ``rung`` (default: the file's
     ``[render] rung``). ``local`` is the distant scene rendered without shadow rays.
@@ -91,8 +98,7 @@ def build_setup(cfg: dict, *, rung: str | None = None, obj=None) -> Setup:
 
     rung = rung or cfg["render"]["rung"]
     geometry = DeviceGeometry(**cfg["device"])
-    basis = BasisPatterns.regular(geometry, m=cfg["basis"]["m"],
-                                  delta_deg=cfg["basis"]["delta_deg"])
+    basis = basis_of(cfg)
     obj = obj if obj is not None else build_object(cfg["object"])
     projector = ProjectorModel(**cfg["projector"])
     projector = None if projector.is_ideal else projector
