@@ -36,6 +36,8 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.run --out out/bench
 	$(PY) -m benchmarks.ladder --out out/bench
 	$(PY) -m benchmarks.sweep_bench --out out/bench
+	$(PY) -m benchmarks.variance --out out/bench
+	$(PY) -m benchmarks.device_sampler --out out/bench
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

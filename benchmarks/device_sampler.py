@@ -70,8 +70,26 @@ def main(argv=None):
                              "speedup": ti / ts})
         matched[cls] = rows
     worst = min((r["speedup"] for rows in matched.values() for r in rows), default=None)
+    # the 2 % series: the time at which the worst class of the default (stratified) curve
+    # reaches 2 %, interpolated between measured points; None where no point reaches it
+    t2 = None
+    pts = curves["multijitter"]
+    for q0, q1 in zip(pts, pts[1:]):
+        w0, w1 = max(q0["noise"].values()), max(q1["noise"].values())
+        if w0 > 0.02 >= w1:
+            u = (np.log(0.02) - np.log(w0)) / (np.log(w1) - np.log(w0))
+            t2 = float(np.exp(np.log(q0["series_seconds"]["median"]) + u * (
+                np.log(q1["series_seconds"]["median"]) - np.log(q0["series_seconds"]["median"]))))
+    if t2 is None and pts and max(pts[0]["noise"].values()) <= 0.02:
+        t2 = pts[0]["series_seconds"]["median"]
     result = {"resolution": res, "m": basis.m, "mirror_scatters": 2, "seeds": seeds,
-              "curves": curves, "matched": matched, "speedup_worst": worst}
+              "curves": curves, "matched": matched, "speedup_worst": worst,
+              # the keys of the device-as-default work: against device_field as it was
+              # (independent samples), and the 2 % series time (None: not reached at the
+              # measured points, never extrapolated)
+              "device_speedup_matched_noise_worst_class": worst,
+              "device_series_128_2pct_seconds": t2 if res == 128 else None,
+              "worst_noise_at_most_samples": max(pts[-1]["noise"].values()) if pts else None}
     os.makedirs(a.out, exist_ok=True)
     write_json(os.path.join(a.out, "device_sampler.json"), result)
     log("matched-noise speed-up (multijitter / independent):",
