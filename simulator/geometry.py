@@ -182,6 +182,18 @@ def angle_to_axis(d):
     return np.arctan2(np.hypot(d[..., 0], d[..., 1]), d[..., 2])
 
 
+def cap_disk(theta_c: float, phi_c: float, delta: float, focal_length_mm: float) -> tuple:
+    """The image under Φ of the cap of angular diameter δ centred at (θ_c, φ_c) [rad]: a disk
+    in the projector plane (Φ is a stereographic projection, which maps circles to circles),
+    as (centre x, centre y, radius) [mm]. Its radial extent is ρ(θ_c ± δ/2), signed, so that
+    a cap over the axis is a disk around it too."""
+    a = 0.5 * delta
+    rho1 = 2 * focal_length_mm * math.tan((theta_c - a) / 2)
+    rho2 = 2 * focal_length_mm * math.tan(min(theta_c + a, math.pi - 1e-6) / 2)
+    rc = 0.5 * (rho1 + rho2)
+    return rc * math.cos(phi_c), rc * math.sin(phi_c), 0.5 * (rho2 - rho1)
+
+
 def cap_solid_angle(delta):
     """Solid angle of a spherical cap of angular diameter δ [rad]: 2π(1 − cos(δ/2)) [sr]."""
     return 2.0 * np.pi * (1.0 - np.cos(0.5 * np.asarray(delta, dtype=float)))

@@ -8,6 +8,7 @@ from catadioptric.simulator.geometry import (
     angle_between,
     angle_to_axis,
     cap_cosine_integral,
+    cap_disk,
     cap_solid_angle,
     central_angle,
     direction,
@@ -135,3 +136,27 @@ def test_small_angles_are_resolved_below_float32_arccos():
     tilted = np.array([3e-7, 0.0, 1.0 - 2 * 2.0 ** -24], np.float32)  # 3e-7 rad off axis
     assert angle_to_axis(tilted) == pytest.approx(3e-7, rel=1e-6)
 
+
+
+@pytest.mark.parametrize("theta_deg, phi_deg", [(0.0, 0.0), (5.0, 30.0), (40.0, 200.0),
+                                                (82.0, 300.0)])
+def test_cap_disk_is_the_image_of_the_cap(theta_deg, phi_deg):
+    """Oracle: points on the cap's boundary circle (angular distance δ/2 from its centre,
+    built by rotating about the centre direction), mapped by Φ one by one, lie on the disk's
+    circle; the centre direction maps inside it."""
+    f, delta = 50.0, math.radians(15.0)
+    tc, pc = math.radians(theta_deg), math.radians(phi_deg)
+    cx, cy, rad = cap_disk(tc, pc, delta, f)
+    c = direction(tc, pc)
+    e1 = np.cross(c, [0.0, 1.0, 0.0] if abs(c[1]) < 0.9 else [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(c, e1)
+    s = np.linspace(0, 2 * np.pi, 64, endpoint=False)[:, None]
+    d = math.cos(delta / 2) * c + math.sin(delta / 2) * (np.cos(s) * e1 + np.sin(s) * e2)
+    th = np.arctan2(np.hypot(d[:, 0], d[:, 1]), d[:, 2])
+    ph = np.arctan2(d[:, 1], d[:, 0])
+    rho = phi_rho(th, f)
+    px, py = rho * np.cos(ph), rho * np.sin(ph)
+    np.testing.assert_allclose(np.hypot(px - cx, py - cy), rad, rtol=1e-9)
+    rho_c = phi_rho(tc, f)
+    assert math.hypot(rho_c * math.cos(pc) - cx, rho_c * math.sin(pc) - cy) < rad

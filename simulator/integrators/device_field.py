@@ -91,7 +91,7 @@ import numpy as np
 
 from ..device import DeviceOptics
 from ..errors import InputError
-from ..geometry import DeviceGeometry
+from ..geometry import DeviceGeometry, cap_disk
 from ..runtime import dr, mi
 from . import props as P
 from .base import CameraPassIntegrator, register
@@ -195,7 +195,6 @@ class _DeviceIntegrator(CameraPassIntegrator):
         """(θ grid [rad], c(θ), E⊥): given, or derived from the mirror's BSDF."""
         if self.calibration is None:
             from ..calibration import Calibration
-            from ..geometry import DeviceGeometry
             g = DeviceGeometry(focal_length_mm=self.f, hole_radius_mm=self.hole,
                                rim_radius_mm=self.rim)
             cal = Calibration.derive(g, bsdf=self.mirror_of(scene).bsdf())
@@ -243,16 +242,11 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
         kw = self._connection(scene)
         # the walk object → x1 → … is drawn once per camera sample and shared by all caps
         chain = scatter_chain(scene, si, bsdf, ctx, valid, st, self.mirror_scatters)
-        a = 0.5 * b.delta
         K = self.cap_samples
         group = []
         for j in range(b.m):
-            tj, pj = float(b.theta[j]), float(b.phi[j])
-            rho1 = 2 * f * math.tan((tj - a) / 2)  # signed: a cap over the axis is a disk too
-            rho2 = 2 * f * math.tan(min(tj + a, math.pi - 1e-6) / 2)
-            rc, rad = 0.5 * (rho1 + rho2), 0.5 * (rho2 - rho1)
-            cx, cy, radius, area = (mi.Float(v) for v in (rc * math.cos(pj), rc * math.sin(pj),
-                                                          rad, math.pi * rad * rad))
+            x0, y0, rad = cap_disk(float(b.theta[j]), float(b.phi[j]), b.delta, f)
+            cx, cy, radius, area = (mi.Float(v) for v in (x0, y0, rad, math.pi * rad * rad))
             dr.make_opaque(cx, cy, radius, area)  # one kernel for all caps
             ch = mi.Float(0.0)
             for _ in range(K):
