@@ -40,7 +40,7 @@ import time
 import numpy as np
 
 from catadioptric.scenes.pcb import LABELS, PCB, PCBParams
-from catadioptric.simulator.geometry import DeviceGeometry
+from catadioptric.simulator.geometry import DeviceGeometry, cap_disk
 from catadioptric.simulator.io import write_json
 from catadioptric.simulator.patterns import BasisPatterns
 from catadioptric.simulator.render import OnePassRenderer
@@ -88,20 +88,21 @@ def render_config(scene, labels, *, spp, cap_samples, scatters, seeds):
         dr.sync_thread()
         t += time.perf_counter() - t0
     imgs = np.array(imgs)
+    rv = relative_variance(imgs, labels, spp, se=True)
     return {"spp": spp, "cap_samples": cap_samples, "mirror_scatters": scatters,
             "seconds_per_render": round(t / len(seeds), 2),
-            "relative_variance": {c: v for c, (v, _) in
-                                  relative_variance(imgs, labels, spp, se=True).items()},
-            "relative_variance_se": {c: e for c, (_, e) in
-                                     relative_variance(imgs, labels, spp, se=True).items()},
+            "relative_variance": {c: v for c, (v, _) in rv.items()},
+            "relative_variance_se": {c: e for c, (_, e) in rv.items()},
             "mean": {name: float(imgs.mean(axis=0)[:, labels == k].mean())
                      for k, name in enumerate(LABELS)}}
 
 
 def blocked_fraction(scene, labels, *, n_per_pixel: int = 64, seed: int = 5) -> dict:
-    """Per class, the fraction of cap samples whose connection x → R(p) → beam is blocked
-    or misses the mirror (single scatter, first hit at the pixel centre): NumPy samples of
-    p over each cap, traced with Mitsuba's ray queries."""
+    """Per class, the fraction of cap samples whose shadow ray x → R(p) is blocked or misses
+    the mirror, or whose p lies off the mirror's annulus (single scatter, from the pixel
+    centre): NumPy samples of p over each cap, traced with Mitsuba's ray queries. The
+    beam's ray R → lens plane is not traced: it passes outside the hole, where nothing
+    but the mirror is."""
     from catadioptric.simulator.runtime import mi
     g = scene.geometry
     f = g.focal_length_mm
@@ -115,15 +116,12 @@ def blocked_fraction(scene, labels, *, n_per_pixel: int = 64, seed: int = 5) -> 
     mirror = [s for s in scene.scene.shapes() if s.id() == "mirror"][0]
     out = {name: [] for name in LABELS}
     for j in range(basis.m):
-        a = 0.5 * basis.delta
-        tj, pj = float(basis.theta[j]), float(basis.phi[j])
-        rho1, rho2 = 2 * f * np.tan((tj - a) / 2), 2 * f * np.tan(min(tj + a, np.pi - 1e-6) / 2)
-        rc, rad = 0.5 * (rho1 + rho2), 0.5 * (rho2 - rho1)
+        cx, cy, rad = cap_disk(float(basis.theta[j]), float(basis.phi[j]), basis.delta, f)
         n = xy.shape[0] * n_per_pixel
         r = rad * np.sqrt(rng.random(n))
         ph = 2 * np.pi * rng.random(n)
-        px = rc * np.cos(pj) + r * np.cos(ph)
-        py = rc * np.sin(pj) + r * np.sin(ph)
+        px = cx + r * np.cos(ph)
+        py = cy + r * np.sin(ph)
         x = np.repeat(xy, n_per_pixel, axis=0)
         # from just above the tallest pad (ENIG on copper ≈ 40 µm): what leaves the board
         origin = np.stack([x[:, 0], x[:, 1], np.full(n, 0.1)], 1)
@@ -176,8 +174,8 @@ def main(argv=None):
     ap.add_argument("--rough-alpha", type=float, default=0.5)
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args(argv)
-    if a.quick:
-        a.res, a.spp, a.cap_samples, a.seeds = 16, 4, 4, 3
+    if a.quick:  # 24²: at 16² the board has no pure silver or gold pixel
+        a.res, a.spp, a.cap_samples, a.seeds = 24, 4, 4, 3
     log = lambda *m: print(*m, file=sys.stderr, flush=True)  # noqa: E731
     g = DeviceGeometry()
     basis = sub_basis(BasisPatterns.regular(g), CAPS)
