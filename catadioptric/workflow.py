@@ -80,10 +80,12 @@ class Setup:
                 "pixels": self.pixel_counts(), "description": self.cfg.get("description", "")}
 
 
-def basis_of(cfg: dict) -> BasisPatterns:
+def basis_of(cfg: dict, geometry: DeviceGeometry | None = None) -> BasisPatterns:
     """The basis of a validated configuration (m caps of δ over the device's band): cheap,
-    so that patterns can be checked against it before the scene is built."""
-    return BasisPatterns.regular(DeviceGeometry(**cfg["device"]), m=cfg["basis"]["m"],
+    so that patterns can be checked against it before the scene is built. ``geometry``:
+    the configuration's device, when the caller has it."""
+    geometry = geometry or DeviceGeometry(**cfg["device"])
+    return BasisPatterns.regular(geometry, m=cfg["basis"]["m"],
                                  delta_deg=cfg["basis"]["delta_deg"])
 
 
@@ -98,7 +100,7 @@ def build_setup(cfg: dict, *, rung: str | None = None, obj=None) -> Setup:
 
     rung = rung or cfg["render"]["rung"]
     geometry = DeviceGeometry(**cfg["device"])
-    basis = basis_of(cfg)
+    basis = basis_of(cfg, geometry)
     obj = obj if obj is not None else build_object(cfg["object"])
     projector = ProjectorModel(**cfg["projector"])
     projector = None if projector.is_ideal else projector
@@ -231,8 +233,8 @@ class DemoSettings:
 #: What :func:`make_renderer` builds: one renderer per pattern, the basis series in one pass,
 #: or the light tracer (``ptracer``, full transport).
 METHODS = ("per-pattern", "one-pass", "light-tracer")
-#: The second of two independent renders is seeded ``seed + SECOND_SEED`` (a prime, so that
-#: the two seeds' sample streams never coincide with another study's ``seed + k``).
+#: The second of two independent renders is seeded ``seed + SECOND_SEED`` (far from the small
+#: offsets ``seed + k`` the studies use for their other renders).
 SECOND_SEED = 7919
 
 
@@ -484,7 +486,7 @@ def gap_to_distant(setup: Setup, series: Series, patterns: Patterns, s: DemoSett
     """The device-rung series against a distant-rung series of the same object and pixels:
     per basis image and overall (relative RMS over the scored pixels), the FDA/PCA scores
     of the device loadings on both, and FDA accuracy with all discriminants on each rung."""
-    from catadioptric.features import FDA, PCA
+    from catadioptric.features import FDA
     from catadioptric.features.evaluation import cross_validated_accuracy
     dist = build_setup(setup.cfg, rung="distant", obj=setup.obj)
     Gd = Renderers(dist, s).series(s.seed, s.series_spp).render_basis()

@@ -6,9 +6,9 @@ import math
 import numpy as np
 
 from catadioptric.features.evaluation import cross_validated_accuracy
+from catadioptric.simulator.patterns import uniform_pattern
 
 from .config import StabilityConfig
-from .rendered import uniform_light
 
 
 def band_coverage(basis, n: int = 20000) -> float:
@@ -49,7 +49,7 @@ def map_basis(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
         X = G.reshape(m, -1).T[st.mask]
         y = st.y
         if U is None:
-            U = Renderers(st, s).pattern(sc.seed, 16).render([uniform_light()])[0].ravel()[st.mask]
+            U = Renderers(st, s).pattern(sc.seed, 16).render([uniform_pattern()])[0].ravel()[st.mask]
         cv = dict(n_splits=max(2, min(5, int(np.bincount(y).min()))), seed=sc.seed)
         acc = method_accuracies(X, y, U, shrinkage=sc.fda_shrinkage, **cv)
         acc["basis_all"] = cross_validated_accuracy(X, y, lambda A, b: (lambda Z: Z), **cv)

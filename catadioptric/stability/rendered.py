@@ -10,6 +10,7 @@ import numpy as np
 from catadioptric.features import FDA, PCA
 from catadioptric.features.evaluation import KMeansClassifier
 from catadioptric.features.optical import pattern_pairs
+from catadioptric.simulator.patterns import uniform_pattern
 
 from .config import StabilityConfig
 
@@ -44,7 +45,7 @@ def render_scene(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> Rend
     Ga, Gb = (x.reshape(x.shape[0], -1).T[m] for x in (a, b))
     G = 0.5 * (Ga + Gb)
     y = setup.y
-    U = rr.pattern(sc.seed, s.emitter_samples).render([uniform_light()])[0].ravel()[m]
+    U = rr.pattern(sc.seed, s.emitter_samples).render([uniform_pattern()])[0].ravel()[m]
     fda = FDA(shrinkage=s.fda_shrinkage).fit(G, y)
     pca = PCA(n_components=3).fit(G)
     pairs = (pattern_pairs(fda.loadings_, setup.basis, prefix="fda_")
@@ -67,11 +68,6 @@ def render_scene(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> Rend
                     r_ref, {"resolution": sc.resolution, "series_spp": s.series_spp,
                             "optical": ra.describe(), "pixels": int(y.size),
                             "classes": list(setup.classes)})
-
-
-def uniform_light():
-    from catadioptric.simulator.patterns import uniform_pattern
-    return uniform_pattern()
 
 
 def holdout_accuracy(scores, y, train, *, seed=0, n_init=4) -> float:
