@@ -5,9 +5,6 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-
-import subprocess  # noqa: E402
-
 import pytest  # noqa: E402
 
 #: The small demo + report on the default scene that the end-to-end test and the browser
@@ -24,9 +21,9 @@ def small_demo(tmp_path_factory):
     report's; the console output of both under ``"stderr"``."""
     out = tmp_path_factory.mktemp("small_demo") / "demo"
     logs = {}
+    from clirun import run_cli
     for cmd in (SMALL_DEMO, SMALL_REPORT):
-        r = subprocess.run([sys.executable, "-m", "catadioptric.cli", cmd[0], "--out", str(out),
-                            *cmd[1:]], cwd=ROOT, capture_output=True, text=True, timeout=900)
+        r = run_cli(cmd[0], "--out", out, *cmd[1:])  # in this process
         assert r.returncode == 0, r.stderr
         logs[cmd[0]] = r.stderr
     return out

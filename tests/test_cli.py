@@ -1,17 +1,15 @@
 """The command line: a tiny end-to-end demo, and clear errors for bad input."""
 import json
 import os
-import subprocess
-import sys
 
 import pytest
+from clirun import run_cli
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def run(*args):
-    return subprocess.run([sys.executable, "-m", "catadioptric.cli", *args], cwd=ROOT,
-                          capture_output=True, text=True, timeout=600)
+    return run_cli(*args)  # in this process (tests/clirun.py)
 
 
 def test_demo_end_to_end(small_demo):

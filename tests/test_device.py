@@ -43,9 +43,8 @@ def test_validate_geometry_command(tmp_path):
     import subprocess
     import sys
     root = __import__("os").path.dirname(__import__("os").path.dirname(__file__))
-    r = subprocess.run([sys.executable, "-m", "catadioptric.cli", "validate-geometry", "--out",
-                        str(tmp_path), "--rays", "2000", "--quick", "--quiet"], cwd=root or ".",
-                       capture_output=True, text=True, timeout=300)
+    from clirun import run_cli
+    r = run_cli("validate-geometry", "--out", tmp_path, "--rays", "2000", "--quick", "--quiet")
     assert r.returncode == 0, r.stderr
     g = json.loads((tmp_path / "geometry.json").read_text())
     assert g["passed"] and g["phi_max_error_deg"] <= 0.05

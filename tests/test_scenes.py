@@ -3,8 +3,6 @@ library; Gerber boards; ground truth from what the camera sees."""
 import json
 import math
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -15,13 +13,13 @@ from catadioptric.workflow import build_setup, check_classes
 from catadioptric.scenes import gerber, materials
 from catadioptric.scenes.pcb import PCB, PCBParams
 from catadioptric.simulator.runtime import mi
+from clirun import run_cli
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def cli(*args):
-    return subprocess.run([sys.executable, "-m", "catadioptric.cli", *args], cwd=ROOT,
-                          capture_output=True, text=True, timeout=600)
+    return run_cli(*args)  # in this process (tests/clirun.py)
 
 
 def _plate(path, x0, y0, x1, y1, z=0.0):

@@ -9,14 +9,15 @@ import numpy as np
 import pytest
 
 from catadioptric.simulator.exr import SeriesFileError, read_series, series_matrix, write_series
+from clirun import run_cli, run_subprocess
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FAST = ["--res", "24", "--spp", "4", "--seed", "1", "--quiet"]
 
 
 def cli(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "catadioptric.cli", *args], cwd=ROOT,
-                          capture_output=True, text=True, timeout=600, **kw)
+    """In this process (tests/clirun.py); in a fresh one where keywords are given."""
+    return run_subprocess(*args, timeout=600, **kw) if kw else run_cli(*args)
 
 
 def test_exr_round_trip(tmp_path):
@@ -132,7 +133,7 @@ def test_same_command_same_bytes(tmp_path):
                   ["--patterns", "basis:12", "--delta", "25", "--rung", "device"]):
         a, b = tmp_path / "a.exr", tmp_path / "b.exr"
         for f in (a, b):
-            r = cli("render", *extra, "--out", str(f), *FAST)
+            r = run_subprocess("render", *extra, "--out", str(f), *FAST)  # across processes
             assert r.returncode == 0, r.stderr
         assert a.read_bytes() == b.read_bytes(), extra
 

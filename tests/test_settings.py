@@ -3,20 +3,18 @@ renders (``render``, ``demo`` and the ``report`` that reuses it, ``stability``),
 overrides them, and the metadata says which; ``scenes/pcb.toml`` is the defaults."""
 import json
 import os
-import subprocess
-import sys
 
 import tomllib
 
 from catadioptric.config import DEFAULTS, load_scene_config
 from catadioptric.workflow import RENDER_KEYS, DemoSettings
+from clirun import run_cli
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def cli(*args):
-    return subprocess.run([sys.executable, "-m", "catadioptric.cli", *args], cwd=ROOT,
-                          capture_output=True, text=True, timeout=900)
+    return run_cli(*args)  # in this process (tests/clirun.py)
 
 
 def test_the_shipped_default_scene_is_the_defaults():

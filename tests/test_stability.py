@@ -3,8 +3,6 @@ fast computation, the quick command end to end, and bad input."""
 import json
 import math
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -16,13 +14,13 @@ from catadioptric.stability.fda import map_clustering, map_fda
 from catadioptric.stability.projector import map_projector
 from catadioptric.stability.rendered import crossing, holdout_accuracy, render_scene
 from catadioptric.simulator.capture import Sensor, capture, predicted_variance
+from clirun import run_cli
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def cli(*args):
-    return subprocess.run([sys.executable, "-m", "catadioptric.cli", *args], cwd=ROOT,
-                          capture_output=True, text=True, timeout=900)
+    return run_cli(*args)  # in this process (tests/clirun.py)
 
 
 def test_capture_noise_matches_its_prediction():
