@@ -13,6 +13,7 @@ import tempfile
 import time
 
 import pytest
+from clirun import run_cli
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SMOKE = os.path.join(ROOT, "benchmarks", "sweeps", "smoke.toml")
@@ -79,8 +80,8 @@ def test_ray_equals_serial_and_leaves_nothing_running(tmp_path, ray_tmp):
     r = cli("sweep", "--config", SMOKE, "--out", str(tmp_path / "ray"), "--workers", "2",
             "--quiet")
     assert r.returncode == 0, r.stderr
-    s = cli("sweep", "--config", SMOKE, "--out", str(tmp_path / "serial"), "--serial",
-            "--quiet")
+    s = run_cli("sweep", "--config", SMOKE, "--out", tmp_path / "serial", "--serial",
+                "--quiet")  # in this process: serial runs start no Ray
     assert s.returncode == 0, s.stderr
     a, b = _results(tmp_path / "ray"), _results(tmp_path / "serial")
     assert a.keys() == b.keys() and len(a) == 4
