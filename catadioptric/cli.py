@@ -73,6 +73,8 @@ def _finite(lo=None, open_lo=False):
 
 
 _positive_int = _int_at_least(1)
+#: a sample count split into two renders of half each (the noise estimate needs both)
+_pair_spp = _int_at_least(2)
 _nonneg_int = _int_at_least(0)
 
 SCENE_HELP = "TOML scene file (default: the built-in PCB and defaults, scenes/pcb.toml)"
@@ -105,10 +107,10 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--spp", type=_positive_int, default=None,
                    help="samples per pixel of the uniform image (default: the scene file's "
                         "[render] spp, 64)")
-    d.add_argument("--series-spp", type=_positive_int, default=None,
+    d.add_argument("--series-spp", type=_pair_spp, default=None,
                    help="samples per pixel of the one-pass series (default: [render] "
                         "series_spp, 1024)")
-    d.add_argument("--optical-spp", type=_positive_int, default=None,
+    d.add_argument("--optical-spp", type=_pair_spp, default=None,
                    help="samples per pixel of the ± pattern renders, two seeds of half each "
                         "(default: [render] optical_spp, 256)")
     d.add_argument("--seed", type=_nonneg_int, default=1, help="render seed")

@@ -74,7 +74,7 @@ SCHEMA = {
                   "true_gamma": ck.num(0.1, 10, optional=True)},
     "render": {"rung": ck.one_of(*RUNGS), "spp": ck.int_in(1, 1 << 20),
                "emitter_samples": ck.int_in(1, 4096), "max_depth": ck.int_in(2, 64),
-               "envmap_width": ck.int_in(8, 1 << 15), "series_spp": ck.int_in(1, 1 << 20),
+               "envmap_width": ck.int_in(8, 1 << 15), "series_spp": ck.int_in(2, 1 << 20),
                "optical_spp": ck.int_in(2, 1 << 20),
                "optical_emitter_samples": ck.int_in(1, 4096),
                "label_supersample": ck.int_in(1, 16), "mirror_scatters": ck.int_in(1, 8)},

@@ -221,9 +221,12 @@ class DemoSettings:
     def __post_init__(self):
         for name in ("spp", "series_spp", "emitter_samples", "optical_spp",
                      "optical_emitter_samples", "pca_components", "mirror_scatters"):
+            # the series and the ± patterns are two renders of half the count each
+            lo = 2 if name in ("series_spp", "optical_spp") else 1
             v = getattr(self, name)
-            if not (isinstance(v, int) and v >= 1):
-                raise ConfigError(f"{name} must be an integer >= 1, got {v!r}")
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= lo):
+                why = " (two renders of half each)" if lo == 2 else ""
+                raise ConfigError(f"{name} must be an integer >= {lo}{why}, got {v!r}")
         if not (isinstance(self.n_splits, int) and self.n_splits >= 2):
             raise ConfigError(f"n_splits must be an integer >= 2, got {self.n_splits!r}")
         if not 0 <= self.fda_shrinkage <= 1:

@@ -4,9 +4,10 @@ overrides them, and the metadata says which; ``scenes/pcb.toml`` is the defaults
 import json
 import os
 
+import pytest
 import tomllib
 
-from catadioptric.config import DEFAULTS, load_scene_config
+from catadioptric.config import DEFAULTS, ConfigError, load_scene_config
 from catadioptric.workflow import RENDER_KEYS, DemoSettings
 from clirun import run_cli
 
@@ -79,3 +80,23 @@ def test_render_counts_in_the_file_reach_demo_report_stability_and_render(tmp_pa
     assert r.returncode == 0, r.stderr
     info = cli("info", str(tmp_path / "u.exr"))
     assert info.returncode == 0 and "spp: 6" in info.stdout.splitlines(), info.stdout
+
+
+def test_split_sample_counts_need_two_everywhere(tmp_path):
+    """The series and the ± patterns are rendered as two seeds of half the count each (the
+    noise estimate is their difference), so 1 is refused the same way by the flag, the scene
+    file and the dataclass, with one line naming the setting; 2 is accepted by all three."""
+    for key in ("series_spp", "optical_spp"):
+        with pytest.raises(ConfigError, match=f"{key} must be an integer >= 2"):
+            DemoSettings(**{key: 1})
+        assert getattr(DemoSettings(**{key: 2}), key) == 2
+        p = tmp_path / f"{key}.toml"
+        p.write_text(f"[render]\n{key} = 1\n")
+        with pytest.raises(ConfigError, match=key):
+            load_scene_config(str(p))
+        p.write_text(f"[render]\n{key} = 2\n")
+        assert load_scene_config(str(p))["render"][key] == 2
+        flag = "--" + key.replace("_", "-")
+        r = cli("demo", "--out", str(tmp_path / "d"), flag, "1")
+        assert r.returncode == 2 and flag in r.stderr and ">= 2" in r.stderr, r.stderr
+        assert "Traceback" not in r.stderr and not (tmp_path / "d").exists()
