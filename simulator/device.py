@@ -250,3 +250,10 @@ def mirror_transfer(geometry: DeviceGeometry, optics: DeviceOptics | None, theta
     wo = si.to_local(mi.Vector3f(0.0, 0.0, -1.0))
     val = bsdf.eval(mi.BSDFContext(), si, wo)
     return np.array(val, dtype=np.float64).reshape(-1)
+
+
+def scaled_optics(optics: DeviceOptics, geometry: DeviceGeometry) -> DeviceOptics:
+    """``optics`` resized for a mirror of another focal length: lens radius 1.05 × rim and
+    lens focal length 3 × rim (the default's ratios: same projector field of view)."""
+    rim = geometry.rim_radius_mm
+    return dataclasses.replace(optics, lens_radius_mm=1.05 * rim, lens_focal_length_mm=3.0 * rim)

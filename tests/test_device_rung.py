@@ -21,7 +21,7 @@ from catadioptric.simulator.patterns import BasisPatterns, Pattern, basis_series
 from catadioptric.simulator.render import OnePassRenderer, Renderer
 from catadioptric.simulator.runtime import mi
 from catadioptric.simulator.scene import DeviceScene
-from catadioptric.simulator.validation import (
+from catadioptric.device_checks import (
     calibration_check,
     lit_side,
     probe_shapes,

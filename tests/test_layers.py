@@ -96,7 +96,10 @@ def test_no_import_cycles():
 
 
 def test_one_renderer_factory():
-    """Only the factory (and the simulator's own checks) construct renderers."""
+    """In the application layer only the factory constructs renderers from settings; the
+    one other module that builds them is ``device_checks``, the device checks (moved there
+    from the simulator, where this test did not look): they render probe scenes that no
+    scene file describes, each with the renderer and sample count its measurement needs."""
     makers = []
     for m, (path, _) in MODULES.items():
         if _layer(m) < 3:
@@ -107,4 +110,4 @@ def test_one_renderer_factory():
             if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
                     and node.func.id in ("Renderer", "OnePassRenderer")):
                 makers.append(m)
-    assert set(makers) == {"catadioptric.workflow"}, makers
+    assert set(makers) == {"catadioptric.workflow", "catadioptric.device_checks"}, makers

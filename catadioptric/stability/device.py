@@ -20,7 +20,7 @@ def map_device(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
     pixels at d see)."""
     from ..workflow import DemoSettings, Renderers, build_setup
     from catadioptric.simulator.device import DeviceOptics
-    from catadioptric.simulator.validation import scaled_optics
+    from catadioptric.simulator.device import scaled_optics
     from catadioptric.simulator.geometry import DeviceGeometry
     res = sc.device_resolution
     base = {**cfg_scene, "camera": {**cfg_scene["camera"], "resolution": res}}

@@ -16,7 +16,7 @@ OBJECTIVE_DEFAULTS = {"radius_mm": 10.0, "spp": 64, "field_resolution": 32, "see
 def _geometry_optics(cfg):
     from catadioptric.simulator.device import DeviceOptics
     from catadioptric.simulator.geometry import DeviceGeometry
-    from catadioptric.simulator.validation import scaled_optics
+    from catadioptric.simulator.device import scaled_optics
     g = DeviceGeometry(**cfg["device"])
     optics = DeviceOptics.from_dict(cfg["optics"])
     if "lens_radius_mm" not in cfg["optics"] and optics.lens_radius_mm < g.rim_radius_mm:
@@ -28,7 +28,7 @@ def _geometry_optics(cfg):
 def obj_field(cfg, s):
     """Field homogeneity (irradiance at the object's edge over the centre) and the share of
     the projector's power on the object: the mean over ``seeds`` renders, with its SE."""
-    from catadioptric.simulator.validation import field_profile
+    from catadioptric.device_checks import field_profile
     g, optics = _geometry_optics(cfg)
     runs = [field_profile(g, optics, resolution=s["field_resolution"], spp=s["spp"],
                           samples=2, object_radius_mm=min(s["radius_mm"], g.hole_radius_mm),
@@ -44,7 +44,7 @@ def obj_field(cfg, s):
 
 def obj_crosstalk(cfg, s):
     from catadioptric.simulator.patterns import BasisPatterns
-    from catadioptric.simulator.validation import calibration_check
+    from catadioptric.device_checks import calibration_check
     g, optics = _geometry_optics(cfg)
     basis = BasisPatterns.regular(g, m=cfg["basis"]["m"], delta_deg=cfg["basis"]["delta_deg"])
     outer = [int(np.argmax(basis.theta))]
@@ -60,7 +60,7 @@ def obj_crosstalk(cfg, s):
 
 
 def obj_parallax(cfg, s):
-    from catadioptric.simulator.validation import parallax
+    from catadioptric.device_checks import parallax
     g, _ = _geometry_optics(cfg)
     p = parallax(g, radii_mm=(s["radius_mm"],))
     return {"parallax_deg": p["max_deg"][0], "parallax_rms_deg": p["rms_deg"][0]}

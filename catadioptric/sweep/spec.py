@@ -133,7 +133,7 @@ def point_config(spec, values: dict) -> dict:
     (as ``validate-geometry`` does for other f) — unless the lens keys are given."""
     from catadioptric.simulator.device import DeviceOptics
     from catadioptric.simulator.geometry import DeviceGeometry
-    from catadioptric.simulator.validation import scaled_optics
+    from catadioptric.simulator.device import scaled_optics
 
     from ..config import check
     cfg = copy.deepcopy(spec["base_config"])
