@@ -291,7 +291,7 @@ def _report_interrupt(e: BaseException) -> int:
 
 def _dispatch(args) -> int:
     if args.command == "demo":
-        from .pipeline import run_demo
+        from .demo_cmd import run_demo
         from .paths import check_output_dir
         from .series_cmd import check_request, configure
         from .workflow import DemoSettings
@@ -310,7 +310,7 @@ def _dispatch(args) -> int:
         check_output_dir(args.out, what="--out")
         if args.scene is not None:
             load_scene_config(args.scene)  # a bad scene file before the heavy imports
-        from .report import ReportConfig, run_report
+        from .report_cmd import ReportConfig, run_report
         run_report(args.out, scene=args.scene, cfg=ReportConfig(
             pca_max=args.pca_max, nmf_max=args.nmf_max, fs_max=args.fs_max),
             stability=args.stability, sweeps=args.sweeps, quiet=args.quiet)

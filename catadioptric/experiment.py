@@ -1,5 +1,5 @@
 """The paper's experiment in full (its section 4), as steps that compute and return results
-(``catadioptric report`` composes them, :mod:`.report` writes the page):
+(``catadioptric report`` composes them, :mod:`.report_cmd` writes the page):
 
 - :func:`accuracy_curves` — accuracy against the number of captured images (a ± pair counts
   as two) for FDA (l = 1..c − 1), PCA (l = 1..``pca_max``), NMF (l = 1..``nmf_max``) and

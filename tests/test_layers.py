@@ -66,7 +66,7 @@ def _layer(name: str) -> int:
 
 def test_the_scan_sees_the_packages():
     """The oracle for the scan itself: modules known to import each other are found."""
-    assert "catadioptric.workflow" in GRAPH["catadioptric.pipeline"]
+    assert "catadioptric.workflow" in GRAPH["catadioptric.demo_cmd"]
     assert "catadioptric.simulator.render" in GRAPH["catadioptric.workflow"]
     assert "catadioptric.simulator.geometry" in GRAPH["catadioptric.simulator.device"]
     assert len(MODULES) > 60

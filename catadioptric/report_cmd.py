@@ -2,7 +2,7 @@
 demo's series, and a self-contained HTML report.
 
 Builds on the demo: it reuses ``DIR/series.npz`` and ``DIR/demo_summary.json`` when they were
-made from the same scene, else runs the demo first (:func:`catadioptric.pipeline.run_demo`).
+made from the same scene, else runs the demo first (:func:`catadioptric.demo_cmd.run_demo`).
 """
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ from .workflow import DemoSettings, Timings, build_setup
 def load_demo(out: str, scene: str | None, *, quiet: bool):
     """(summary, arrays) of the demo in ``out``; the demo is run first when there is none,
     or when ``scene`` (a scene file) differs from the one it was made from."""
-    from .pipeline import run_demo
+    from .demo_cmd import run_demo
     from .series_cmd import configure
     path_npz = os.path.join(out, "series.npz")
     path_json = os.path.join(out, "demo_summary.json")
