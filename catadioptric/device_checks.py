@@ -31,13 +31,17 @@ import math
 
 import numpy as np
 
+from catadioptric.simulator import lens as lens_plugin
 from catadioptric.simulator.calibration import Calibration, lambertian_cap_radiance
-from catadioptric.simulator.device import DeviceOptics, scaled_optics, trace_phi
+from catadioptric.simulator.device import DeviceOptics, mirror_shape, scaled_optics, trace_phi
 from catadioptric.simulator.errors import InputError
 from catadioptric.simulator.geometry import (DeviceGeometry, angle_between, angle_to_axis,
-                                             direction)
-from catadioptric.simulator.patterns import BasisPatterns, Pattern, uniform_pattern
+                                             direction, projection_jacobian)
+from catadioptric.simulator.patterns import (BasisPatterns, Pattern, basis_series,
+                                             uniform_pattern)
+from catadioptric.simulator.render import Renderer
 from catadioptric.simulator.runtime import mi
+from catadioptric.simulator.scene import DeviceScene
 
 #: The field must stay within this fraction of its centre value over the object.
 HOMOGENEITY_TOLERANCE = 0.05
@@ -72,8 +76,6 @@ def trace_projector_rays(geometry: DeviceGeometry, optics: DeviceOptics, *,
     Returns ``theta`` [rad], ``error_deg``, ``miss_mm`` (distance of the reflected ray from
     F), ``axial_error_deg`` (the ray after the lens against +z), ``hit_fraction``.
     """
-    from catadioptric.simulator import lens as lens_plugin
-    from catadioptric.simulator.device import mirror_shape
     lens_plugin.register()
     rng = np.random.default_rng(seed)
     th = rng.uniform(geometry.theta_min + 1e-6, math.radians(theta_max_deg), n_rays)
@@ -124,8 +126,6 @@ def field_profile(geometry: DeviceGeometry, optics: DeviceOptics, *, radius_mm: 
     3 mm), and ``efficiency`` — the fraction
     of the projector's power that lands within ``object_radius_mm`` of F.
     """
-    from catadioptric.simulator.render import Renderer
-    from catadioptric.simulator.scene import DeviceScene
     radius_mm = min(radius_mm, geometry.hole_radius_mm)
     if radius_mm < object_radius_mm:
         raise InputError(f"the probe disk (≤ hole radius {geometry.hole_radius_mm:g} mm) must "
@@ -207,7 +207,6 @@ def raster_cap_radiance(scene, patterns, albedo: float = 1.0) -> np.ndarray:
     coverage of pixel p and θ_p = Φ⁻¹ of its centre. With the calibration, pixel p sends
     radiance T_p to F; this removes the raster's discretisation (pixel coverage by s×s
     supersampling) from a comparison with the distant rung's closed form."""
-    from catadioptric.simulator.geometry import projection_jacobian
     r = scene.raster
     n = r.shape[0]
     c = -r.half_width_mm + (np.arange(n) + 0.5) * r.pixel_mm
@@ -234,9 +233,6 @@ def calibration_check(geometry: DeviceGeometry, optics: DeviceOptics, basis: Bas
     (second order in r; parallax cancels to first order on a disk centred at F) stays below
     the noise; its size is reported.
     """
-    from catadioptric.simulator.patterns import basis_series
-    from catadioptric.simulator.render import Renderer
-    from catadioptric.simulator.scene import DeviceScene
     if method not in ("camera", "ptracer"):
         raise InputError(f"method must be 'camera' or 'ptracer', got {method!r}")
     if len(seeds) < 2:
@@ -276,8 +272,6 @@ def lit_side(geometry: DeviceGeometry, optics: DeviceOptics, basis: BasisPattern
              method: str = "camera", tilt_deg: float = 30.0, spp: int = 64) -> dict:
     """Orientation: a probe tilted toward +x is brighter under the cap nearest φ = 0 than
     under the cap nearest φ = 180° on the same ring. Returns both radiances."""
-    from catadioptric.simulator.render import Renderer
-    from catadioptric.simulator.scene import DeviceScene
     ring = np.isclose(basis.theta, basis.theta[np.argmax(basis.theta)])  # outermost ring
     idx = np.flatnonzero(ring)
     dphi = lambda target: np.abs((basis.phi[idx] - target + math.pi) % (2 * math.pi) - math.pi)

@@ -20,6 +20,7 @@ import sys
 import time
 
 import pytest
+from clirun import run_subprocess
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # per method: the command, the name of the second piece's file, the number of pieces
@@ -38,8 +39,7 @@ def _args(method):
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "catadioptric.cli", *args], cwd=ROOT,
-                          capture_output=True, text=True, timeout=600)
+    return run_subprocess(*args, timeout=600)
 
 
 @pytest.fixture(scope="module")

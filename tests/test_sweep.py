@@ -13,15 +13,14 @@ import tempfile
 import time
 
 import pytest
-from clirun import run_cli
+from clirun import run_cli, run_subprocess
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SMOKE = os.path.join(ROOT, "benchmarks", "sweeps", "smoke.toml")
 
 
 def cli(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "catadioptric.cli", *args], cwd=ROOT,
-                          capture_output=True, text=True, timeout=600, **kw)
+    return run_subprocess(*args, timeout=600, **kw)  # a fresh interpreter: these start Ray
 
 
 @pytest.fixture

@@ -19,8 +19,7 @@ def map_device(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
     displacement d from F (the field is rendered once; a small object at d sees what the
     pixels at d see)."""
     from ..workflow import DemoSettings, Renderers, build_setup
-    from catadioptric.simulator.device import DeviceOptics
-    from catadioptric.simulator.device import scaled_optics
+    from catadioptric.simulator.device import DeviceOptics, scaled_optics
     from catadioptric.simulator.geometry import DeviceGeometry
     res = sc.device_resolution
     base = {**cfg_scene, "camera": {**cfg_scene["camera"], "resolution": res}}

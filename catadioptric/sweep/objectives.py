@@ -14,9 +14,8 @@ OBJECTIVE_DEFAULTS = {"radius_mm": 10.0, "spp": 64, "field_resolution": 32, "see
 
 
 def _geometry_optics(cfg):
-    from catadioptric.simulator.device import DeviceOptics
+    from catadioptric.simulator.device import DeviceOptics, scaled_optics
     from catadioptric.simulator.geometry import DeviceGeometry
-    from catadioptric.simulator.device import scaled_optics
     g = DeviceGeometry(**cfg["device"])
     optics = DeviceOptics.from_dict(cfg["optics"])
     if "lens_radius_mm" not in cfg["optics"] and optics.lens_radius_mm < g.rim_radius_mm:

@@ -131,9 +131,8 @@ def point_config(spec, values: dict) -> dict:
     """The scene configuration of one point (fixed keys, then the point's), validated. The
     lens follows the mirror — radius 1.05 × rim, focal length 3 × rim, the default's ratios
     (as ``validate-geometry`` does for other f) — unless the lens keys are given."""
-    from catadioptric.simulator.device import DeviceOptics
+    from catadioptric.simulator.device import DeviceOptics, scaled_optics
     from catadioptric.simulator.geometry import DeviceGeometry
-    from catadioptric.simulator.device import scaled_optics
 
     from ..config import check
     cfg = copy.deepcopy(spec["base_config"])
