@@ -4,6 +4,7 @@ byte-identical, and nothing new left behind."""
 import os
 import shutil
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -181,10 +182,25 @@ def test_bad_input(corpus, capsys, args, word, kept):
         assert after[kept] == before[kept]  # an existing output is untouched
 
 
+def _closed_to_others(path):
+    """The first folder on the way to ``path`` that other users cannot enter, else None."""
+    p = os.path.abspath(path)
+    while True:
+        if not os.stat(p).st_mode & stat.S_IXOTH:
+            return p
+        parent = os.path.dirname(p)
+        if parent == p:
+            return None
+        p = parent
+
+
 def test_unwritable_output_folder(tmp_path):
     """As a normal user (nobody), a folder one cannot write to is refused up front."""
     if os.geteuid() != 0 or shutil.which("setpriv") is None:
         pytest.skip("needs root and setpriv to run as another user")
+    blocked = _closed_to_others(ROOT)
+    if blocked:  # e.g. a clone inside `mktemp -d` (mode 0700): nobody cannot import it
+        pytest.skip(f"{blocked} is closed to other users, so 'nobody' cannot run the project")
     locked = tmp_path / "locked"
     locked.mkdir()
     os.chmod(locked, 0o755)
