@@ -66,14 +66,14 @@ def test_render_counts_in_the_file_reach_demo_report_stability_and_render(tmp_pa
     assert rd["uniform"]["spp"] == 6 and "emitter_samples=3" in rd["uniform"]["integrator"]
     assert rd["optical"]["spp"] == 10 and "emitter_samples=2" in rd["optical"]["integrator"]
     assert rd["series"]["spp"] == 24  # two seeds of 48/2
-    # stability --quick sets its own series spp (a flag); the ± patterns follow the file
+    # stability (its full grids; map b alone is cheap) renders the series and the ± patterns
+    # with the file's counts (--quick would set its own, as flags)
     st = tmp_path / "st"
-    r = cli("stability", "--quick", "--maps", "b", "--scene", str(scene), "--out", str(st),
-            "--quiet")
+    r = cli("stability", "--maps", "b", "--scene", str(scene), "--out", str(st), "--quiet")
     assert r.returncode == 0, r.stderr
     d = json.loads((st / "stability.json").read_text())["render"]
     assert d["optical"]["spp"] == 10 and "emitter_samples=2" in d["optical"]["integrator"]
-    assert d["series_spp"] == 256
+    assert d["series_spp"] == 40
     # render takes [render] spp and emitter_samples for a per-pattern render
     r = cli("render", "--scene", str(scene), "--patterns", "uniform", "--out",
             str(tmp_path / "u.exr"), "--quiet")

@@ -37,6 +37,7 @@ class StabilityConfig:
     imbalance: tuple = (1.0, 3.0, 10.0, 30.0, 100.0)
     resolution: int = 96
     series_spp: int | None = None  # None: the scene file's [render] series_spp
+    optical_spp: int | None = None  # None: the scene file's [render] optical_spp
     device_resolution: int = 48
     device_spp: int = 256
     basis_resolution: int = 48
@@ -52,8 +53,8 @@ class StabilityConfig:
             alphas=(0.2,), radii_mm=(3.0, 7.0), displacements_mm=(0.0, 4.0),
             train_per_class=(5, 20, 0), shrinkage=(0.0, 0.3, 1.0), duplicates=(0, 10),
             basis_configs=((30, 12.0), (30, 25.0)), kmeans_init=(1, 4), kmeans_seeds=5,
-            imbalance=(1.0, 30.0), resolution=32, series_spp=256, device_resolution=32,
-            device_spp=32, basis_resolution=24, basis_spp=32), **kw})
+            imbalance=(1.0, 30.0), resolution=32, series_spp=256, optical_spp=64,
+            device_resolution=32, device_spp=16, basis_resolution=24, basis_spp=32), **kw})
 
     def check(self) -> "StabilityConfig":
         bad = set(self.maps) - set(MAPS)

@@ -36,7 +36,8 @@ def render_scene(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> Rend
     from ..workflow import DemoSettings, Renderers, build_setup
     cfg = {**cfg_scene, "camera": {**cfg_scene["camera"], "resolution": sc.resolution}}
     setup = build_setup(cfg, rung="distant")
-    s = DemoSettings.from_scene(cfg_scene, series_spp=sc.series_spp, seed=sc.seed,
+    s = DemoSettings.from_scene(cfg_scene, series_spp=sc.series_spp,
+                                optical_spp=sc.optical_spp, seed=sc.seed,
                                 fda_shrinkage=sc.fda_shrinkage)
     rr = Renderers(setup, s)
     log(f"  rendering the series ({sc.resolution}² px, 2 × spp {s.series_spp // 2}) …")
