@@ -40,7 +40,7 @@ def test_mesh_geometry():
 
 def test_validate_geometry_command(tmp_path):
     import json
-    from clirun import run_cli, run_subprocess
+    from clirun import run_cli
     r = run_cli("validate-geometry", "--out", tmp_path, "--rays", "2000", "--quick", "--quiet")
     assert r.returncode == 0, r.stderr
     g = json.loads((tmp_path / "geometry.json").read_text())
@@ -59,6 +59,5 @@ def test_validate_geometry_command(tmp_path):
     for name in ("mirror.ply", "phi_error.png", "field.png", "angular_error.png",
                  "calibration.png"):
         assert (tmp_path / name).stat().st_size > 5000, name
-    bad = run_subprocess("validate-geometry", "--out", tmp_path, "--hole-radius", "500",
-                         timeout=300)
+    bad = run_cli("validate-geometry", "--out", tmp_path, "--hole-radius", "500")
     assert bad.returncode != 0 and "hole_radius_mm" in bad.stderr and "Traceback" not in bad.stderr
