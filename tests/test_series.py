@@ -127,13 +127,15 @@ def test_camera_settings_are_not_part_of_the_resume_key(tmp_path):
 
 def test_same_command_same_bytes(tmp_path):
     """Two identical renders give byte-identical files (one pass and per pattern; the
-    light tracer is the one exception, see catadioptric.simulator.render)."""
+    light tracer is the one exception, see catadioptric.simulator.render): one in this
+    process, after whatever the suite rendered before (kernels cached in memory, other
+    scenes loaded), one in a fresh interpreter."""
     for extra in (["--patterns", "basis:12", "--delta", "25"],
                   ["--patterns", "uniform", "--method", "per-pattern"],
                   ["--patterns", "basis:12", "--delta", "25", "--rung", "device"]):
         a, b = tmp_path / "a.exr", tmp_path / "b.exr"
-        for f in (a, b):
-            r = run_subprocess("render", *extra, "--out", str(f), *FAST)  # across processes
+        for f, run in ((a, cli), (b, run_subprocess)):
+            r = run("render", *extra, "--out", str(f), *FAST)
             assert r.returncode == 0, r.stderr
         assert a.read_bytes() == b.read_bytes(), extra
 
