@@ -293,7 +293,7 @@ def _dispatch(args) -> int:
     if args.command == "demo":
         from .demo_cmd import run_demo
         from .paths import check_output_dir
-        from .series_cmd import check_request, configure
+        from .configure import check_request, configure
         from .workflow import DemoSettings
         check_output_dir(args.out, what="--out")
         cfg = configure(args.scene, res=args.res, delta=args.delta,
@@ -315,22 +315,22 @@ def _dispatch(args) -> int:
             pca_max=args.pca_max, nmf_max=args.nmf_max, fs_max=args.fs_max),
             stability=args.stability, sweeps=args.sweeps, quiet=args.quiet)
     elif args.command == "render":
-        from .series_cmd import cmd_render
+        from .render_cmd import cmd_render
         return cmd_render(args)
     elif args.command == "validate-geometry":
         from .geometry_cmd import cmd_validate_geometry
         return cmd_validate_geometry(args)
     elif args.command == "export":
-        from .series_cmd import cmd_export
+        from .render_cmd import cmd_export
         return cmd_export(args)
     elif args.command == "info":
-        from .series_cmd import cmd_info
+        from .render_cmd import cmd_info
         return cmd_info(args)
     elif args.command == "fit":
-        from .series_cmd import cmd_fit
+        from .fit_cmd import cmd_fit
         return cmd_fit(args)
     elif args.command == "score":
-        from .series_cmd import cmd_score
+        from .fit_cmd import cmd_score
         return cmd_score(args)
     elif args.command == "stability":
         from .stability_cmd import cmd_stability
@@ -339,7 +339,7 @@ def _dispatch(args) -> int:
         from .sweep_cmd import cmd_sweep
         return cmd_sweep(args)
     elif args.command == "mitsuba":
-        from .series_cmd import cmd_mitsuba
+        from .render_cmd import cmd_mitsuba
         return cmd_mitsuba(args)
     return 0
 

@@ -19,7 +19,7 @@ def cmd_validate_geometry(args) -> int:
     from catadioptric.simulator.patterns import BasisPatterns
 
     from .paths import check_output_dir
-    from .series_cmd import scene_config
+    from .configure import scene_config
 
     t0 = time.perf_counter()
     out = check_output_dir(args.out, what="--out")

@@ -24,7 +24,7 @@ def load_demo(out: str, scene: str | None, *, quiet: bool):
     """(summary, arrays) of the demo in ``out``; the demo is run first when there is none,
     or when ``scene`` (a scene file) differs from the one it was made from."""
     from .demo_cmd import run_demo
-    from .series_cmd import configure
+    from .configure import configure
     path_npz = os.path.join(out, "series.npz")
     path_json = os.path.join(out, "demo_summary.json")
     wanted = None

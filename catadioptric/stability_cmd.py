@@ -62,7 +62,7 @@ def cmd_stability(args) -> int:
     sc = (StabilityConfig.quick(**overrides) if args.quick
           else StabilityConfig(**overrides)).check()
     out = check_output_dir(args.out, what="--out")
-    from .series_cmd import configure
+    from .configure import configure
     cfg = configure(args.scene)
     from catadioptric.simulator.io import write_json
 

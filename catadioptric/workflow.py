@@ -1,7 +1,7 @@
 """The application's steps, in the order data flows — scene → series → features →
 evaluation. Each computes and returns results; files and figures are written by
 :mod:`.outputs` and :mod:`.figures`, and the commands (:mod:`.demo_cmd`, :mod:`.report_cmd`,
-:mod:`.series_cmd`) are short compositions of these steps.
+:mod:`.render_cmd`, :mod:`.fit_cmd`) are short compositions of these steps.
 """
 from __future__ import annotations
 

@@ -150,7 +150,7 @@ def _weights(tmp_path):
 
 
 def test_empty_and_truncated_weight_files(tmp_path, capsys):
-    from catadioptric.series_cmd import read_weights
+    from catadioptric.pattern_files import read_weights
     out = tmp_path / "out"
     out.mkdir()
     for path in _weights(tmp_path):

@@ -1,0 +1,169 @@
+"""The command line's scene: the scene file with the flags' plain-value overrides
+(:func:`configure`; :func:`scene_config` is the commands' adapter of their parsed flags),
+the camera model it names, the size check of a request (:func:`catadioptric.config.estimate`,
+refused above :data:`catadioptric.config.LIMITS` unless ``--force``), and ``--rung auto``'s
+choice of rung from the shipped rung error table."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+
+import numpy as np
+
+from catadioptric.simulator.errors import InputError
+
+from .config import LIMITS, ConfigError, check, estimate, load_scene_config
+from .pattern_files import read_weights
+
+
+#: The plain values that override a scene file's keys (the commands' flags of the same
+#: names): name → (section, key).
+SCENE_OVERRIDES = {
+    "res": ("camera", "resolution"), "spp": ("render", "spp"),
+    "delta": ("basis", "delta_deg"), "rung": ("render", "rung"),
+    "exposure": ("camera", "exposure"), "full_well": ("camera", "full_well"),
+    "read_noise": ("camera", "read_noise"), "bit_depth": ("camera", "bit_depth"),
+    "projector_gamma": ("projector", "gamma"), "projector_bits": ("projector", "bits"),
+    "focal_length": ("device", "focal_length_mm"), "hole_radius": ("device", "hole_radius_mm"),
+}
+
+
+def configure(scene: str | None = None, *, patterns: str = "", hdr: str | None = None,
+              **values) -> dict:
+    """The scene file ``scene`` (None: the defaults) with plain-value overrides, validated.
+
+    ``values``: names of :data:`SCENE_OVERRIDES` (None leaves the file's value); ``hdr``:
+    comma-separated exposures; ``patterns``: ``basis:N`` sets m, a weights file from ``fit``
+    sets the basis it was fitted on."""
+    unknown = set(values) - set(SCENE_OVERRIDES)
+    if unknown:
+        raise TypeError(f"configure(): unknown override(s) {sorted(unknown)}")
+    cfg = load_scene_config(scene)
+    for name, (section, key) in SCENE_OVERRIDES.items():
+        if values.get(name) is not None:
+            cfg[section][key] = values[name]
+    if hdr:
+        try:
+            cfg["camera"]["hdr_exposures"] = [float(x) for x in hdr.split(",")]
+        except ValueError:
+            raise ConfigError(f"--hdr: expected comma-separated exposures, got "
+                              f"{hdr!r}") from None
+    patterns = patterns or ""
+    if patterns.endswith(".json") and os.path.isfile(patterns):
+        # a weights file from `fit` carries its basis: render over that basis
+        _, extra = read_weights(patterns)
+        b = extra.get("basis")
+        if isinstance(b, dict) and "theta_deg" in b:
+            m, delta = len(b["theta_deg"]), float(b["delta_deg"])
+            given = values.get("delta")
+            if given is not None and not math.isclose(given, delta):
+                raise ConfigError(f"--delta {given} differs from the δ = {delta:g}° of "
+                                  f"the basis {patterns} was fitted on")
+            cfg["basis"]["m"], cfg["basis"]["delta_deg"] = m, delta
+    if patterns.startswith("basis:"):
+        try:
+            cfg["basis"]["m"] = int(patterns.split(":", 1)[1])
+        except ValueError:
+            raise ConfigError(f"--patterns {patterns}: expected basis:N with an integer "
+                              "N") from None
+    return check(cfg, "command line")
+
+
+def scene_config(args) -> dict:
+    """The command line's scene (the command layer's adapter of :func:`configure`: the
+    parsed flags a command has)."""
+    return configure(getattr(args, "scene", None), patterns=getattr(args, "patterns", ""),
+                     hdr=getattr(args, "hdr", None),
+                     **{k: getattr(args, k, None) for k in SCENE_OVERRIDES})
+
+
+def camera_model(cfg):
+    from catadioptric.simulator.camera import CameraModel
+    c = cfg["camera"]
+    return CameraModel(exposure=c["exposure"], full_well=c["full_well"],
+                       read_noise=c["read_noise"], bit_depth=c["bit_depth"],
+                       hdr_exposures=tuple(c["hdr_exposures"]))
+
+
+def check_request(cfg, *, images: int, spp: int, one_pass: bool, force: bool, quiet: bool):
+    """Refuse a request far beyond the machine (unless ``force``); say what a long one
+    will cost."""
+    res, m = cfg["camera"]["resolution"], cfg["basis"]["m"]
+    est = estimate(cfg, images=images, spp=spp, one_pass=one_pass)
+    over = []
+    if res > LIMITS["resolution"]:
+        over.append(f"resolution {res} > {LIMITS['resolution']}")
+    if m > LIMITS["m"]:
+        over.append(f"m = {m} > {LIMITS['m']} basis patterns")
+    if est["seconds"] > LIMITS["seconds"]:
+        over.append(f"≈ {est['seconds'] / 3600:.1f} h > {LIMITS['seconds'] / 3600:g} h")
+    if est["memory_gb"] > LIMITS["memory_gb"]:
+        over.append(f"≈ {est['memory_gb']:.1f} GB > {LIMITS['memory_gb']:g} GB of memory")
+    if over and not force:
+        raise InputError("request too large (" + "; ".join(over) + f"; estimated "
+                         f"{est['seconds'] / 60:.0f} min, {est['memory_gb']:.1f} GB on 2 cores)"
+                         "; reduce it, or pass --force")
+    if not quiet and est["seconds"] > 30:
+        print(f"estimate: ≈ {est['seconds'] / 60:.1f} min, {est['memory_gb']:.1f} GB "
+              f"(2 CPU cores)", file=sys.stderr)
+    return est
+
+
+def choose_rung(cfg, *, bound: float, table_path: str | None, quiet: bool) -> dict:
+    """``--rung auto``: the cheapest rung whose measured error for the scene's object size is
+    within ``bound`` — the distant rung where the stability map (c) found the distant series
+    within ``bound`` (relative RMS) of the device's over a disk as large as the object, else
+    the device. The object's radius is the largest distance from F of a labelled pixel."""
+    import importlib.resources
+
+    from .workflow import build_setup
+    if table_path is None:
+        ref = importlib.resources.files("catadioptric").joinpath("data/rung_errors.json")
+        table_path = str(ref)
+    if not os.path.isfile(table_path):
+        raise InputError(f"--rung auto needs the rung error table {table_path}; make it with "
+                         "`catadioptric stability --maps c` (DIR/rung_errors.json) and pass "
+                         "--rung-table")
+    try:
+        with open(table_path, encoding="utf-8") as f:
+            table = json.load(f)["table"]
+        table = {f: {a: c for a, c in by_a.items() if c} for f, by_a in table.items()}
+        table = {f: by_a for f, by_a in table.items() if by_a}
+    except (ValueError, KeyError, TypeError, AttributeError):
+        raise InputError(f"--rung-table {table_path}: not a rung error table (write one with "
+                         "`catadioptric stability --maps c`)") from None
+    if not table:
+        raise InputError(f"--rung-table {table_path}: the table holds no entries")
+    probe = {**cfg, "render": {**cfg["render"], "rung": "distant"},
+             "camera": {**cfg["camera"], "resolution": min(cfg["camera"]["resolution"], 64)}}
+    setup = build_setup(probe)
+    pts = setup.scene.pixel_points(1)[:, :, 0, :].reshape(-1, 2)
+    lab = setup.labels.ravel()
+    if not np.any(lab >= 0):
+        raise InputError("--rung auto: the scene has no labelled pixels to size the object by")
+    radius = float(np.hypot(pts[lab >= 0, 0], pts[lab >= 0, 1]).max())
+    from catadioptric.simulator.device import DeviceOptics
+    f0 = cfg["device"]["focal_length_mm"]
+    a0 = DeviceOptics.from_dict(cfg["optics"]).mirror_alpha
+    fk = min(table, key=lambda k: abs(float(k) - f0))
+    ak = min(table[fk], key=lambda k: abs(float(k) - a0))
+    curve = sorted((float(r), e) for r, e in table[fk][ak].items())
+    rs, es = zip(*curve)
+    err = float(np.interp(radius, rs, es))
+    extrapolated = radius > rs[-1]
+    rung = "distant" if err <= bound and not extrapolated else "device"
+    choice = {"rung": rung, "object_radius_mm": round(radius, 3), "distant_error": round(err, 4),
+              "bound": bound, "table": os.path.abspath(table_path),
+              "table_entry": {"focal_length_mm": float(fk), "alpha": float(ak)},
+              "extrapolated": extrapolated}
+    if not quiet:
+        print(f"--rung auto: object radius {radius:.1f} mm → distant-rung error {err:.3f} "
+              f"({'beyond the table, ' if extrapolated else ''}f {fk} mm, α {ak}); bound "
+              f"{bound:g} → {rung} rung", file=sys.stderr)
+    return choice
+
+
+__all__ = ["SCENE_OVERRIDES", "configure", "scene_config", "camera_model", "check_request",
+           "choose_rung"]

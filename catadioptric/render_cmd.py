@@ -1,0 +1,259 @@
+"""``catadioptric render``, ``info``, ``export`` and ``mitsuba``: illumination series as
+OpenEXR files, and the scene as plain Mitsuba (PLY + XML).
+
+Every input is checked before anything renders: the scene file, the patterns, the camera
+model (applied after rendering), the output path, and the size of the request
+(:func:`catadioptric.configure.check_request`)."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import sys
+
+import numpy as np
+
+from catadioptric.simulator.errors import InputError
+
+from .configure import camera_model, check_request, choose_rung, scene_config
+from .outputs import versions
+from .paths import check_output_dir, check_output_file
+from .pattern_files import parse_patterns
+from .progress import Progress, resumable
+
+
+def choose_method(args, setup, patterns) -> str:
+    """``one-pass`` for a basis series wherever it applies, else ``per-pattern``
+    (``light-tracer`` on the device rungs on request)."""
+    method = getattr(args, "method", "auto") or "auto"
+    light = setup.scene.light
+    is_basis = all(p.name == f"basis_{j:03d}" for j, p in enumerate(patterns)) and len(
+        patterns) == setup.basis.m
+    if method == "light-tracer":
+        if setup.rung not in ("device", "collimated"):
+            raise InputError("--method light-tracer applies to the device and collimated rungs")
+        return method
+    problem = getattr(light, "camera_side_problem", lambda: None)()
+    if problem and setup.rung in ("device", "collimated"):
+        if method != "auto" or getattr(args, "camera_side", False):
+            raise InputError(f"{'--camera-side' if args.camera_side else '--method ' + method}"
+                             f": {problem}")
+        return "light-tracer"
+    if method == "one-pass" and not is_basis:
+        raise InputError("--method one-pass renders the basis series (--patterns basis:N)")
+    if method in ("auto", "one-pass") and is_basis and light.projector is None:
+        return "one-pass"
+    if setup.rung == "local":
+        raise InputError("the local rung renders the basis series in one pass only "
+                         "(--patterns basis:N, no projector model)")
+    return "per-pattern"
+
+
+def render_images(method, renderer, patterns, parts, *, quiet: bool,
+                  rows_per_part: int | None = None) -> np.ndarray:
+    """All pattern images (k, H, W), resumable from ``parts``."""
+    n = renderer.scene.resolution
+    if method == "one-pass":
+        with Progress(n, "rendering (one pass)", unit="row", quiet=quiet) as bar:
+            return renderer.render_basis(parts=parts, progress=bar.update,
+                                         rows_per_part=rows_per_part)
+    from catadioptric.simulator.series import render_resumable
+    with Progress(len(patterns), "rendering", unit="pattern", quiet=quiet) as bar:
+        return render_resumable(renderer, patterns, parts, progress=bar.update)
+
+
+def cmd_render(args) -> int:
+    from catadioptric.simulator.exr import write_series
+    from catadioptric.simulator.io import remove_stale_temps
+    from catadioptric.simulator.series import SeriesParts
+
+    from .mitsuba_log import collected_warnings
+    from .workflow import DemoSettings, basis_of, build_setup, make_renderer
+
+    out = check_output_file(args.out, suffix=".exr", what="--out")
+    remove_stale_temps(out)  # what a killed earlier run of this output left
+    auto = getattr(args, "rung", None) == "auto"
+    if auto:
+        args.rung = None
+    cfg = scene_config(args)
+    rung_choice = None
+    if auto:
+        rung_choice = choose_rung(cfg, bound=args.rung_error, table_path=args.rung_table,
+                                  quiet=args.quiet)
+        cfg["render"]["rung"] = rung_choice["rung"]
+    camera = camera_model(cfg).check()  # validated now: it is applied after rendering
+    images_requested = (cfg["basis"]["m"] if args.patterns.startswith("basis:") else None)
+    check_request(cfg, images=images_requested or 8, spp=cfg["render"]["spp"],
+                  one_pass=args.patterns.startswith("basis:"), force=args.force,
+                  quiet=args.quiet)
+    # the patterns are checked against the basis before the scene is built (a bad weights
+    # file is reported at once)
+    patterns, pattern_info = parse_patterns(args.patterns, basis_of(cfg))
+    with collected_warnings(quiet=args.quiet):
+        setup = build_setup(cfg)
+        method = choose_method(args, setup, patterns)
+        renderer = make_renderer(setup, DemoSettings.from_scene(cfg), method=method,
+                                 seed=args.seed)
+        # the job: everything that changes the rendered pixels (not the camera model)
+        job = {"scene": {k: v for k, v in cfg.items() if k != "camera"},
+               "resolution": cfg["camera"]["resolution"], "field_mm": cfg["camera"]["field_mm"],
+               "patterns": [p.to_dict() for p in patterns], "method": method,
+               "seed": args.seed, **versions()}
+        parts = SeriesParts(out + ".parts", job)
+        total = (len(patterns) if method != "one-pass" else
+                 len(renderer.chunks(args.rows_per_part)))
+        unit = "patterns" if method != "one-pass" else "blocks of rows"
+        resumed = parts.count()
+        if resumed and not args.quiet:
+            print(f"resuming: {resumed} of {total} {unit} on disk in {parts.folder}",
+                  file=sys.stderr)
+        with resumable(lambda: f"{parts.count()} of {total} {unit} saved in {parts.folder}"):
+            images = render_images(method, renderer, patterns, parts, quiet=args.quiet,
+                                   rows_per_part=args.rows_per_part)
+    if not camera.is_ideal:
+        rng = np.random.default_rng([args.seed, 0xCA3E7A])
+        images = np.stack([camera.capture(img, rng) for img in images])
+    if not np.all(np.isfinite(images)):
+        bad = int(np.sum(~np.isfinite(images)))
+        raise InputError(f"the render produced {bad} non-finite values; nothing written "
+                         f"(parts kept in {out}.parts for inspection)")
+    meta = {
+        "format": "catadioptric illumination series 1", "device": setup.geometry.to_dict(),
+        "patterns": pattern_info, "pattern_list": [p.to_dict() for p in patterns],
+        "rung": setup.rung, "rung_choice": rung_choice, "method": method,
+        "spp": renderer.spp, "seed": args.seed,
+        "scene_config": cfg, "scene_file": cfg.get("scene_file"),
+        "scene": setup.scene.describe(), "object": setup.obj.describe(),
+        "render": renderer.describe(), "classes": list(setup.classes),
+        "camera_model": dataclasses.asdict(camera),
+        "projector_model": dict(cfg["projector"]),
+        "labels": {"-2": "background", "-1": "mixed",
+                   **{str(k): c for k, c in enumerate(setup.classes)}},
+        "units": "radiance [W/(sr·m²)], relative (pattern value 1 = full projector output)",
+        "versions": versions(),
+    }
+    with resumable(lambda: f"all {total} {unit} saved in {parts.folder}; {out} not "
+                           "written"):
+        write_series(out, images, [p.name for p in patterns], labels=setup.labels,
+                     metadata=meta)
+    parts.remove()
+    if not args.quiet:
+        print(f"wrote {out}: {len(patterns)} patterns, {setup.resolution}² px, {method}, "
+              f"{renderer.stats.seconds:.1f} s rendering", file=sys.stderr)
+    return 0
+
+
+# ---------------------------------------------------------------------------------------
+# info, export, mitsuba
+# ---------------------------------------------------------------------------------------
+def cmd_info(args) -> int:
+    if args.file is None and args.scene is None:
+        raise InputError("info: give a series file, or --scene FILE")
+    if args.file is not None:
+        from catadioptric.simulator.exr import read_series
+        images, names, labels, meta = read_series(args.file)
+        if not names:
+            print(f"{args.file}: a catadioptric series with no pattern channels")
+        else:
+            print(f"{args.file}: {len(names)} pattern channels of {images.shape[2]}×"
+                  f"{images.shape[1]} px" + (", with labels" if labels is not None else ""))
+        for k in ("rung", "method", "spp", "seed"):
+            if k in meta:
+                print(f"{k}: {meta.get(k)}")
+        if meta.get("classes"):
+            print("classes:", ", ".join(meta["classes"]))
+        print("device:", json.dumps(meta.get("device"), ensure_ascii=False))
+        print("versions:", json.dumps(meta.get("versions"), ensure_ascii=False))
+        print("channels:", " ".join(names) + (" label" if labels is not None else ""))
+    if args.scene is not None or args.file is None:
+        from .workflow import build_setup
+        setup = build_setup(scene_config(args))
+        print(describe_scene(setup, caps=getattr(args, "caps", False)))
+    return 0
+
+
+def describe_scene(setup, *, caps: bool = False) -> str:
+    from .outputs import scene_line, table
+    b = setup.basis
+    c = setup.pixel_counts()
+    lines = [f"scene: {setup.cfg.get('scene_file') or 'built-in defaults'}",
+             f"  {scene_line(setup)}"]
+    if setup.cfg.get("description"):
+        lines.append(f"  {setup.cfg['description'].strip()}")
+    lines.append(table(["object", "mesh", "material", "label", "pixels seen"],
+                       object_rows(setup), "objects (each seen by the camera; field "
+                       f"{setup.cfg['camera']['field_mm']:g} mm square around F)"))
+    g = setup.geometry
+    lines.append(f"device: f = {g.focal_length_mm:g} mm, hole {g.hole_radius_mm:g} mm, "
+                 f"θ ∈ [{g.theta_min_deg:.2f}°, {g.theta_max_deg:.2f}°]")
+    lines.append(f"pixels: {c['scored']} scored, {c['mixed']} mixed, {c['background']} "
+                 f"background; " + ", ".join(f"{k}: {v}" for k, v in c["per_class"].items()))
+    head = (f"basis: m = {b.m} caps of δ = {math.degrees(b.delta):.4g}°"
+            f"{' (overlapping)' if b.overlapping else ''}")
+    if caps:
+        rows = [[j, f"{math.degrees(t):.2f}", f"{math.degrees(p):.2f}"]
+                for j, (t, p) in enumerate(zip(b.theta, b.phi))]
+        lines.append(table(["cap", "θ [deg]", "φ [deg]"], rows, head))
+    else:
+        lines.append("basis: the table of its caps with --caps")
+    return "\n".join(lines)
+
+
+def object_rows(setup) -> list:
+    """Per labelled shape: id, mesh, material, label, pixels (camera rays / supersample²)."""
+    from .workflow import object_specs
+    spec = object_specs(setup.obj)
+    s2 = setup.cfg["render"]["label_supersample"] ** 2
+    rows = []
+    for sid, k in setup.obj.shape_labels().items():
+        o = spec.get(sid, {})
+        mesh = o.get("mesh_file") or "(built in)"
+        mat = o.get("material") if isinstance(o.get("material"), str) else (
+            "(inline BSDF)" if o.get("material") else sid.removeprefix("pcb_"))
+        rows.append([sid, mesh, mat, setup.classes[k], f"{setup.seen.get(sid, 0) / s2:.1f}"])
+    return rows
+
+
+def cmd_export(args) -> int:
+    """Write DIR/scene.xml (plain Mitsuba 3), DIR/meshes/*.ply and DIR/textures/*.exr."""
+    from catadioptric.simulator.export import write_scene_xml
+    from catadioptric.simulator.patterns import uniform_pattern
+
+    from .workflow import build_setup
+    out = check_output_dir(args.out, what="--out")
+    cfg = scene_config(args)
+    if cfg["render"]["rung"] != "distant":
+        raise InputError("export writes the distant rung (an envmap holding the pattern)")
+    setup = build_setup(cfg)
+    setup.scene.set_pattern(uniform_pattern())
+    meshes = os.path.join(out, "meshes")
+    os.makedirs(meshes, exist_ok=True)
+    exported = setup.obj.export_meshes(meshes)
+    # face_normals: Mitsuba would otherwise compute smooth vertex normals for the boxes
+    shapes = {sid: {"type": "ply", "filename": os.path.join("meshes", os.path.basename(p)),
+                    "face_normals": True, "bsdf": bsdf} for sid, (p, bsdf) in exported.items()}
+    write_scene_xml(os.path.join(out, "scene.xml"), setup.scene.export_dict(shapes))
+    if not args.quiet:
+        print(f"wrote {out}/scene.xml and {len(shapes)} PLY meshes (uniform pattern in the "
+              f"envmap); render with: catadioptric mitsuba {out}/scene.xml -o image.exr",
+              file=sys.stderr)
+    return 0
+
+
+def cmd_mitsuba(args) -> int:
+    """Mitsuba's own command line with the libLLVM this package found (Debian 12's default
+    one crashes the LLVM backend); the variant defaults to ``llvm_ad_mono``."""
+    from catadioptric.simulator import _llvm
+    _llvm.configure()
+    from mitsuba.cli import _main
+    argv = list(args.mitsuba_args)
+    if argv[:1] == ["--"]:
+        argv = argv[1:]
+    if not any(a == "-m" or a.startswith("--mode") for a in argv):
+        argv = ["-m", "llvm_ad_mono"] + argv
+    sys.argv = ["mitsuba"] + argv
+    return int(_main() or 0)
+
+
+__all__ = ["cmd_render", "cmd_info", "cmd_export", "cmd_mitsuba"]
