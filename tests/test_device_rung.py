@@ -260,6 +260,44 @@ def test_device_field_plugin_from_a_dictionary():
     assert isinstance(given, DeviceFieldIntegrator)
 
 
+def test_analytic_mirror_connection_equals_the_traced_one():
+    """``mirror_connection = "analytic"`` (the default: R and its normal from eq. 3, the
+    shadow ray x → R and the beam's ray tested against every shape but the mirror) against
+    ``"traced"`` (the ray x → R traced through the whole scene, whose first hit must be the
+    mirror mesh and gives R and the mesh's shading frame). With the same seed both draw the
+    same samples, so they differ only where the geometry does: the mesh's chords and
+    interpolated normals against the paraboloid (measured ≤ 1e-4 of a cap's mean on the
+    default board). The scene has a plate floating above half the probe, which shadows part
+    of the mirror from it and blocks part of the beam, so the bound also covers the
+    occlusion tests; without the plate the same caps differ by more than 10 % (the plate's
+    shadow is in the images, not below the bound). Two scattering events: the walk's
+    vertices on the plate, the probe and the mirror are connected the same way."""
+    from catadioptric.simulator.integrators.props import basis_props
+    T = mi.ScalarTransform4f
+    basis = BasisPatterns.regular(GEOM, m=12, delta_deg=25)
+    plate = {"plate": {"type": "rectangle",
+                       "to_world": T().translate([3.0, 0.0, 4.0]) @ T().scale([3.0, 6.0, 1.0]),
+                       "bsdf": {"type": "diffuse"}}}
+    images = {}
+    for name, shapes in (("plate", {**probe_shapes(6.0), **plate}), ("bare", probe_shapes(6.0))):
+        scene = DeviceScene(shapes, basis, geometry=GEOM, resolution=12, field_mm=12.0)
+        for mode in ("analytic", "traced"):
+            integ = mi.load_dict({"type": "device_field", **basis_props(basis),
+                                  **scene.light.integrator_props(), "mirror_scatters": 2,
+                                  "mirror_connection": mode})
+            images[name, mode] = np.array(mi.render(scene.scene, integrator=integ, spp=16,
+                                                    seed=3), dtype=np.float64)
+    a, t = images["plate", "analytic"], images["plate", "traced"]
+    mean_a, mean_t = a.mean((0, 1)), t.mean((0, 1))
+    assert np.all(mean_t > 0)
+    np.testing.assert_allclose(mean_a, mean_t, rtol=1e-3)
+    assert np.sqrt(np.mean((a - t) ** 2)) <= 1e-3 * np.sqrt(np.mean(t ** 2))
+    bare = images["bare", "traced"].mean((0, 1))
+    assert np.max(np.abs(bare / mean_t - 1)) > 0.1
+    with pytest.raises(Exception, match="mirror_connection"):
+        mi.load_dict({"type": "device_field", "mirror_connection": "magic"})
+
+
 def light_tracer_order_bound(spp: int, pixels: int, depth: int) -> float:
     """Relative bound on how much two light-tracer renders of one job may differ.
 

@@ -57,6 +57,14 @@ distant rung (calibrated unit radiance arrives at F as 1).
    - |int|
    - Scattering events from the beam to the object point seen (1 = beam → mirror → object;
      each further event is one vertex of the walk). (Default: 3)
+ * - mirror_connection
+   - string
+   - How an object point is connected to the mirror point R(p): ``analytic`` (R and its
+     normal from eq. 3, shadow and beam rays tested against every shape but the mirror) or
+     ``traced`` (the ray x → R traced through the scene, the mirror mesh included). Equal up
+     to the mesh's tessellation (measured on the default board: 5·10⁻⁵ of the mean);
+     ``analytic`` does not trace against the mirror's 82 000 triangles, 3–4× faster.
+     (Default: ``analytic``)
  * - m, delta_deg, theta_min_deg, theta_max_deg, theta_deg, phi_deg
    - |int|, |float|, string
    - ``device_field`` only: the basis (:mod:`.props`).
@@ -101,21 +109,47 @@ from .sampling import disk_sample
 _GEOMETRY, _OPTICS = DeviceGeometry(), DeviceOptics()
 
 
-def connect(scene, si, bsdf, ctx, valid, px, py, *, f: float, z_lens: float, mirror_ptr):
-    """The estimator's geometry for projector-plane points (px, py) [mm], without E⊥·T/q."""
-    rz = f - (px * px + py * py) / (4.0 * f)
-    d = dr.normalize(mi.Point3f(px, py, rz) - si.p)
-    f_obj = bsdf.eval(ctx, si, si.to_local(d), valid)[0]
-    ok = valid & (f_obj > 0)
-    si_m = scene.ray_intersect(si.spawn_ray(d), ok)
-    ok &= si_m.is_valid() & (si_m.shape == mirror_ptr)
+def connect(scene, si, bsdf, ctx, valid, px, py, *, f: float, z_lens: float, mirror_ptr,
+            occluders=None, mirror_bsdf=None):
+    """The estimator's geometry for projector-plane points (px, py) [mm], without E⊥·T/q.
+
+    ``occluders`` None (``mirror_connection = "traced"``): the ray x → R is traced through
+    the scene and must first hit the mirror, whose hit gives R and its shading frame.
+    Otherwise (``"analytic"``): R = (p, f − |p|²/4f) (eq. 3) and its normal
+    −(px/2f, py/2f, 1)/‖·‖ are the paraboloid's own, and the shadow ray x → R and the beam's
+    ray R → lens are tested against ``occluders``, a scene of every shape but the mirror
+    (the mirror cannot block them: the segment between an object point below the concave
+    mirror, or a point on it, and a point of it lies on its reflecting side). Equal to the
+    traced connection up to the mesh's tessellation (its chords, its interpolated normals),
+    without tracing against the mirror's mesh."""
     down = mi.Vector3f(0.0, 0.0, -1.0)
+    rz = f - (px * px + py * py) / (4.0 * f)
+    if occluders is None:
+        d = dr.normalize(mi.Point3f(px, py, rz) - si.p)
+        f_obj = bsdf.eval(ctx, si, si.to_local(d), valid)[0]
+        ok = valid & (f_obj > 0)
+        si_m = scene.ray_intersect(si.spawn_ray(d), ok)
+        ok &= si_m.is_valid() & (si_m.shape == mirror_ptr)
+        n_m, dist2, m_bsdf = si_m.sh_frame.n, dr.square(si_m.t), si_m.bsdf()
+        test = scene
+    else:
+        r = mi.Point3f(px, py, rz)
+        delta = r - si.p
+        dist2 = dr.squared_norm(delta)
+        d = delta * dr.rsqrt(dist2)
+        f_obj = bsdf.eval(ctx, si, si.to_local(d), valid)[0]
+        n_m = dr.normalize(mi.Vector3f(-px / (2.0 * f), -py / (2.0 * f), -1.0))
+        ok = valid & (f_obj > 0) & (dr.dot(n_m, d) < 0)  # R seen from its reflecting side
+        ok &= ~occluders.ray_test(si.spawn_ray_to(r), ok)
+        si_m = dr.zeros(mi.SurfaceInteraction3f, dr.width(px))
+        si_m.p, si_m.n, si_m.sh_frame = r, n_m, mi.Frame3f(n_m)
+        si_m.wi = si_m.to_local(-d)
+        m_bsdf, test = mirror_bsdf, occluders
     beam = si_m.spawn_ray(down)
     beam.maxt = dr.maximum(si_m.p.z - z_lens, 0.0) * 0.999
-    ok &= ~scene.ray_test(beam, ok)
-    n_m = si_m.sh_frame.n
-    m_val = si_m.bsdf().eval(ctx, si_m, si_m.to_local(down), ok)[0]
-    geo = dr.abs(dr.dot(n_m, d)) / (dr.square(si_m.t) * dr.maximum(dr.abs(n_m.z), 1e-6))
+    ok &= ~test.ray_test(beam, ok)
+    m_val = m_bsdf.eval(ctx, si_m, si_m.to_local(down), ok)[0]
+    geo = dr.abs(dr.dot(n_m, d)) / (dist2 * dr.maximum(dr.abs(n_m.z), 1e-6))
     return dr.select(ok, f_obj * m_val * geo, 0.0)
 
 
@@ -178,7 +212,10 @@ class _DeviceIntegrator(CameraPassIntegrator):
                              "with the same length")
         self.calibration = None if th is None else (np.radians(th), fac, P.get(
             props, "beam_irradiance", 1.0, float, **dict(pos, what="a positive number")))
-        self._mirror_cache = {}
+        self.mirror_connection = P.get(
+            props, "mirror_connection", "analytic", str, plugin=pl,
+            what="'analytic' or 'traced'", check=lambda v: v in ("analytic", "traced"))
+        self._mirror_cache, self._occluder_cache = {}, {}
 
     def mirror_of(self, scene):
         """The mirror shape (by id) of ``scene``."""
@@ -204,8 +241,22 @@ class _DeviceIntegrator(CameraPassIntegrator):
     def check_scene(self, scene):
         self.mirror_of(scene)
 
+    def occluders_of(self, scene):
+        """A scene of every shape of ``scene`` but the mirror: what the analytic connection
+        traces its shadow and beam rays against (built once per scene)."""
+        key = id(scene)
+        if key not in self._occluder_cache:
+            self._occluder_cache[key] = mi.load_dict(
+                {"type": "scene", **{f"s{i}": s for i, s in enumerate(scene.shapes())
+                                     if s.id() != self.mirror_id}})
+        return self._occluder_cache[key]
+
     def _connection(self, scene):
-        return dict(f=self.f, z_lens=self.z_lens, mirror_ptr=mi.ShapePtr(self.mirror_of(scene)))
+        mirror = self.mirror_of(scene)
+        kw = dict(f=self.f, z_lens=self.z_lens, mirror_ptr=mi.ShapePtr(mirror))
+        if self.mirror_connection == "analytic":
+            kw.update(occluders=self.occluders_of(scene), mirror_bsdf=mirror.bsdf())
+        return kw
 
 
 class DeviceFieldIntegrator(_DeviceIntegrator):
