@@ -1,10 +1,12 @@
-"""The device rung's camera-side series with the sensor's samples stratified against
-independent, at matched noise (issue: the device as the default).
+"""The device rung's camera-side series at matched noise: today's estimator against
+``device_field`` as it was (issue: the device as the default).
 
 The 60-image basis series of the default board on the default device at 128² (``--res``),
-``device_field`` in one pass with 2 scattering events (the scene file's default), rendered
-with an ``independent`` and a ``multijitter`` sensor sampler at several spp, two seeds per
-point (three with ``--seeds 3``). Noise per class as in ``benchmarks/run.py``
+``device_field`` in one pass with 2 scattering events (the scene file's default), in three
+configurations at several spp, two seeds per point (three with ``--seeds 3``):
+``independent, traced`` (device_field as it was: independent sensor samples, the ray to the
+mirror traced through its mesh), ``multijitter, traced`` (stratified sensor samples) and
+``multijitter, analytic`` (the defaults now: stratified, the mirror point from eq. 3). Noise per class as in ``benchmarks/run.py``
 (:func:`benchmarks.run.class_noise`), the time to a matched noise interpolated on both
 measured curves (log–log, :func:`benchmarks.run.interp_time`, never extrapolated) at every
 noise level both curves cover. Writes ``OUT/device_sampler.json``; run with
@@ -37,43 +39,56 @@ def main(argv=None):
     a = ap.parse_args(argv)
     log = lambda *m: print(*m, file=sys.stderr, flush=True)  # noqa: E731
     res = 24 if a.quick else a.res
-    spps = {"independent": (8, 16) if a.quick else (16, 32, 64),
-            "multijitter": (4, 8) if a.quick else (4, 8, 16, 32)}
+    spps = {("independent", "traced"): (8, 16) if a.quick else (16, 32, 64),
+            ("multijitter", "traced"): (4, 8) if a.quick else (4, 8, 16, 32),
+            ("multijitter", "analytic"): (4, 8) if a.quick else (8, 16, 32, 64, 128, 256, 512)}
+    base, new = ("independent", "traced"), ("multijitter", "analytic")
     g = DeviceGeometry()
     basis = BasisPatterns.regular(g)
     pcb = PCB()
     seeds = tuple(range(1, a.seeds + 1))
     curves = {}
-    for sampler, counts in spps.items():
+    for (sampler, connection), counts in spps.items():
         scene = DeviceScene(pcb.mitsuba_shapes(), basis, geometry=g, resolution=res,
                             sampler=sampler)
         labels = scene.pixel_labels(pcb.shape_labels())
-        curves[sampler] = []
+        key = f"{sampler}, {connection}"
+        curves[key] = []
         for spp in counts:
-            p = curve_point(f"{sampler} spp {spp}", lambda seed, spp=spp, sc=scene: (
-                lambda: OnePassRenderer(sc, spp=spp, seed=seed, mirror_scatters=2)
-                .render_basis()), labels, seeds=seeds)
+            p = curve_point(f"{key} spp {spp}", lambda seed, spp=spp, sc=scene, c=connection: (
+                lambda: OnePassRenderer(sc, spp=spp, seed=seed, mirror_scatters=2,
+                                        mirror_connection=c).render_basis()),
+                labels, seeds=seeds)
             p["spp"] = spp
-            curves[sampler].append(p)
+            curves[key].append(p)
             log(p["config"], round(p["series_seconds"]["median"], 1), "s",
                 {k: round(v, 4) for k, v in p["noise"].items()})
-    matched = {}
-    for cls in LABELS:
-        lo = max(min(q["noise"][cls] for q in c) for c in curves.values())
-        hi = min(max(q["noise"][cls] for q in c) for c in curves.values())
-        rows = []
-        for target in (np.geomspace(lo, hi, 4) if lo <= hi else []):
-            ti = interp_time(curves["independent"], cls, float(target))
-            ts = interp_time(curves["multijitter"], cls, float(target))
-            if ti and ts:
-                rows.append({"noise": float(target), "independent_s": ti, "multijitter_s": ts,
-                             "speedup": ti / ts})
-        matched[cls] = rows
+    def matched_noise(a_key, b_key):
+        """Per class, at noise levels both curves cover: the times and a's / b's."""
+        out = {}
+        for cls in LABELS:
+            ca, cb = curves[a_key], curves[b_key]
+            lo = max(min(q["noise"][cls] for q in c) for c in (ca, cb))
+            hi = min(max(q["noise"][cls] for q in c) for c in (ca, cb))
+            rows = []
+            for target in (np.geomspace(lo, hi, 4) if lo <= hi else []):
+                ta = interp_time(ca, cls, float(target))
+                tb = interp_time(cb, cls, float(target))
+                if ta and tb:
+                    rows.append({"noise": float(target), "baseline_s": ta, "new_s": tb,
+                                 "speedup": ta / tb})
+            out[cls] = rows
+        return out
+
+    keys = {k: f"{k[0]}, {k[1]}" for k in spps}
+    matched = matched_noise(keys[base], keys[new])
+    matched_sampler = matched_noise(keys[base], keys[("multijitter", "traced")])
+    matched_connection = matched_noise(keys[("multijitter", "traced")], keys[new])
     worst = min((r["speedup"] for rows in matched.values() for r in rows), default=None)
     # the 2 % series: the time at which the worst class of the default (stratified) curve
     # reaches 2 %, interpolated between measured points; None where no point reaches it
     t2 = None
-    pts = curves["multijitter"]
+    pts = curves[keys[new]]
     for q0, q1 in zip(pts, pts[1:]):
         w0, w1 = max(q0["noise"].values()), max(q1["noise"].values())
         if w0 > 0.02 >= w1:
@@ -83,7 +98,10 @@ def main(argv=None):
     if t2 is None and pts and max(pts[0]["noise"].values()) <= 0.02:
         t2 = pts[0]["series_seconds"]["median"]
     result = {"resolution": res, "m": basis.m, "mirror_scatters": 2, "seeds": seeds,
-              "curves": curves, "matched": matched, "speedup_worst": worst,
+              "curves": curves, "baseline": keys[base], "new": keys[new],
+              "matched": matched, "speedup_worst": worst,
+              "matched_sampler_only": matched_sampler,
+              "matched_connection_only": matched_connection,
               # the keys of the device-as-default work: against device_field as it was
               # (independent samples), and the 2 % series time (None: not reached at the
               # measured points, never extrapolated)
@@ -92,7 +110,7 @@ def main(argv=None):
               "worst_noise_at_most_samples": max(pts[-1]["noise"].values()) if pts else None}
     os.makedirs(a.out, exist_ok=True)
     write_json(os.path.join(a.out, "device_sampler.json"), result)
-    log("matched-noise speed-up (multijitter / independent):",
+    log(f"matched-noise speed-up ({keys[new]} against {keys[base]}):",
         {c: [round(r["speedup"], 2) for r in rows] for c, rows in matched.items()},
         "worst", worst)
     return 0

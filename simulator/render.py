@@ -209,12 +209,13 @@ class OnePassRenderer:
     Parameters: ``spp`` camera samples per pixel, ``seed``; ``cap_samples`` light samples
     per cap and camera sample (cost ∝ m·spp·K); distant rung: ``bsdf_sampling`` (MIS with
     one BSDF sample per camera sample), ``shadow_rays`` (False: the local rung); device
-    rung: ``mirror_scatters`` (default ``optics.mirror_bounces``).
+    rung: ``mirror_scatters`` (default ``optics.mirror_bounces``), ``mirror_connection``
+    (``analytic``, the default, or ``traced``: :mod:`.integrators.device_field`).
     """
 
     def __init__(self, scene, *, spp: int = 64, seed: int = 0, cap_samples: int = 1,
                  bsdf_sampling: bool = False, shadow_rays: bool = True,
-                 mirror_scatters: int | None = None):
+                 mirror_scatters: int | None = None, mirror_connection: str | None = None):
         from .integrators.props import basis_props
         check_spp_seed(spp, seed)
         _check_positive_int("cap_samples", cap_samples)
@@ -225,8 +226,9 @@ class OnePassRenderer:
                              "projector model (gamma, quantisation) render per pattern")
         props = {**basis_props(light.basis), "cap_samples": cap_samples}
         if isinstance(light, DistantLight):
-            if mirror_scatters is not None:
-                raise InputError("mirror_scatters applies to the device rung")
+            if mirror_scatters is not None or mirror_connection is not None:
+                raise InputError("mirror_scatters and mirror_connection apply to the device "
+                                 "rung")
             if scene.max_depth != 2:
                 raise InputError("the one-pass renderer computes direct light (max_depth 2)")
             self.integrator = mi.load_dict({"type": "reflectance_field", **props,
@@ -241,6 +243,8 @@ class OnePassRenderer:
             props.update(light.integrator_props())
             if mirror_scatters is not None:
                 props["mirror_scatters"] = mirror_scatters
+            if mirror_connection is not None:
+                props["mirror_connection"] = mirror_connection
             self.integrator = mi.load_dict({"type": "device_field", **props})
         else:
             raise TypeError(f"cannot render a {type(scene).__name__}: it has no known light")
