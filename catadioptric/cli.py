@@ -302,7 +302,7 @@ def _dispatch(args) -> int:
         settings = DemoSettings.from_scene(cfg, seed=args.seed, **flags)
         sources = DemoSettings.sources(cfg, **flags)
         check_request(cfg, images=cfg["basis"]["m"], spp=settings.series_spp, one_pass=True,
-                      force=args.force, quiet=args.quiet)
+                      force=args.force, quiet=args.quiet, rung=args.rung)
         run_demo(args.out, cfg, settings, rung=args.rung, quiet=args.quiet, sources=sources)
     elif args.command == "report":
         from .config import load_scene_config

@@ -186,15 +186,21 @@ def override(cfg: dict, section: str, key: str, value, where: str) -> None:
     check(cfg, where)
 
 
-def estimate(cfg: dict, *, images: int, spp: int, one_pass: bool) -> dict:
-    """Rough time [s] and memory [GB] of a render on 2 CPU cores (from the benchmarks:
-    ≈ 1.6·10⁷ cap samples/s in one pass, ≈ 2·10⁶ camera samples × emitter samples per second
-    per pattern; memory: the images, float32, plus a block of ≈ 1 GB)."""
+def estimate(cfg: dict, *, images: int, spp: int, one_pass: bool,
+             rung: str | None = None) -> dict:
+    """Rough time [s] and memory [GB] of a render on 2 CPU cores (from the benchmarks and
+    the demo, AMD EPYC and Intel Xeon, 2 cores, which differ by ≈ 2×): on the distant and
+    local rungs ≈ 1.6·10⁷ cap samples/s in one pass and ≈ 2·10⁷ camera samples × emitter
+    samples per second per pattern; on the device and collimated rungs (camera side) ≈ 3·10⁶
+    and ≈ 10⁶ (the demo on the device rung, 96², AMD EPYC: 4.3·10⁶ and 1.3·10⁶). ``rung``:
+    the rung rendered (default: the scene's). Memory: the images, float32, plus a block of
+    ≈ 1 GB."""
     n = cfg["camera"]["resolution"] ** 2
+    device = (rung or cfg["render"]["rung"]) in ("device", "collimated")
     if one_pass:
-        seconds = n * spp * images / 1.6e7
+        seconds = n * spp * images / (3e6 if device else 1.6e7)
     else:
-        seconds = n * spp * images * cfg["render"]["emitter_samples"] / 2e7
+        seconds = n * spp * images * cfg["render"]["emitter_samples"] / (1e6 if device else 2e7)
     memory = 4.0 * n * images * 3 / 1e9 + 1.0
     return {"seconds": seconds, "memory_gb": memory}
 

@@ -87,11 +87,12 @@ def camera_model(cfg):
                        hdr_exposures=tuple(c["hdr_exposures"]))
 
 
-def check_request(cfg, *, images: int, spp: int, one_pass: bool, force: bool, quiet: bool):
+def check_request(cfg, *, images: int, spp: int, one_pass: bool, force: bool, quiet: bool,
+                  rung: str | None = None):
     """Refuse a request far beyond the machine (unless ``force``); say what a long one
-    will cost."""
+    will cost (``rung``: the rung rendered, default the scene's)."""
     res, m = cfg["camera"]["resolution"], cfg["basis"]["m"]
-    est = estimate(cfg, images=images, spp=spp, one_pass=one_pass)
+    est = estimate(cfg, images=images, spp=spp, one_pass=one_pass, rung=rung)
     over = []
     if res > LIMITS["resolution"]:
         over.append(f"resolution {res} > {LIMITS['resolution']}")
