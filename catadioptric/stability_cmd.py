@@ -29,8 +29,8 @@ def add_arguments(p):
     p.add_argument("--scene", default=None, help="TOML scene file (default: the built-in PCB)")
     p.add_argument("--out", default="out/stability", help="output folder")
     p.add_argument("--quick", action="store_true",
-                   help="coarse grids and small images, for tests: ≈ 1.3 min on a 2-core "
-                        "Intel Xeon @ 2.00 GHz (76 s measured)")
+                   help="coarse grids and small images, for tests: ≈ 1 min on a 2-core "
+                        "AMD EPYC without AVX-512 (53 s measured in the test suite)")
     p.add_argument("--maps", default=None, help="which maps, e.g. 'abg' (default: all of a–g)")
     p.add_argument("--read-noise", type=_grid(), default=None,
                    help="read noise grid [e⁻ RMS], comma-separated")
