@@ -31,7 +31,8 @@ from catadioptric.features.selection import ForwardSelection
 from catadioptric.simulator.patterns import uniform_pattern
 
 from .outputs import se
-from .workflow import Renderers, build_setup, image_counts
+from .renderers import Renderers
+from .workflow import build_setup, image_counts
 
 
 @dataclasses.dataclass(frozen=True)

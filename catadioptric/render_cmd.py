@@ -69,7 +69,8 @@ def cmd_render(args) -> int:
     from catadioptric.simulator.series import SeriesParts
 
     from .mitsuba_log import collected_warnings
-    from .workflow import DemoSettings, basis_of, build_setup, make_renderer
+    from .renderers import make_renderer
+    from .workflow import DemoSettings, basis_of, build_setup
 
     out = check_output_file(args.out, suffix=".exr", what="--out")
     remove_stale_temps(out)  # what a killed earlier run of this output left

@@ -3,7 +3,7 @@ data flows one way — ``simulator`` → ``scenes`` → ``features`` → the app
 (``catadioptric``) — so no module imports one of a higher layer, and no two modules import
 each other, directly or through others (a package's ``__init__`` re-exporting its modules
 is not a cycle). The renderer factory is one: every command's renders come from
-``catadioptric.workflow.make_renderer``."""
+``catadioptric.renderers.make_renderer``."""
 import ast
 import os
 
@@ -67,7 +67,7 @@ def _layer(name: str) -> int:
 def test_the_scan_sees_the_packages():
     """The oracle for the scan itself: modules known to import each other are found."""
     assert "catadioptric.workflow" in GRAPH["catadioptric.demo_cmd"]
-    assert "catadioptric.simulator.render" in GRAPH["catadioptric.workflow"]
+    assert "catadioptric.simulator.render" in GRAPH["catadioptric.renderers"]
     assert "catadioptric.simulator.geometry" in GRAPH["catadioptric.simulator.device"]
     assert len(MODULES) > 60
     assert _layer("catadioptric.simulator.render") == 0 and _layer("catadioptric.cli") == 3
@@ -110,4 +110,4 @@ def test_one_renderer_factory():
             if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
                     and node.func.id in ("Renderer", "OnePassRenderer")):
                 makers.append(m)
-    assert set(makers) == {"catadioptric.workflow", "catadioptric.device_checks"}, makers
+    assert set(makers) == {"catadioptric.renderers", "catadioptric.device_checks"}, makers

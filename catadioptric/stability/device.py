@@ -18,7 +18,8 @@ def map_device(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
     """(c): per f and α, the device series against the distant one on disks of radius r at
     displacement d from F (the field is rendered once; a small object at d sees what the
     pixels at d see)."""
-    from ..workflow import DemoSettings, Renderers, build_setup
+    from ..renderers import Renderers
+    from ..workflow import DemoSettings, build_setup
     from catadioptric.simulator.device import DeviceOptics, scaled_optics
     from catadioptric.simulator.geometry import DeviceGeometry
     res = sc.device_resolution

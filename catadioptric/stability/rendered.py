@@ -33,7 +33,8 @@ class Rendered:
 def render_scene(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> Rendered:
     """The scene's series (one pass, two seeds), uniform image and FDA/PCA ± part images
     (per pattern, two seeds) at the map resolution."""
-    from ..workflow import DemoSettings, Renderers, build_setup
+    from ..renderers import Renderers
+    from ..workflow import DemoSettings, build_setup
     cfg = {**cfg_scene, "camera": {**cfg_scene["camera"], "resolution": sc.resolution}}
     setup = build_setup(cfg, rung="distant")
     s = DemoSettings.from_scene(cfg_scene, series_spp=sc.series_spp,

@@ -83,7 +83,8 @@ def obj_accuracy(cfg, s):
     from catadioptric.simulator.patterns import uniform_pattern
 
     from ..outputs import se
-    from ..workflow import DemoSettings, Renderers, build_setup, method_accuracies
+    from ..renderers import Renderers
+    from ..workflow import DemoSettings, build_setup, method_accuracies
     c = copy.deepcopy(cfg)
     c["camera"]["resolution"] = s["accuracy_resolution"]
     rung = c["render"]["rung"] if c["render"]["rung"] in ("distant", "device") else "distant"
