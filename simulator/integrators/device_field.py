@@ -62,8 +62,9 @@ distant rung (calibrated unit radiance arrives at F as 1).
    - How an object point is connected to the mirror point R(p): ``analytic`` (R and its
      normal from eq. 3, shadow and beam rays tested against every shape but the mirror) or
      ``traced`` (the ray x → R traced through the scene, the mirror mesh included). Equal up
-     to the mesh's tessellation (measured on the default board: 5·10⁻⁵ of the mean);
-     ``analytic`` does not trace against the mirror's 82 000 triangles, 3–4× faster.
+     to the mesh's tessellation (measured on the default board: every cap's mean within
+     9·10⁻⁵); ``analytic`` does not trace against the mirror's 82 000 triangles: 5.6–6.8×
+     faster at equal noise (AMD EPYC, 2 cores, ``benchmarks/device_sampler.py``).
      (Default: ``analytic``)
  * - m, delta_deg, theta_min_deg, theta_max_deg, theta_deg, phi_deg
    - |int|, |float|, string
@@ -215,18 +216,25 @@ class _DeviceIntegrator(CameraPassIntegrator):
         self.mirror_connection = P.get(
             props, "mirror_connection", "analytic", str, plugin=pl,
             what="'analytic' or 'traced'", check=lambda v: v in ("analytic", "traced"))
-        self._mirror_cache, self._occluder_cache = {}, {}
+        self._scene_cache = {}
 
     def mirror_of(self, scene):
         """The mirror shape (by id) of ``scene``."""
-        key = id(scene)
-        if key not in self._mirror_cache:
+        def find():
             shapes = [s for s in scene.shapes() if s.id() == self.mirror_id]
             if len(shapes) != 1:
                 raise InputError(f"{self.plugin}: the scene has {len(shapes)} shapes with id "
                                  f"{self.mirror_id!r}; expected one (the mirror)")
-            self._mirror_cache[key] = shapes[0]
-        return self._mirror_cache[key]
+            return shapes[0]
+        return self._per_scene("mirror", scene, find)
+
+    def _per_scene(self, what: str, scene, make):
+        """``make()`` computed once per scene. The scene is kept with its value, so that its
+        ``id`` cannot be reused by another scene while the entry lives."""
+        entry = self._scene_cache.get((what, id(scene)))
+        if entry is None or entry[0] is not scene:
+            entry = self._scene_cache[what, id(scene)] = (scene, make())
+        return entry[1]
 
     def calibration_of(self, scene):
         """(θ grid [rad], c(θ), E⊥): given, or derived from the mirror's BSDF."""
@@ -244,12 +252,9 @@ class _DeviceIntegrator(CameraPassIntegrator):
     def occluders_of(self, scene):
         """A scene of every shape of ``scene`` but the mirror: what the analytic connection
         traces its shadow and beam rays against (built once per scene)."""
-        key = id(scene)
-        if key not in self._occluder_cache:
-            self._occluder_cache[key] = mi.load_dict(
-                {"type": "scene", **{f"s{i}": s for i, s in enumerate(scene.shapes())
-                                     if s.id() != self.mirror_id}})
-        return self._occluder_cache[key]
+        return self._per_scene("occluders", scene, lambda: mi.load_dict(
+            {"type": "scene", **{f"s{i}": s for i, s in enumerate(scene.shapes())
+                                 if s.id() != self.mirror_id}}))
 
     def _connection(self, scene):
         mirror = self.mirror_of(scene)
