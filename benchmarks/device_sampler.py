@@ -6,10 +6,11 @@ The 60-image basis series of the default board on the default device at 128² (`
 configurations at several spp, two seeds per point (three with ``--seeds 3``):
 ``independent, traced`` (device_field as it was: independent sensor samples, the ray to the
 mirror traced through its mesh), ``multijitter, traced`` (stratified sensor samples) and
-``multijitter, analytic`` (the defaults now: stratified, the mirror point from eq. 3). Noise per class as in ``benchmarks/run.py``
-(:func:`benchmarks.run.class_noise`), the time to a matched noise interpolated on both
-measured curves (log–log, :func:`benchmarks.run.interp_time`, never extrapolated) at every
-noise level both curves cover. Writes ``OUT/device_sampler.json``; run with
+``multijitter, analytic`` (the defaults now: stratified, the mirror point from eq. 3).
+Noise per class as in ``benchmarks/run.py`` (:func:`benchmarks.run.class_noise`), the time
+to a matched noise interpolated on both measured curves (log–log,
+:func:`benchmarks.run.interp_time`, never extrapolated) at every noise level both curves
+cover. Writes ``OUT/device_sampler.json``; run with
 ``python -m benchmarks.device_sampler --out out/bench``.
 """
 from __future__ import annotations
@@ -43,6 +44,7 @@ def main(argv=None):
             ("multijitter", "traced"): (4, 8) if a.quick else (4, 8, 16, 32),
             ("multijitter", "analytic"): (4, 8) if a.quick else (8, 16, 32, 64, 128, 256, 512)}
     base, new = ("independent", "traced"), ("multijitter", "analytic")
+    keys = {k: f"{k[0]}, {k[1]}" for k in spps}  # the curves' names
     g = DeviceGeometry()
     basis = BasisPatterns.regular(g)
     pcb = PCB()
@@ -52,7 +54,7 @@ def main(argv=None):
         scene = DeviceScene(pcb.mitsuba_shapes(), basis, geometry=g, resolution=res,
                             sampler=sampler)
         labels = scene.pixel_labels(pcb.shape_labels())
-        key = f"{sampler}, {connection}"
+        key = keys[sampler, connection]
         curves[key] = []
         for spp in counts:
             p = curve_point(f"{key} spp {spp}", lambda seed, spp=spp, sc=scene, c=connection: (
@@ -80,7 +82,6 @@ def main(argv=None):
             out[cls] = rows
         return out
 
-    keys = {k: f"{k[0]}, {k[1]}" for k in spps}
     matched = matched_noise(keys[base], keys[new])
     matched_sampler = matched_noise(keys[base], keys[("multijitter", "traced")])
     matched_connection = matched_noise(keys[("multijitter", "traced")], keys[new])

@@ -279,9 +279,10 @@ def test_analytic_mirror_connection_equals_the_traced_one():
                        "to_world": T().translate([3.0, 0.0, 4.0]) @ T().scale([3.0, 6.0, 1.0]),
                        "bsdf": {"type": "diffuse"}}}
     images = {}
-    for name, shapes in (("plate", {**probe_shapes(6.0), **plate}), ("bare", probe_shapes(6.0))):
+    for name, shapes, modes in (("plate", {**probe_shapes(6.0), **plate}, ("analytic", "traced")),
+                                ("bare", probe_shapes(6.0), ("traced",))):
         scene = DeviceScene(shapes, basis, geometry=GEOM, resolution=12, field_mm=12.0)
-        for mode in ("analytic", "traced"):
+        for mode in modes:
             integ = mi.load_dict({"type": "device_field", **basis_props(basis),
                                   **scene.light.integrator_props(), "mirror_scatters": 2,
                                   "mirror_connection": mode})
