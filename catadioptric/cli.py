@@ -301,7 +301,7 @@ def _dispatch(args) -> int:
         flags = dict(spp=args.spp, series_spp=args.series_spp, optical_spp=args.optical_spp)
         settings = DemoSettings.from_scene(cfg, seed=args.seed, **flags)
         sources = DemoSettings.sources(cfg, **flags)
-        check_request(cfg, images=cfg["basis"]["m"], spp=settings.series_spp, one_pass=True,
+        check_request(cfg, images=cfg.basis.m, spp=settings.series_spp, one_pass=True,
                       force=args.force, quiet=args.quiet, rung=args.rung)
         run_demo(args.out, cfg, settings, rung=args.rung, quiet=args.quiet, sources=sources)
     elif args.command == "report":

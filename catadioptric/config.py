@@ -2,53 +2,41 @@
 
 A scene file has optional sections; every key is optional and unknown keys are errors:
 
-- ``[device]`` (the paraboloid, :class:`catadioptric.simulator.geometry.DeviceGeometry`), ``[optics]``
-  (device rung, :class:`catadioptric.simulator.device.DeviceOptics`), ``[basis]`` (m caps of δ),
-  ``[camera]``, ``[projector]``, ``[render]``;
+- ``[device]`` (the paraboloid, :class:`catadioptric.simulator.geometry.DeviceGeometry`),
+  ``[optics]`` (device rung, :class:`catadioptric.simulator.device.DeviceOptics`),
+  ``[basis]`` (:class:`BasisSettings`: m caps of δ), ``[camera]`` (:class:`CameraSettings`),
+  ``[projector]`` (:class:`catadioptric.simulator.camera.ProjectorModel`), ``[render]``
+  (:class:`RenderSettings`) — each section is that typed, validated dataclass, and its
+  keys are the dataclass's fields;
 - the object, one of: ``[pcb]`` (the built-in synthetic board, :class:`catadioptric.scenes.pcb.PCBParams`,
   every seed settable), ``[gerber]`` (a board from Gerber layers, :mod:`catadioptric.scenes.gerber`), or
   any number of ``[[object]]`` entries (meshes with materials and labels,
   :mod:`catadioptric.scenes.objects`). None of them: the built-in PCB;
 - ``description``: free text (what the scene is for).
 
-:data:`DEFAULTS` holds every default the application uses for the scene — the device
-(f, hole), the basis (m, δ), the image (resolution, field), the render settings — taken from
-the simulator's own defaults where it has them. Paths in the file are relative to it.
+A loaded file is a :class:`SceneConfig` (one dataclass per section, the object, where every
+value came from); commands change it only through :meth:`SceneConfig.replace`, which
+validates again. The defaults are the dataclasses' own (the simulator's, where it has the
+type); :data:`DEFAULTS` spells them out as plain values. Paths in the file are relative to
+it.
 """
 from __future__ import annotations
 
 import copy
+import dataclasses
 import os
 
 import tomllib
 
 from catadioptric.simulator import checks as ck
+from catadioptric.simulator.camera import ProjectorModel
 from catadioptric.simulator.device import DeviceOptics
 from catadioptric.simulator.errors import InputError
 from catadioptric.simulator.geometry import DeviceGeometry
-from catadioptric.simulator.patterns import DEFAULT_DELTA_DEG, DEFAULT_M
+from catadioptric.simulator.patterns import DEFAULT_DELTA_DEG, DEFAULT_M, BasisPatterns
 
 _G = DeviceGeometry()
 
-DEFAULTS = {
-    "device": {"focal_length_mm": _G.focal_length_mm, "hole_radius_mm": _G.hole_radius_mm,
-               "rim_radius_mm": None},
-    "basis": {"m": DEFAULT_M, "delta_deg": DEFAULT_DELTA_DEG},
-    "optics": {},
-    "camera": {"resolution": 96, "field_mm": 18.0, "exposure": 1.0, "full_well": 0.0,
-               "read_noise": 0.0, "bit_depth": 0, "hdr_exposures": []},
-    "projector": {"gamma": 1.0, "bits": 0, "true_gamma": None},
-    # sample counts: spp / emitter_samples per-pattern renders (`render`, the demo's uniform
-    # image), series_spp the one-pass basis series of demo, report and stability,
-    # optical_spp / optical_emitter_samples the broad ± patterns of demo and stability (two
-    # seeds of optical_spp/2 each: few light samples over many camera samples, see
-    # catadioptric.workflow.DemoSettings); mirror_scatters the scattering events the
-    # device rung's camera-side renders follow (the light tracer follows [optics]
-    # mirror_bounces)
-    "render": {"rung": "distant", "spp": 64, "emitter_samples": 16, "max_depth": 2,
-               "envmap_width": 512, "series_spp": 1024, "optical_spp": 256,
-               "optical_emitter_samples": 8, "label_supersample": 4, "mirror_scatters": 2},
-}
 RUNGS = ("distant", "local", "collimated", "device")
 OBJECT_SECTIONS = ("pcb", "gerber", "object")
 #: The largest image and basis the CLI renders without ``--force`` (see :func:`estimate`).
@@ -81,29 +69,236 @@ SCHEMA = {
 }
 
 
-def check_section(cfg: dict, section: str, where: str) -> None:
-    """Validate ``cfg[section]`` against :data:`SCHEMA` (one clear error naming the key)."""
-    try:
-        ck.check_fields(cfg[section], SCHEMA[section], f"{where}: [{section}]")
-    except InputError as e:
-        raise ConfigError(str(e)) from None
-    if section == "render" and cfg["render"]["envmap_width"] % 2:
-        raise ConfigError(f"{where}: [render] envmap_width must be even")
+def _checked(obj, section: str) -> None:
+    """Apply :data:`SCHEMA` ``[section]`` to a section dataclass (the message names the key;
+    the loader puts the file and section before it)."""
+    ck.check_fields(dataclasses.asdict(obj), SCHEMA[section], "")
 
 
-def check(cfg: dict, where: str = "scene") -> dict:
-    """Validate a whole configuration (after defaults and overrides); returns it."""
-    for section in SCHEMA:
-        check_section(cfg, section, where)
+@dataclasses.dataclass(frozen=True)
+class BasisSettings:
+    """``[basis]``: m caps of angular radius δ over the device's band (the basis of point-like
+    patterns the series is rendered under, :meth:`BasisPatterns.regular`).
+
+    m: number of caps; delta_deg: cap radius δ [deg]."""
+
+    m: int = DEFAULT_M
+    delta_deg: float = DEFAULT_DELTA_DEG
+
+    def __post_init__(self):
+        _checked(self, "basis")
+
+    def patterns(self, geometry: DeviceGeometry) -> BasisPatterns:
+        return BasisPatterns.regular(geometry, m=self.m, delta_deg=self.delta_deg)
+
+
+@dataclasses.dataclass(frozen=True)
+class CameraSettings:
+    """``[camera]``: the image (resolution [px], square field [mm] around F) and the sensor
+    (:class:`catadioptric.simulator.camera.CameraModel`: exposure, full well [e⁻], read
+    noise [e⁻], ADC bits, HDR exposures; zeros = an ideal camera)."""
+
+    resolution: int = 96
+    field_mm: float = 18.0
+    exposure: float = 1.0
+    full_well: float = 0.0
+    read_noise: float = 0.0
+    bit_depth: int = 0
+    hdr_exposures: tuple = ()
+
+    def __post_init__(self):
+        _checked(self, "camera")
+        object.__setattr__(self, "hdr_exposures", tuple(self.hdr_exposures))
+
+    def model(self):
+        """The sensor: a :class:`~catadioptric.simulator.camera.CameraModel`."""
+        from catadioptric.simulator.camera import CameraModel
+        return CameraModel(exposure=self.exposure, full_well=self.full_well,
+                           read_noise=self.read_noise, bit_depth=self.bit_depth,
+                           hdr_exposures=self.hdr_exposures)
+
+
+@dataclasses.dataclass(frozen=True)
+class RenderSettings:
+    """``[render]``: the rung and every sample count the commands render with.
+
+    ===========================  ==========================================================
+    rung                         distant, local, collimated or device (the scene ladder)
+    spp, emitter_samples         per-pattern renders (``render``, the demo's uniform image):
+                                 camera samples per pixel, light samples per camera sample
+    max_depth                    path depth of the object's own light (2 = direct)
+    envmap_width                 width of the distant rung's environment map [px], even
+    series_spp                   the one-pass basis series of demo, report and stability
+                                 (two seeds of half each)
+    optical_spp,                 the broad ± patterns of demo and stability (two seeds of
+    optical_emitter_samples      optical_spp/2 each: few light samples over many camera
+                                 samples, see :class:`catadioptric.workflow.DemoSettings`)
+    label_supersample            camera rays per pixel side for the ground-truth labels
+    mirror_scatters              scattering events the device rung's camera-side renders
+                                 follow (the light tracer and the ``device_field`` plugin's
+                                 own default follow ``[optics] mirror_bounces``, 3: the
+                                 physics; 2 here, the third adds ≤ 0.6 % of the light at
+                                 α = 0.2 and doubles the camera-side variance)
+    ===========================  ==========================================================
+    """
+
+    rung: str = "distant"
+    spp: int = 64
+    emitter_samples: int = 16
+    max_depth: int = 2
+    envmap_width: int = 512
+    series_spp: int = 1024
+    optical_spp: int = 256
+    optical_emitter_samples: int = 8
+    label_supersample: int = 4
+    mirror_scatters: int = 2
+
+    def __post_init__(self):
+        _checked(self, "render")
+        if self.envmap_width % 2:
+            raise InputError(f"envmap_width = {self.envmap_width!r}: must be even")
+
+
+#: Section name → its type. ``[device]`` is the simulator's DeviceGeometry, ``[optics]``
+#: its DeviceOptics and ``[projector]`` its ProjectorModel: the file's keys are their fields.
+SECTIONS = {"device": DeviceGeometry, "optics": DeviceOptics, "basis": BasisSettings,
+            "camera": CameraSettings, "projector": ProjectorModel, "render": RenderSettings}
+
+
+def _section(section: str, values: dict, where: str):
+    """One section's dataclass from plain values, or one line naming file, section, key."""
+    cls = SECTIONS[section]
     try:
-        g = DeviceGeometry(**cfg["device"])
-    except ValueError as e:
-        raise ConfigError(f"{where}: [device] {e}") from None
-    try:
-        DeviceOptics.from_dict(cfg["optics"]).check(g)
-    except (ValueError, TypeError) as e:
-        raise ConfigError(f"{where}: [optics] {e}") from None
-    return cfg
+        unknown = set(values) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise InputError(f"unknown key '{sorted(unknown)[0]}'; expected one of "
+                             f"{sorted(f.name for f in dataclasses.fields(cls))}")
+        if section in ("device", "projector"):  # the simulator's types: check the types first
+            ck.check_fields(values, SCHEMA[section], "")
+        return cls(**values)
+    except (InputError, ValueError, TypeError) as e:
+        raise ConfigError(f"{where}: [{section}] {e}") from None
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneConfig:
+    """A validated scene configuration: one typed dataclass per section of a scene file, the
+    object, and where each value came from. Built by :func:`load_scene_config`; changed only
+    through :meth:`replace` and :meth:`replace_object` (each returns a new, validated one),
+    so every command reads the same settings the same way.
+
+    ``object``: the normalised object spec ``{"kind": "pcb"|"gerber"|"meshes", ...}``
+    (:func:`catadioptric.scenes.normalise_object`). ``values``: per section, the plain
+    values given (by the file, then flags or sweep points) — a section is its dataclass's
+    defaults under them, so a default that follows another key (the rim 2f, say) keeps
+    following it. ``file_keys`` / ``set_keys``: the keys the file set / set later."""
+
+    device: DeviceGeometry = DeviceGeometry()
+    optics: DeviceOptics = DeviceOptics()
+    basis: BasisSettings = BasisSettings()
+    camera: CameraSettings = CameraSettings()
+    projector: ProjectorModel = ProjectorModel()
+    render: RenderSettings = RenderSettings()
+    object: dict = dataclasses.field(default_factory=lambda: {"kind": "pcb", "params": {}})
+    description: str = ""
+    scene_file: str | None = None
+    values: dict = dataclasses.field(default_factory=dict)
+    file_keys: dict = dataclasses.field(default_factory=dict)
+    set_keys: dict = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self):
+        try:
+            self.optics.check(self.device)
+        except (ValueError, TypeError) as e:
+            raise ConfigError(f"[optics] {e}") from None
+
+    def section(self, name: str, *, where: str = "command line", **values):
+        """``[name]``'s dataclass with ``values`` over the values given so far (validated;
+        this configuration is not changed)."""
+        return _section(name, {**self.values.get(name, {}), **values}, where)
+
+    def replace(self, *, where: str = "command line", **sections) -> "SceneConfig":
+        """A copy with new values: ``sections`` maps a section name to plain values for its
+        keys (None leaves a key), e.g. ``cfg.replace(render={"spp": 8})``; all sections are
+        changed together, then validated (errors name ``where``, the section and the key).
+        The keys set are recorded (:meth:`source` says ``"flag"``)."""
+        unknown = set(sections) - set(SECTIONS)
+        if unknown:
+            raise TypeError(f"replace(): unknown section(s) {sorted(unknown)}")
+        new, given, keys = {}, dict(self.values), dict(self.set_keys)
+        for name, values in sections.items():
+            values = {k: v for k, v in values.items() if v is not None}
+            if not values:
+                continue
+            new[name] = self.section(name, where=where, **values)
+            given[name] = {**given.get(name, {}), **values}
+            keys[name] = tuple(sorted(set(keys.get(name, ())) | set(values)))
+        if not new:
+            return self
+        try:
+            return dataclasses.replace(self, **new, values=given, set_keys=keys)
+        except ConfigError as e:
+            raise ConfigError(f"{where}: {e}") from None
+
+    def replace_object(self, *, where: str = "sweep point", **params) -> "SceneConfig":
+        """A copy whose built-in PCB has ``params`` (:class:`catadioptric.scenes.pcb.PCBParams`
+        fields), validated."""
+        from catadioptric.scenes import normalise_object
+        if self.object["kind"] != "pcb":
+            raise ConfigError(f"{where}: {sorted(params)}: the scene's object is not the "
+                              "built-in PCB")
+        try:
+            obj = normalise_object("pcb", {**self.object["params"], **params}, base="")
+        except (ValueError, TypeError) as e:
+            raise ConfigError(f"{where}: {e}") from None
+        return dataclasses.replace(self, object=obj)
+
+    def given(self, section: str) -> set:
+        """The keys of ``[section]`` set by the scene file or later (not defaults)."""
+        return set(self.values.get(section, ()))
+
+    def source(self, section: str, key: str) -> str:
+        """Where a setting's value came from: ``"flag"`` (set after loading), ``"scene
+        file"`` or ``"default"``."""
+        if key in self.set_keys.get(section, ()):
+            return "flag"
+        return "scene file" if key in self.file_keys.get(section, ()) else "default"
+
+    def to_dict(self) -> dict:
+        """Plain values (JSON): every section in full, the object, the description, the
+        scene file and which keys it set — what output metadata records."""
+        d = {s: dataclasses.asdict(getattr(self, s)) for s in SECTIONS}
+        d["camera"]["hdr_exposures"] = list(self.camera.hdr_exposures)
+        return {**d, "object": copy.deepcopy(self.object), "description": self.description,
+                "scene_file": self.scene_file, "given": copy.deepcopy(self.values),
+                "scene_file_keys": {k: list(v) for k, v in self.file_keys.items()},
+                "set_keys": {k: list(v) for k, v in self.set_keys.items()}}
+
+    @classmethod
+    def from_dict(cls, d: dict, where: str = "recorded scene") -> "SceneConfig":
+        """The configuration :meth:`to_dict` recorded (e.g. in a demo's summary), validated
+        again."""
+        try:
+            given = d.get("given") or {s: d[s] for s in SECTIONS}
+            return cls(**{s: _section(s, given.get(s, {}), where) for s in SECTIONS},
+                       object=d["object"], description=d.get("description", ""),
+                       scene_file=d.get("scene_file"), values=given,
+                       file_keys={k: tuple(v) for k, v in d.get("scene_file_keys", {}).items()},
+                       set_keys={k: tuple(v) for k, v in d.get("set_keys", {}).items()})
+        except (KeyError, TypeError, AttributeError):
+            raise ConfigError(f"{where}: not a scene configuration") from None
+
+
+def _default(field):
+    v = field.default
+    return list(v) if isinstance(v, tuple) else v
+
+
+#: Every key of a scene file's sections with its default, as plain values (None: follows
+#: another key, e.g. the rim 2f); what ``scenes/pcb.toml`` spells out (tests/test_settings.py
+#: keeps the two equal).
+DEFAULTS = {s: {f.name: _default(f) for f in dataclasses.fields(cls)}
+            for s, cls in SECTIONS.items()}
 
 
 def _read_toml(path: str) -> dict:
@@ -125,14 +320,11 @@ def _read_toml(path: str) -> dict:
         raise ConfigError(f"{path}: not valid TOML ({e})") from None
 
 
-def load_scene_config(path: str | None = None) -> dict:
-    """A validated configuration: the scene file ``path`` (None: the defaults and the
-    built-in PCB) over :data:`DEFAULTS`. The object goes to ``cfg["object"]``:
-    ``{"kind": "pcb"|"gerber"|"meshes", ...}`` (normalised by :mod:`scenes`)."""
+def load_scene_config(path: str | None = None) -> SceneConfig:
+    """The validated configuration of the scene file ``path`` (None: the defaults and the
+    built-in PCB): each section's keys over its dataclass's defaults."""
     from catadioptric.scenes import normalise_object
 
-    cfg = copy.deepcopy(DEFAULTS)
-    cfg["description"] = ""
     user = {} if path is None else _read_toml(path)
     where = path or "defaults"
     base = os.path.dirname(os.path.abspath(path)) if path else os.getcwd()
@@ -140,53 +332,36 @@ def load_scene_config(path: str | None = None) -> dict:
     if len(objects) > 1:
         raise ConfigError(f"{where}: give one object: [pcb], [gerber] or [[object]] entries, "
                           f"not {sorted(objects)}")
-    if "description" in user:
-        if not isinstance(user["description"], str):
-            raise ConfigError(f"{where}: description must be a string")
-        cfg["description"] = user.pop("description")
-    given = {}
+    description = user.pop("description", "")
+    if not isinstance(description, str):
+        raise ConfigError(f"{where}: description must be a string")
+    sections = {}
     for section, values in user.items():
-        if section not in cfg:
+        if section not in SECTIONS:
             raise ConfigError(f"{where}: unknown section [{section}]; expected one of "
-                              f"{sorted(list(cfg) + list(OBJECT_SECTIONS))}")
+                              f"{sorted(list(SECTIONS) + list(OBJECT_SECTIONS))}")
         if not isinstance(values, dict):
             raise ConfigError(f"{where}: [{section}] must be a table")
-        if section == "optics":
-            cfg["optics"] = dict(values)
-            continue
-        for key, value in values.items():
-            if key not in cfg[section]:
+        for key in values:
+            if key not in DEFAULTS[section]:
                 raise ConfigError(f"{where}: unknown key '{key}' in [{section}]; expected one "
-                                  f"of {sorted(cfg[section])}")
-            cfg[section][key] = value
-            given.setdefault(section, []).append(key)
+                                  f"of {sorted(DEFAULTS[section])}")
+        sections[section] = _section(section, values, where)
     kind, spec = next(iter(objects.items())) if objects else ("pcb", {})
     try:
-        cfg["object"] = normalise_object(kind, spec, base=base)
+        obj = normalise_object(kind, spec, base=base)
     except (ValueError, TypeError) as e:
         raise ConfigError(f"{where}: {e}") from None
-    cfg["scene_file"] = os.path.abspath(path) if path else None
-    cfg["scene_file_keys"] = {k: sorted(v) for k, v in given.items()}
-    return check(cfg, where)
+    try:
+        return SceneConfig(**sections, object=obj, description=description,
+                           scene_file=os.path.abspath(path) if path else None,
+                           values={s: dict(v) for s, v in user.items()},
+                           file_keys={s: tuple(sorted(v)) for s, v in user.items()})
+    except ConfigError as e:
+        raise ConfigError(f"{where}: {e}") from None
 
 
-def source_of(cfg: dict, section: str, key: str, overridden: bool = False) -> str:
-    """Where a setting's value came from: ``"flag"``, ``"scene file"`` or ``"default"``."""
-    if overridden:
-        return "flag"
-    return ("scene file" if key in cfg.get("scene_file_keys", {}).get(section, ())
-            else "default")
-
-
-def override(cfg: dict, section: str, key: str, value, where: str) -> None:
-    """Set ``cfg[section][key]`` from a command-line flag (None: leave it) and revalidate."""
-    if value is None:
-        return
-    cfg[section][key] = value
-    check(cfg, where)
-
-
-def estimate(cfg: dict, *, images: int, spp: int, one_pass: bool,
+def estimate(cfg: SceneConfig, *, images: int, spp: int, one_pass: bool,
              rung: str | None = None) -> dict:
     """Rough time [s] and memory [GB] of a render on 2 CPU cores (from the benchmarks and
     the demo, AMD EPYC and Intel Xeon, 2 cores, which differ by ≈ 2×): on the distant and
@@ -195,22 +370,16 @@ def estimate(cfg: dict, *, images: int, spp: int, one_pass: bool,
     and ≈ 10⁶ (the demo on the device rung, 96², AMD EPYC: 4.3·10⁶ and 1.3·10⁶). ``rung``:
     the rung rendered (default: the scene's). Memory: the images, float32, plus a block of
     ≈ 1 GB."""
-    n = cfg["camera"]["resolution"] ** 2
-    device = (rung or cfg["render"]["rung"]) in ("device", "collimated")
+    n = cfg.camera.resolution ** 2
+    device = (rung or cfg.render.rung) in ("device", "collimated")
     if one_pass:
         seconds = n * spp * images / (3e6 if device else 1.6e7)
     else:
-        seconds = n * spp * images * cfg["render"]["emitter_samples"] / (1e6 if device else 2e7)
+        seconds = n * spp * images * cfg.render.emitter_samples / (1e6 if device else 2e7)
     memory = 4.0 * n * images * 3 / 1e9 + 1.0
     return {"seconds": seconds, "memory_gb": memory}
 
 
-def object_summary(cfg: dict) -> str:
-    o = cfg["object"]
-    if o["kind"] == "meshes":
-        return f"{len(o['objects'])} mesh object(s)"
-    return o["kind"]
-
-
-__all__ = ["DEFAULTS", "ConfigError", "load_scene_config", "check", "override", "estimate",
-           "LIMITS", "RUNGS"]
+__all__ = ["DEFAULTS", "SECTIONS", "ConfigError", "SceneConfig", "BasisSettings",
+           "CameraSettings", "RenderSettings", "load_scene_config", "estimate", "LIMITS",
+           "RUNGS"]

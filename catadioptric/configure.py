@@ -14,7 +14,7 @@ import numpy as np
 
 from catadioptric.simulator.errors import InputError
 
-from .config import LIMITS, ConfigError, check, estimate, load_scene_config
+from .config import LIMITS, ConfigError, SceneConfig, estimate, load_scene_config
 from .pattern_files import read_weights
 
 
@@ -31,7 +31,7 @@ SCENE_OVERRIDES = {
 
 
 def configure(scene: str | None = None, *, patterns: str = "", hdr: str | None = None,
-              **values) -> dict:
+              **values) -> SceneConfig:
     """The scene file ``scene`` (None: the defaults) with plain-value overrides, validated.
 
     ``values``: names of :data:`SCENE_OVERRIDES` (None leaves the file's value); ``hdr``:
@@ -41,12 +41,13 @@ def configure(scene: str | None = None, *, patterns: str = "", hdr: str | None =
     if unknown:
         raise TypeError(f"configure(): unknown override(s) {sorted(unknown)}")
     cfg = load_scene_config(scene)
+    changes: dict = {}
     for name, (section, key) in SCENE_OVERRIDES.items():
         if values.get(name) is not None:
-            cfg[section][key] = values[name]
+            changes.setdefault(section, {})[key] = values[name]
     if hdr:
         try:
-            cfg["camera"]["hdr_exposures"] = [float(x) for x in hdr.split(",")]
+            changes.setdefault("camera", {})["hdr_exposures"] = [float(x) for x in hdr.split(",")]
         except ValueError:
             raise ConfigError(f"--hdr: expected comma-separated exposures, got "
                               f"{hdr!r}") from None
@@ -61,17 +62,17 @@ def configure(scene: str | None = None, *, patterns: str = "", hdr: str | None =
             if given is not None and not math.isclose(given, delta):
                 raise ConfigError(f"--delta {given} differs from the δ = {delta:g}° of "
                                   f"the basis {patterns} was fitted on")
-            cfg["basis"]["m"], cfg["basis"]["delta_deg"] = m, delta
+            changes["basis"] = {"m": m, "delta_deg": delta}
     if patterns.startswith("basis:"):
         try:
-            cfg["basis"]["m"] = int(patterns.split(":", 1)[1])
+            changes.setdefault("basis", {})["m"] = int(patterns.split(":", 1)[1])
         except ValueError:
             raise ConfigError(f"--patterns {patterns}: expected basis:N with an integer "
                               "N") from None
-    return check(cfg, "command line")
+    return cfg.replace(where="command line", **changes)
 
 
-def scene_config(args) -> dict:
+def scene_config(args) -> SceneConfig:
     """The command line's scene (the command layer's adapter of :func:`configure`: the
     parsed flags a command has)."""
     return configure(getattr(args, "scene", None), patterns=getattr(args, "patterns", ""),
@@ -79,19 +80,11 @@ def scene_config(args) -> dict:
                      **{k: getattr(args, k, None) for k in SCENE_OVERRIDES})
 
 
-def camera_model(cfg):
-    from catadioptric.simulator.camera import CameraModel
-    c = cfg["camera"]
-    return CameraModel(exposure=c["exposure"], full_well=c["full_well"],
-                       read_noise=c["read_noise"], bit_depth=c["bit_depth"],
-                       hdr_exposures=tuple(c["hdr_exposures"]))
-
-
 def check_request(cfg, *, images: int, spp: int, one_pass: bool, force: bool, quiet: bool,
                   rung: str | None = None):
     """Refuse a request far beyond the machine (unless ``force``); say what a long one
     will cost (``rung``: the rung rendered, default the scene's)."""
-    res, m = cfg["camera"]["resolution"], cfg["basis"]["m"]
+    res, m = cfg.camera.resolution, cfg.basis.m
     est = estimate(cfg, images=images, spp=spp, one_pass=one_pass, rung=rung)
     over = []
     if res > LIMITS["resolution"]:
@@ -137,17 +130,15 @@ def choose_rung(cfg, *, bound: float, table_path: str | None, quiet: bool) -> di
                          "`catadioptric stability --maps c`)") from None
     if not table:
         raise InputError(f"--rung-table {table_path}: the table holds no entries")
-    probe = {**cfg, "render": {**cfg["render"], "rung": "distant"},
-             "camera": {**cfg["camera"], "resolution": min(cfg["camera"]["resolution"], 64)}}
+    probe = cfg.replace(where="--rung auto", render={"rung": "distant"},
+                        camera={"resolution": min(cfg.camera.resolution, 64)})
     setup = build_setup(probe)
     pts = setup.scene.pixel_points(1)[:, :, 0, :].reshape(-1, 2)
     lab = setup.labels.ravel()
     if not np.any(lab >= 0):
         raise InputError("--rung auto: the scene has no labelled pixels to size the object by")
     radius = float(np.hypot(pts[lab >= 0, 0], pts[lab >= 0, 1]).max())
-    from catadioptric.simulator.device import DeviceOptics
-    f0 = cfg["device"]["focal_length_mm"]
-    a0 = DeviceOptics.from_dict(cfg["optics"]).mirror_alpha
+    f0, a0 = cfg.device.focal_length_mm, cfg.optics.mirror_alpha
     fk = min(table, key=lambda k: abs(float(k) - f0))
     ak = min(table[fk], key=lambda k: abs(float(k) - a0))
     curve = sorted((float(r), e) for r, e in table[fk][ak].items())
@@ -166,5 +157,5 @@ def choose_rung(cfg, *, bound: float, table_path: str | None, quiet: bool) -> di
     return choice
 
 
-__all__ = ["SCENE_OVERRIDES", "configure", "scene_config", "camera_model", "check_request",
+__all__ = ["SCENE_OVERRIDES", "configure", "scene_config", "check_request",
            "choose_rung"]

@@ -16,6 +16,7 @@ import numpy as np
 from catadioptric.simulator.errors import InputError
 
 from . import outputs
+from .config import SceneConfig
 from .progress import Progress
 from .workflow import (
     DemoSettings,
@@ -40,7 +41,7 @@ def _log(msg, quiet):
         print(msg, file=sys.stderr, flush=True)
 
 
-def run_demo(out: str, cfg: dict, settings: DemoSettings = DemoSettings(), *,
+def run_demo(out: str, cfg: SceneConfig, settings: DemoSettings = DemoSettings(), *,
              rung: str | None = None, quiet: bool = False, sources: dict | None = None
              ) -> dict:
     """Run the slice on the scene ``cfg`` (:func:`catadioptric.config.load_scene_config`);
@@ -113,7 +114,7 @@ def run_demo(out: str, cfg: dict, settings: DemoSettings = DemoSettings(), *,
         "pca_explained_variance_ratio": patterns.pca.explained_variance_ratio_.tolist(),
         "settings": dataclasses.asdict(s),
         "settings_source": sources,
-        "scene_config": cfg,
+        "scene_config": cfg.to_dict(),
         "render": {**series.describe, "optical": optical_desc},
         "figures": figs,
         "versions": outputs.versions(),

@@ -176,7 +176,7 @@ def demo_figures(out: str, setup, series, patterns, optical, predicted) -> dict:
     """The demo's PNG figures (paper Figure 3): the uniform image, the FDA score images with
     their patterns, their joint histogram and the labels ``predicted`` per pixel (
     :func:`catadioptric.workflow.fda_segmentation`); returns {name: file name}."""
-    field = setup.cfg["camera"]["field_mm"]
+    field = setup.cfg.camera.field_mm
     raster = ProjectorRaster(setup.basis, setup.geometry, resolution=128, supersample=4)
     n_fda = len(patterns.fda_pairs)
     fda_opt = optical[:n_fda]

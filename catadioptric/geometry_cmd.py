@@ -6,17 +6,14 @@ Writes ``DIR/geometry.json``, ``DIR/calibration.json``, ``DIR/mirror.ply`` and t
 """
 from __future__ import annotations
 
-import dataclasses
 import os
 import sys
 import time
 
 
 def cmd_validate_geometry(args) -> int:
-    from catadioptric.simulator.device import DeviceOptics, paraboloid_mesh
-    from catadioptric.simulator.geometry import DeviceGeometry
+    from catadioptric.simulator.device import paraboloid_mesh
     from catadioptric.simulator.io import atomic_path, write_json
-    from catadioptric.simulator.patterns import BasisPatterns
 
     from .paths import check_output_dir
     from .configure import scene_config
@@ -26,13 +23,10 @@ def cmd_validate_geometry(args) -> int:
     cfg = scene_config(args)  # a bad scene file is reported before the renderer loads
     from .device_checks import validate_device
     from .device_figures import write_charts
-    g = DeviceGeometry(**cfg["device"])
-    optics = DeviceOptics.from_dict(cfg["optics"])
-    changes = {k: v for k, v in (("mirror_rings", args.rings), ("mirror_segments", args.segments),
-                                 ("mirror_alpha", args.alpha)) if v is not None}
-    optics = dataclasses.replace(optics, **changes)
-    optics.check(g)
-    basis = BasisPatterns.regular(g, m=cfg["basis"]["m"], delta_deg=cfg["basis"]["delta_deg"])
+    cfg = cfg.replace(optics={"mirror_rings": args.rings, "mirror_segments": args.segments,
+                              "mirror_alpha": args.alpha})
+    g, optics = cfg.device, cfg.optics
+    basis = cfg.basis.patterns(g)
     log = (lambda msg: None) if args.quiet else (
         lambda msg: print(msg, file=sys.stderr, flush=True))
     checked = validate_device(g, optics, basis, rays=args.rays, quick=bool(args.quick), log=log)

@@ -48,10 +48,10 @@ def fmt_deg(x: float) -> str:
 
 
 def scene_line(setup) -> str:
-    c = setup.cfg["camera"]
+    c = setup.cfg.camera
     obj = setup.obj.describe().get("kind", "object")
     return (f"{obj} ({len(setup.classes)} classes: {', '.join(setup.classes)}), "
-            f"{c['resolution']}² px over {c['field_mm']:g} mm, m = {setup.basis.m} caps of "
+            f"{c.resolution}² px over {c.field_mm:g} mm, m = {setup.basis.m} caps of "
             f"δ = {fmt_deg(math.degrees(setup.basis.delta))}, {setup.rung} rung")
 
 

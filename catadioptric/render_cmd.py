@@ -16,7 +16,7 @@ import numpy as np
 
 from catadioptric.simulator.errors import InputError
 
-from .configure import camera_model, check_request, choose_rung, scene_config
+from .configure import check_request, choose_rung, scene_config
 from .outputs import versions
 from .paths import check_output_dir, check_output_file
 from .pattern_files import parse_patterns
@@ -82,10 +82,10 @@ def cmd_render(args) -> int:
     if auto:
         rung_choice = choose_rung(cfg, bound=args.rung_error, table_path=args.rung_table,
                                   quiet=args.quiet)
-        cfg["render"]["rung"] = rung_choice["rung"]
-    camera = camera_model(cfg).check()  # validated now: it is applied after rendering
-    images_requested = (cfg["basis"]["m"] if args.patterns.startswith("basis:") else None)
-    check_request(cfg, images=images_requested or 8, spp=cfg["render"]["spp"],
+        cfg = cfg.replace(where="--rung auto", render={"rung": rung_choice["rung"]})
+    camera = cfg.camera.model().check()  # validated now: it is applied after rendering
+    images_requested = (cfg.basis.m if args.patterns.startswith("basis:") else None)
+    check_request(cfg, images=images_requested or 8, spp=cfg.render.spp,
                   one_pass=args.patterns.startswith("basis:"), force=args.force,
                   quiet=args.quiet)
     # the patterns are checked against the basis before the scene is built (a bad weights
@@ -97,8 +97,10 @@ def cmd_render(args) -> int:
         renderer = make_renderer(setup, DemoSettings.from_scene(cfg), method=method,
                                  seed=args.seed)
         # the job: everything that changes the rendered pixels (not the camera model)
-        job = {"scene": {k: v for k, v in cfg.items() if k != "camera"},
-               "resolution": cfg["camera"]["resolution"], "field_mm": cfg["camera"]["field_mm"],
+        # (the sections' values, not which of them a file or flag set)
+        job = {"scene": {k: v for k, v in cfg.to_dict().items()
+                         if k not in ("camera", "given", "set_keys", "scene_file_keys")},
+               "resolution": cfg.camera.resolution, "field_mm": cfg.camera.field_mm,
                "patterns": [p.to_dict() for p in patterns], "method": method,
                "seed": args.seed, **versions()}
         parts = SeriesParts(out + ".parts", job)
@@ -124,11 +126,11 @@ def cmd_render(args) -> int:
         "patterns": pattern_info, "pattern_list": [p.to_dict() for p in patterns],
         "rung": setup.rung, "rung_choice": rung_choice, "method": method,
         "spp": renderer.spp, "seed": args.seed,
-        "scene_config": cfg, "scene_file": cfg.get("scene_file"),
+        "scene_config": cfg.to_dict(), "scene_file": cfg.scene_file,
         "scene": setup.scene.describe(), "object": setup.obj.describe(),
         "render": renderer.describe(), "classes": list(setup.classes),
         "camera_model": dataclasses.asdict(camera),
-        "projector_model": dict(cfg["projector"]),
+        "projector_model": dataclasses.asdict(cfg.projector),
         "labels": {"-2": "background", "-1": "mixed",
                    **{str(k): c for k, c in enumerate(setup.classes)}},
         "units": "radiance [W/(sr·m²)], relative (pattern value 1 = full projector output)",
@@ -178,13 +180,13 @@ def describe_scene(setup, *, caps: bool = False) -> str:
     from .outputs import scene_line, table
     b = setup.basis
     c = setup.pixel_counts()
-    lines = [f"scene: {setup.cfg.get('scene_file') or 'built-in defaults'}",
+    lines = [f"scene: {setup.cfg.scene_file or 'built-in defaults'}",
              f"  {scene_line(setup)}"]
-    if setup.cfg.get("description"):
-        lines.append(f"  {setup.cfg['description'].strip()}")
+    if setup.cfg.description:
+        lines.append(f"  {setup.cfg.description.strip()}")
     lines.append(table(["object", "mesh", "material", "label", "pixels seen"],
                        object_rows(setup), "objects (each seen by the camera; field "
-                       f"{setup.cfg['camera']['field_mm']:g} mm square around F)"))
+                       f"{setup.cfg.camera.field_mm:g} mm square around F)"))
     g = setup.geometry
     lines.append(f"device: f = {g.focal_length_mm:g} mm, hole {g.hole_radius_mm:g} mm, "
                  f"θ ∈ [{g.theta_min_deg:.2f}°, {g.theta_max_deg:.2f}°]")
@@ -205,7 +207,7 @@ def object_rows(setup) -> list:
     """Per labelled shape: id, mesh, material, label, pixels (camera rays / supersample²)."""
     from .workflow import object_specs
     spec = object_specs(setup.obj)
-    s2 = setup.cfg["render"]["label_supersample"] ** 2
+    s2 = setup.cfg.render.label_supersample ** 2
     rows = []
     for sid, k in setup.obj.shape_labels().items():
         o = spec.get(sid, {})
@@ -224,7 +226,7 @@ def cmd_export(args) -> int:
     from .workflow import build_setup
     out = check_output_dir(args.out, what="--out")
     cfg = scene_config(args)
-    if cfg["render"]["rung"] != "distant":
+    if cfg.render.rung != "distant":
         raise InputError("export writes the distant rung (an envmap holding the pattern)")
     setup = build_setup(cfg)
     setup.scene.set_pattern(uniform_pattern())

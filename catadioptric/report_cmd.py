@@ -15,6 +15,7 @@ import numpy as np
 from catadioptric.simulator.io import write_json
 
 from . import figures, outputs
+from .config import SceneConfig
 from .experiment import ReportConfig, accuracy_curves, check_claims, second_object
 from .report_html import relight_data, write_report
 from .workflow import DemoSettings, Timings, build_setup
@@ -35,7 +36,7 @@ def load_demo(out: str, scene: str | None, *, quiet: bool):
             summary = json.load(f)
         if "scene_config" in summary and (wanted is None or
                                           summary["scene_config"] == json.loads(
-                                              json.dumps(wanted))):
+                                              json.dumps(wanted.to_dict()))):
             return summary, dict(np.load(path_npz))
     cfg = wanted if wanted is not None else configure(None)
     summary = run_demo(out, cfg, quiet=quiet)
@@ -59,7 +60,8 @@ def run_report(out: str, *, scene: str | None = None, cfg: ReportConfig = Report
     with timings.stage("demo_or_reuse"):
         summary, data = load_demo(out, scene, quiet=quiet)
     settings = DemoSettings(**summary["settings"])
-    setup = build_setup(summary["scene_config"], rung=summary["rung"])
+    setup = build_setup(SceneConfig.from_dict(summary["scene_config"],
+                                              f"{out}/demo_summary.json"), rung=summary["rung"])
     labels = data["labels"]
     if not np.array_equal(labels, setup.labels):
         raise RuntimeError("the demo's labels differ from the scene's: rerun the demo")
@@ -117,7 +119,6 @@ def report_extras(out, setup, series, settings, stability, sweeps) -> dict:
     from catadioptric.features.optical import pattern_pairs
 
     from .device_figures import device_drawing
-    from catadioptric.simulator.device import DeviceOptics
     G = series.reshape(series.shape[0], -1).T[setup.mask]
     fda = FDA(shrinkage=settings.fda_shrinkage).fit(G, setup.y)
     pca = PCA(n_components=min(settings.pca_components, G.shape[1])).fit(G)
@@ -126,13 +127,13 @@ def report_extras(out, setup, series, settings, stability, sweeps) -> dict:
     relight = relight_data(setup, series, pairs)
     device_png = os.path.join(out, "device.png")
     device_drawing(device_png, setup.geometry,
-                   DeviceOptics.from_dict(setup.cfg["optics"]))
+                   setup.cfg.optics)
     st, st_dir = None, None
     stability = stability if stability is not None else "out/stability"
     if os.path.isfile(os.path.join(stability, "stability.json")):
         with open(os.path.join(stability, "stability.json"), encoding="utf-8") as f:
             st, st_dir = json.load(f), stability
-        if st.get("scene_file") != setup.cfg.get("scene_file"):
+        if st.get("scene_file") != setup.cfg.scene_file:
             st, st_dir = None, None  # the maps of another scene: not this report's
     sw = []
     sweeps = sweeps if sweeps is not None else "out/sweeps"

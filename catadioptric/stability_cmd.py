@@ -82,8 +82,8 @@ def cmd_stability(args) -> int:
             "meaning": "relative RMS difference of the distant rung's basis series against "
                        "the device's, over a disk of the given radius [mm] at F, per focal "
                        "length f [mm] and mirror roughness α",
-            "scene_file": cfg.get("scene_file"), "quick": bool(args.quick)})
-    result["scene_file"] = cfg.get("scene_file")
+            "scene_file": cfg.scene_file, "quick": bool(args.quick)})
+    result["scene_file"] = cfg.scene_file
     write_json(os.path.join(out, "stability.json"), result)
     if not args.quiet:
         from .outputs import table
@@ -105,7 +105,7 @@ def merge_previous(out, result, cfg) -> dict:
         return result
     with open(path, encoding="utf-8") as f:
         old = json.load(f)
-    if old.get("scene_file") != cfg.get("scene_file"):
+    if old.get("scene_file") != cfg.scene_file:
         return result
     maps = {**old.get("maps", {}), **result["maps"]}
     timings = {**old.get("timings_s", {}), **result["timings_s"]}

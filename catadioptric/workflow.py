@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 from catadioptric.simulator.geometry import DeviceGeometry
 from catadioptric.simulator.patterns import BasisPatterns, uniform_pattern
 
-from .config import DEFAULTS, ConfigError
+from .config import ConfigError, RenderSettings, SceneConfig
 from .renderers import Renderers
 
 
@@ -41,7 +41,7 @@ class Setup:
     """A scene ready to render: configuration, device, basis, object, Mitsuba scene and the
     ground-truth labels from what the camera sees."""
 
-    cfg: dict
+    cfg: SceneConfig
     rung: str
     geometry: DeviceGeometry
     basis: BasisPatterns
@@ -78,49 +78,43 @@ class Setup:
         return {"rung": self.rung, "device": self.geometry.to_dict(),
                 "basis": self.basis.to_dict(), "scene": self.scene.describe(),
                 "object": self.obj.describe(), "classes": list(self.classes),
-                "pixels": self.pixel_counts(), "description": self.cfg.get("description", "")}
+                "pixels": self.pixel_counts(), "description": self.cfg.description}
 
 
-def basis_of(cfg: dict, geometry: DeviceGeometry | None = None) -> BasisPatterns:
+def basis_of(cfg: SceneConfig, geometry: DeviceGeometry | None = None) -> BasisPatterns:
     """The basis of a validated configuration (m caps of δ over the device's band): cheap,
     so that patterns can be checked against it before the scene is built. ``geometry``:
     the configuration's device, when the caller has it."""
-    geometry = geometry or DeviceGeometry(**cfg["device"])
-    return BasisPatterns.regular(geometry, m=cfg["basis"]["m"],
-                                 delta_deg=cfg["basis"]["delta_deg"])
+    return cfg.basis.patterns(geometry or cfg.device)
 
 
-def build_setup(cfg: dict, *, rung: str | None = None, obj=None) -> Setup:
+def build_setup(cfg: SceneConfig, *, rung: str | None = None, obj=None) -> Setup:
     """The scene of a validated configuration on ``rung`` (default: the file's
     ``[render] rung``). ``local`` is the distant scene rendered without shadow rays.
     ``obj``: another instance of the object (e.g. a second board) instead of the file's."""
     from catadioptric.scenes import build_object
-    from catadioptric.simulator.camera import ProjectorModel
-    from catadioptric.simulator.device import DeviceOptics
     from catadioptric.simulator.scene import DeviceScene, DistantScene
 
-    rung = rung or cfg["render"]["rung"]
-    geometry = DeviceGeometry(**cfg["device"])
+    rung = rung or cfg.render.rung
+    geometry = cfg.device
     basis = basis_of(cfg, geometry)
-    obj = obj if obj is not None else build_object(cfg["object"])
-    projector = ProjectorModel(**cfg["projector"])
-    projector = None if projector.is_ideal else projector
-    c, r = cfg["camera"], cfg["render"]
+    obj = obj if obj is not None else build_object(cfg.object)
+    projector = None if cfg.projector.is_ideal else cfg.projector
+    c, r = cfg.camera, cfg.render
     shapes = obj.mitsuba_shapes()
     if rung in ("device", "collimated"):
-        scene = DeviceScene(shapes, basis, geometry=geometry,
-                            optics=DeviceOptics.from_dict(cfg["optics"]), rung=rung,
-                            resolution=c["resolution"], field_mm=c["field_mm"],
-                            max_depth=r["max_depth"], projector=projector)
+        scene = DeviceScene(shapes, basis, geometry=geometry, optics=cfg.optics, rung=rung,
+                            resolution=c.resolution, field_mm=c.field_mm,
+                            max_depth=r.max_depth, projector=projector)
     elif rung in ("distant", "local"):
-        scene = DistantScene(shapes, basis, resolution=c["resolution"], field_mm=c["field_mm"],
-                             envmap_width=r["envmap_width"], max_depth=r["max_depth"],
+        scene = DistantScene(shapes, basis, resolution=c.resolution, field_mm=c.field_mm,
+                             envmap_width=r.envmap_width, max_depth=r.max_depth,
                              projector=projector)
     else:
         raise ConfigError(f"unknown rung {rung!r}; expected distant, local, collimated or "
                           "device")
     seen = check_in_view(scene, obj, cfg)
-    labels = scene.pixel_labels(obj.shape_labels(), r["label_supersample"])
+    labels = scene.pixel_labels(obj.shape_labels(), r.label_supersample)
     return Setup(cfg, rung, geometry, basis, obj, scene, labels, seen)
 
 
@@ -133,10 +127,10 @@ def object_specs(obj) -> dict:
             for o in obj.describe().get("objects", [])}
 
 
-def check_in_view(scene, obj, cfg: dict) -> dict:
+def check_in_view(scene, obj, cfg: SceneConfig) -> dict:
     """Every labelled object must be seen by the camera: refused before anything renders,
     by name, with the field's extent. Returns ``{shape id: camera rays that hit it}``."""
-    hits = scene.shape_hits(list(obj.shape_labels()), cfg["render"]["label_supersample"])
+    hits = scene.shape_hits(list(obj.shape_labels()), cfg.render.label_supersample)
     unseen = [k for k, n in hits.items() if n == 0]
     if unseen:
         spec = object_specs(obj)
@@ -146,11 +140,11 @@ def check_in_view(scene, obj, cfg: dict) -> dict:
             what = [o["mesh_file"]] if o.get("mesh_file") else []
             what += [f"label {o['label']!r}"] if o.get("label") else []
             return repr(k) + (f" ({', '.join(what)})" if what else "")
-        h = 0.5 * cfg["camera"]["field_mm"]
+        h = 0.5 * cfg.camera.field_mm
         raise ConfigError(
             f"object(s) {', '.join(name(k) for k in unseen)} not seen by the camera: outside "
             f"the field of view, x, y in [{-h:g}, {h:g}] mm around F ([camera] field_mm = "
-            f"{cfg['camera']['field_mm']:g}), or hidden behind another object")
+            f"{cfg.camera.field_mm:g}), or hidden behind another object")
     return hits
 
 
@@ -160,7 +154,7 @@ def check_classes(setup: Setup, *, minimum: int = 2) -> None:
     unseen = [c for c, n in counts.items() if n == 0]
     if unseen:
         raise ConfigError(f"class(es) {unseen} cover no scored pixel: the object is outside "
-                          f"the field of view ({setup.cfg['camera']['field_mm']} mm) or smaller "
+                          f"the field of view ({setup.cfg.camera.field_mm} mm) or smaller "
                           "than a pixel")
     if len(counts) < minimum:
         raise ConfigError(f"the scene has {len(counts)} labelled class(es); at least "
@@ -173,18 +167,18 @@ def check_classes(setup: Setup, *, minimum: int = 2) -> None:
 #: The render settings a study reads from the scene file's ``[render]`` section.
 RENDER_KEYS = ("spp", "series_spp", "emitter_samples", "optical_spp", "optical_emitter_samples",
                "mirror_scatters")
-_R = DEFAULTS["render"]
+_R = RenderSettings()
 
 
 @dataclasses.dataclass(frozen=True)
 class DemoSettings:
     """What the demo and report render and fit. The sample counts are the scene file's
-    ``[render]`` keys (:data:`catadioptric.config.DEFAULTS`; :meth:`from_scene`), the rest
+    ``[render]`` keys (:class:`catadioptric.config.RenderSettings`; :meth:`from_scene`), the rest
     the study's own."""
 
-    spp: int = _R["spp"]  # per-pattern renders: the uniform image
-    series_spp: int = _R["series_spp"]  # the one-pass basis series (two seeds of half each)
-    emitter_samples: int = _R["emitter_samples"]  # uniform image: light samples per sample
+    spp: int = _R.spp  # per-pattern renders: the uniform image
+    series_spp: int = _R.series_spp  # the one-pass basis series (two seeds of half each)
+    emitter_samples: int = _R.emitter_samples  # uniform image: light samples per sample
     #: the broad ± patterns: two seeds of optical_spp/2 camera samples, each with
     #: optical_emitter_samples light samples. Few light samples over many camera samples: on
     #: the distant rung ``direct`` unrolls its light samples into one kernel (128 → 56 000
@@ -192,8 +186,8 @@ class DemoSettings:
     #: needs camera samples too. Measured on the default board at 32² (Intel Xeon 2.0 GHz,
     #: 2 cores, per ± pattern): light × camera samples 128 × 32 → noise 1.53 % in 2.0 s,
     #: 8 × 128 → 1.48 % in 0.31 s.
-    optical_spp: int = _R["optical_spp"]
-    optical_emitter_samples: int = _R["optical_emitter_samples"]
+    optical_spp: int = _R.optical_spp
+    optical_emitter_samples: int = _R.optical_emitter_samples
     fda_shrinkage: float = 0.3
     pca_components: int = 3
     n_splits: int = 10
@@ -201,22 +195,21 @@ class DemoSettings:
     #: device rung: scattering events the camera-side renders follow (the light tracer
     #: follows optics.mirror_bounces, 3); the third adds ≤ 0.6 % of the light at α = 0.2 but
     #: doubles the variance of the camera-side estimate
-    mirror_scatters: int = _R["mirror_scatters"]
+    mirror_scatters: int = _R.mirror_scatters
 
     @classmethod
-    def from_scene(cls, cfg: dict, **overrides) -> "DemoSettings":
+    def from_scene(cls, cfg: SceneConfig, **overrides) -> "DemoSettings":
         """The settings of a validated configuration: its ``[render]`` sample counts, then
         ``overrides`` (plain values; None leaves a key as the file has it)."""
         given = {k: v for k, v in overrides.items() if v is not None}
-        kw = {k: cfg["render"][k] for k in RENDER_KEYS}
+        kw = {k: getattr(cfg.render, k) for k in RENDER_KEYS}
         return cls(**{**kw, **given})
 
     @staticmethod
-    def sources(cfg: dict, **overrides) -> dict:
+    def sources(cfg: SceneConfig, **overrides) -> dict:
         """Per ``[render]`` sample count, where its value came from (flag, scene file,
         default)."""
-        from .config import source_of
-        return {k: source_of(cfg, "render", k, overrides.get(k) is not None)
+        return {k: "flag" if overrides.get(k) is not None else cfg.source("render", k)
                 for k in RENDER_KEYS}
 
     def __post_init__(self):

@@ -98,7 +98,7 @@ def test_units_and_transforms(tmp_path):
                     'transform = { rotate_deg = [0, 0, 90], translate_mm = [5, 0, 0] }\n'
                     '[[object]]\nmesh = "cm.ply"\nlabel = "b"\nname = "second"\n')
     from catadioptric.scenes import build_object
-    obj = build_object(load_scene_config(str(toml))["object"])
+    obj = build_object(load_scene_config(str(toml)).object)
     np.testing.assert_allclose(obj.meshes[0].bounds, [[-5, 0, 0], [5, 10, 0]], atol=1e-9)
     np.testing.assert_allclose(obj.meshes[1].bounds, [[0, 0, 0], [1, 1, 0]], atol=1e-9)
 
@@ -343,6 +343,6 @@ def test_suite_scene_files_load():
                      "scratched_part.toml", "two_paints.toml"]
     for n in names:
         cfg = load_scene_config(os.path.join(folder, n))
-        assert "Tests:" in cfg["description"], n
+        assert "Tests:" in cfg.description, n
         setup = build_setup(cfg)
         check_classes(setup)

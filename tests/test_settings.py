@@ -20,17 +20,28 @@ def cli(*args):
 
 def test_the_shipped_default_scene_is_the_defaults():
     """Every default of every section is in scenes/pcb.toml with the same value (None: no
-    TOML value, left out), and loading the file gives the same configuration as none."""
-    with open(os.path.join(ROOT, "scenes", "pcb.toml"), "rb") as f:
+    TOML value, left out; the lens's radius and focal length as comments, because setting
+    them stops sweeps from scaling the lens with the mirror), and loading the file gives the
+    same configuration as none."""
+    path = os.path.join(ROOT, "scenes", "pcb.toml")
+    with open(path, "rb") as f:
         raw = tomllib.load(f)
+    with open(path, encoding="utf-8") as f:
+        text = f.read()
+    commented = {"lens_radius_mm", "lens_focal_length_mm"}
     for section, values in DEFAULTS.items():
+        assert set(raw.get(section, {})) <= set(values), section
         for key, v in values.items():
-            if v is not None:
+            if key in commented:
+                assert key not in raw[section] and f"# {key} = {v!r}" in text, key
+            elif v is not None:
                 assert raw.get(section, {}).get(key) == v, (section, key, v)
-    a = load_scene_config(os.path.join(ROOT, "scenes", "pcb.toml"))
-    b = load_scene_config(None)
+    a = load_scene_config(path).to_dict()
+    b = load_scene_config(None).to_dict()
     for k in DEFAULTS:
         assert a[k] == b[k], k
+    # the lens keys left unset are what lets a sweep over f scale the lens
+    assert not load_scene_config(path).given("optics") & commented
 
 
 def test_settings_come_from_the_file_then_flags(tmp_path):
@@ -95,7 +106,7 @@ def test_split_sample_counts_need_two_everywhere(tmp_path):
         with pytest.raises(ConfigError, match=key):
             load_scene_config(str(p))
         p.write_text(f"[render]\n{key} = 2\n")
-        assert load_scene_config(str(p))["render"][key] == 2
+        assert getattr(load_scene_config(str(p)).render, key) == 2
         flag = "--" + key.replace("_", "-")
         r = cli("demo", "--out", str(tmp_path / "d"), flag, "1")
         assert r.returncode == 2 and flag in r.stderr and ">= 2" in r.stderr, r.stderr

@@ -43,8 +43,8 @@ def map_basis(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
     s = DemoSettings.from_scene(cfg_scene, seed=sc.seed, fda_shrinkage=sc.fda_shrinkage)
     U = None
     for m, delta in sc.basis_configs:
-        cfg = {**cfg_scene, "basis": {"m": m, "delta_deg": delta},
-               "camera": {**cfg_scene["camera"], "resolution": sc.basis_resolution}}
+        cfg = cfg_scene.replace(where="stability map f", basis={"m": m, "delta_deg": delta},
+                                camera={"resolution": sc.basis_resolution})
         st = build_setup(cfg, rung="distant")
         G = Renderers(st, s).series(sc.seed, sc.basis_spp).render_basis()
         X = G.reshape(m, -1).T[st.mask]

@@ -20,10 +20,9 @@ def map_device(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
     pixels at d see)."""
     from ..renderers import Renderers
     from ..workflow import DemoSettings, build_setup
-    from catadioptric.simulator.device import DeviceOptics, scaled_optics
-    from catadioptric.simulator.geometry import DeviceGeometry
+    from catadioptric.simulator.device import scaled_optics
     res = sc.device_resolution
-    base = {**cfg_scene, "camera": {**cfg_scene["camera"], "resolution": res}}
+    base = cfg_scene.replace(where="stability map c", camera={"resolution": res})
     s = DemoSettings.from_scene(cfg_scene, seed=sc.seed, fda_shrinkage=sc.fda_shrinkage)
     obj = build_setup(base, rung="distant").obj
     rows, table = [], {}
@@ -35,17 +34,18 @@ def map_device(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
         return 0.5 * (a + b), (a - b) / 2
 
     for f in sc.focal_lengths:
-        g = DeviceGeometry(focal_length_mm=f, hole_radius_mm=base["device"]["hole_radius_mm"])
-        # the distant rung of the same f: the band, and so the basis, depends on f
-        dcfg = {**base, "device": {**base["device"], "focal_length_mm": f}}
+        g = base.section("device", where="stability map c", focal_length_mm=f)
+        # the distant rung of the same f: the band, and so the basis, depends on f; the
+        # lens scaled to the mirror (validate-geometry's ratios)
+        lens = scaled_optics(base.optics, g)
+        dcfg = base.replace(where="stability map c", device={"focal_length_mm": f},
+                            optics={"lens_radius_mm": lens.lens_radius_mm,
+                                    "lens_focal_length_mm": lens.lens_focal_length_mm})
         dist = build_setup(dcfg, rung="distant", obj=obj)
         A, A_noise = pair(dist)
         pts = dist.scene.pixel_points(1)[:, :, 0, :].reshape(-1, 2)
         for a in sc.alphas:
-            optics = dict(DeviceOptics.from_dict(base["optics"]).to_dict())
-            optics.update(scaled_optics(DeviceOptics(**optics), g).to_dict())
-            optics["mirror_alpha"] = a
-            cfg = {**dcfg, "optics": optics}
+            cfg = dcfg.replace(where="stability map c", optics={"mirror_alpha": a})
             dev = build_setup(cfg, rung="device", obj=obj)
             t0 = time.perf_counter()
             B, B_noise = pair(dev)
@@ -53,7 +53,7 @@ def map_device(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
             lab = dev.labels.ravel()
             for d in sc.displacements_mm:
                 for r in sc.radii_mm:
-                    if d + r > 0.5 * base["camera"]["field_mm"] + 1e-9:
+                    if d + r > 0.5 * base.camera.field_mm + 1e-9:
                         continue
                     sel = (np.hypot(pts[:, 0] - d, pts[:, 1]) <= r) & (lab >= 0)
                     y = lab[sel].astype(int)
@@ -97,7 +97,7 @@ def map_device(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
                             if x["focal_length_mm"] == f and x["alpha"] == a))
     # boundary: at d = 0, the radius where distant-learned patterns lose > 1 point against
     # patterns learned on the device (default f and α where present)
-    f0, a0 = base["device"]["focal_length_mm"], DeviceOptics.from_dict(base["optics"]).mirror_alpha
+    f0, a0 = base.device.focal_length_mm, base.optics.mirror_alpha
     near = [r for r in rows if r["displacement_mm"] == 0]
     pick = [r for r in near if r["focal_length_mm"] == f0 and r["alpha"] == a0] or near
     pick = sorted(pick, key=lambda r: r["radius_mm"])

@@ -35,7 +35,7 @@ def render_scene(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> Rend
     (per pattern, two seeds) at the map resolution."""
     from ..renderers import Renderers
     from ..workflow import DemoSettings, build_setup
-    cfg = {**cfg_scene, "camera": {**cfg_scene["camera"], "resolution": sc.resolution}}
+    cfg = cfg_scene.replace(where="stability", camera={"resolution": sc.resolution})
     setup = build_setup(cfg, rung="distant")
     s = DemoSettings.from_scene(cfg_scene, series_spp=sc.series_spp,
                                 optical_spp=sc.optical_spp, seed=sc.seed,

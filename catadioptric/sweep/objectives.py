@@ -2,7 +2,6 @@
 {name: value} (and ``<name>_se`` where measured); their directions and the Pareto front."""
 from __future__ import annotations
 
-import copy
 import math
 import time
 
@@ -14,11 +13,9 @@ OBJECTIVE_DEFAULTS = {"radius_mm": 10.0, "spp": 64, "field_resolution": 32, "see
 
 
 def _geometry_optics(cfg):
-    from catadioptric.simulator.device import DeviceOptics, scaled_optics
-    from catadioptric.simulator.geometry import DeviceGeometry
-    g = DeviceGeometry(**cfg["device"])
-    optics = DeviceOptics.from_dict(cfg["optics"])
-    if "lens_radius_mm" not in cfg["optics"] and optics.lens_radius_mm < g.rim_radius_mm:
+    from catadioptric.simulator.device import scaled_optics
+    g, optics = cfg.device, cfg.optics
+    if "lens_radius_mm" not in cfg.given("optics") and optics.lens_radius_mm < g.rim_radius_mm:
         optics = scaled_optics(optics, g)  # a lens that covers the rim, same field of view
     optics.check(g)
     return g, optics
@@ -42,10 +39,9 @@ def obj_field(cfg, s):
 
 
 def obj_crosstalk(cfg, s):
-    from catadioptric.simulator.patterns import BasisPatterns
     from catadioptric.device_checks import calibration_check
     g, optics = _geometry_optics(cfg)
-    basis = BasisPatterns.regular(g, m=cfg["basis"]["m"], delta_deg=cfg["basis"]["delta_deg"])
+    basis = cfg.basis.patterns(g)
     outer = [int(np.argmax(basis.theta))]
     kw = dict(method="camera", caps=outer, spp=max(8, s["spp"] // 4),
               seeds=tuple(range(1, s["seeds"] + 1)))
@@ -66,12 +62,8 @@ def obj_parallax(cfg, s):
 
 
 def obj_basis(cfg, s):
-    from catadioptric.simulator.geometry import DeviceGeometry
-    from catadioptric.simulator.patterns import BasisPatterns
-
     from ..stability.basis import SMOOTH_PATTERNS, band_coverage, truncation_error
-    g = DeviceGeometry(**cfg["device"])
-    b = BasisPatterns.regular(g, m=cfg["basis"]["m"], delta_deg=cfg["basis"]["delta_deg"])
+    b = cfg.basis.patterns(cfg.device)
     return {"band_coverage": band_coverage(b),
             "truncation_error": float(np.mean([truncation_error(b, f)
                                                for f in SMOOTH_PATTERNS.values()]))}
@@ -85,9 +77,8 @@ def obj_accuracy(cfg, s):
     from ..outputs import se
     from ..renderers import Renderers
     from ..workflow import DemoSettings, build_setup, method_accuracies
-    c = copy.deepcopy(cfg)
-    c["camera"]["resolution"] = s["accuracy_resolution"]
-    rung = c["render"]["rung"] if c["render"]["rung"] in ("distant", "device") else "distant"
+    c = cfg.replace(where="sweep point", camera={"resolution": s["accuracy_resolution"]})
+    rung = c.render.rung if c.render.rung in ("distant", "device") else "distant"
     setup = build_setup(c, rung=rung)
     settings = DemoSettings.from_scene(c, seed=1)
     rr = Renderers(setup, settings)

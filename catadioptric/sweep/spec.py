@@ -2,7 +2,7 @@
 (grid or random; Bayesian points come from Optuna in :mod:`.engine`)."""
 from __future__ import annotations
 
-import copy
+import dataclasses
 import hashlib
 import itertools
 import json
@@ -14,6 +14,7 @@ import numpy as np
 
 from catadioptric.simulator.errors import InputError
 
+from ..config import DEFAULTS
 from .objectives import DIRECTIONS, OBJECTIVES, OBJECTIVE_DEFAULTS
 
 
@@ -115,47 +116,41 @@ def _check_key(path, cfg, key):
     section, _, name = key.partition(".")
     if section not in SECTIONS or not name:
         _fail(path, f"key {key!r}: expected '<section>.<key>' with a section of {list(SECTIONS)}")
-    if section in ("optics", "pcb"):
+    if section == "pcb":
         from catadioptric.scenes.pcb import PCBParams
-        from catadioptric.simulator.device import DeviceOptics
-        import dataclasses
-        cls = DeviceOptics if section == "optics" else PCBParams
-        if name not in {f.name for f in dataclasses.fields(cls)}:
-            _fail(path, f"key {key!r}: unknown {section} key {name!r}")
-    elif name not in cfg[section]:
+        fields = [f.name for f in dataclasses.fields(PCBParams)]
+    else:
+        fields = list(DEFAULTS[section])
+    if name not in fields:
         _fail(path, f"key {key!r}: unknown key {name!r} in [{section}]; expected one of "
-                    f"{sorted(cfg[section])}")
+                    f"{sorted(fields)}")
 
 
-def point_config(spec, values: dict) -> dict:
-    """The scene configuration of one point (fixed keys, then the point's), validated. The
-    lens follows the mirror — radius 1.05 × rim, focal length 3 × rim, the default's ratios
-    (as ``validate-geometry`` does for other f) — unless the lens keys are given."""
-    from catadioptric.simulator.device import DeviceOptics, scaled_optics
-    from catadioptric.simulator.geometry import DeviceGeometry
+def point_config(spec, values: dict):
+    """The scene configuration of one point (fixed keys, then the point's), validated
+    (:class:`catadioptric.config.SceneConfig`). The lens follows the mirror — radius 1.05 ×
+    rim, focal length 3 × rim, the default's ratios (as ``validate-geometry`` does for
+    other f) — unless the lens keys are given."""
+    from catadioptric.simulator.device import scaled_optics
 
-    from ..config import check
-    cfg = copy.deepcopy(spec["base_config"])
-    given = set(cfg["optics"])
+    cfg = spec["base_config"]
+    sections, pcb = {}, {}
     for key, v in {**spec["fixed"], **values}.items():
         section, _, name = key.partition(".")
-        if section == "pcb":
-            if cfg["object"]["kind"] != "pcb":
-                raise InputError(f"{key}: the scene's object is not the built-in PCB")
-            cfg["object"]["params"][name] = v
-        else:
-            cfg[section][name] = v
-            if section == "optics":
-                given.add(name)
-    if not given & {"lens_radius_mm", "lens_focal_length_mm"}:
+        (pcb if section == "pcb" else sections.setdefault(section, {}))[name] = v
+    if pcb:
+        cfg = cfg.replace_object(where="sweep point", **pcb)
+    lens = {"lens_radius_mm", "lens_focal_length_mm"}
+    if not (cfg.given("optics") | set(sections.get("optics", {}))) & lens:
         try:
-            g = DeviceGeometry(**cfg["device"])
-            o = scaled_optics(DeviceOptics.from_dict(cfg["optics"]), g)
-            cfg["optics"].update(lens_radius_mm=o.lens_radius_mm,
-                                 lens_focal_length_mm=o.lens_focal_length_mm)
-        except ValueError:
-            pass  # check() below names the problem
-    return check(cfg, "sweep point")
+            g = cfg.section("device", where="sweep point", **sections.get("device", {}))
+            o = scaled_optics(cfg.section("optics", where="sweep point",
+                                          **sections.get("optics", {})), g)
+            sections.setdefault("optics", {}).update(lens_radius_mm=o.lens_radius_mm,
+                                                     lens_focal_length_mm=o.lens_focal_length_mm)
+        except (ValueError, TypeError):  # ConfigError is a ValueError
+            pass  # replace() below names the problem
+    return cfg.replace(where="sweep point", **sections)
 
 
 def grid_points(spec) -> list[dict]:
@@ -184,7 +179,7 @@ def point_key(spec, values) -> str:
     """Content hash of a point: its configuration, objectives, settings, the version."""
     from catadioptric.simulator import __version__
     cfg = point_config(spec, values)
-    blob = json.dumps({"config": cfg, "objectives": sorted(spec["objectives"]),
+    blob = json.dumps({"config": cfg.to_dict(), "objectives": sorted(spec["objectives"]),
                        "settings": spec["settings"], "version": __version__},
                       sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
