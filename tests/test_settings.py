@@ -111,3 +111,36 @@ def test_split_sample_counts_need_two_everywhere(tmp_path):
         r = cli("demo", "--out", str(tmp_path / "d"), flag, "1")
         assert r.returncode == 2 and flag in r.stderr and ">= 2" in r.stderr, r.stderr
         assert "Traceback" not in r.stderr and not (tmp_path / "d").exists()
+
+
+def test_scene_config_is_typed_and_changed_only_by_validated_copies(tmp_path):
+    """A loaded scene is one dataclass per section; ``replace`` returns a validated copy
+    (the original unchanged), records the keys it set, keeps defaults that follow another
+    key following it (the rim 2f when f changes), and the recorded dictionary rebuilds the
+    same configuration."""
+    import dataclasses
+
+    from catadioptric.config import RenderSettings, SceneConfig
+    from catadioptric.simulator.geometry import DeviceGeometry
+    p = tmp_path / "s.toml"
+    p.write_text("[device]\nfocal_length_mm = 40.0\n[render]\nspp = 8\n")
+    cfg = load_scene_config(str(p))
+    assert isinstance(cfg.device, DeviceGeometry) and isinstance(cfg.render, RenderSettings)
+    assert cfg.device.rim_radius_mm == 80.0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.render.spp = 9
+    new = cfg.replace(device={"focal_length_mm": 45.0}, render={"spp": 9, "rung": None})
+    assert (new.device.rim_radius_mm, new.render.spp, cfg.render.spp) == (90.0, 9, 8)
+    assert [new.source("render", k) for k in ("spp", "rung", "emitter_samples")] == [
+        "flag", "default", "default"]
+    assert cfg.source("render", "spp") == "scene file"
+    assert new.source("device", "focal_length_mm") == "flag"
+    with pytest.raises(ConfigError, match=r"^here: \[render\] spp = 0: must be"):
+        cfg.replace(where="here", render={"spp": 0})
+    with pytest.raises(ConfigError, match=r"\[render\] unknown key 'sp'"):
+        cfg.replace(render={"sp": 1})
+    # optics that no longer fit the mirror are refused with the section named
+    with pytest.raises(ConfigError, match=r"\[optics\] lens_radius_mm"):
+        cfg.replace(device={"focal_length_mm": 60.0})
+    back = SceneConfig.from_dict(json.loads(json.dumps(new.to_dict())))
+    assert back == new
