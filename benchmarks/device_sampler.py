@@ -22,11 +22,11 @@ import sys
 import numpy as np
 
 from catadioptric.scenes.pcb import LABELS, PCB
-from catadioptric.simulator.geometry import DeviceGeometry
-from catadioptric.simulator.io import write_json
-from catadioptric.simulator.patterns import BasisPatterns
-from catadioptric.simulator.render import OnePassRenderer
-from catadioptric.simulator.scene import DeviceScene
+from catadioptric.simulator.optics.geometry import DeviceGeometry
+from catadioptric.simulator.files.io import write_json
+from catadioptric.simulator.optics.patterns import BasisPatterns
+from catadioptric.simulator.rendering.render import OnePassRenderer
+from catadioptric.simulator.rendering.scene import DeviceScene
 
 from .run import curve_point, interp_time
 

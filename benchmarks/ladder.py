@@ -26,12 +26,12 @@ import time
 import numpy as np
 
 from catadioptric.scenes.pcb import PCB
-from catadioptric.simulator.geometry import DeviceGeometry
-from catadioptric.simulator.io import atomic_path, write_json
-from catadioptric.simulator.patterns import BasisPatterns, basis_series
-from catadioptric.simulator.render import OnePassRenderer, Renderer
+from catadioptric.simulator.optics.geometry import DeviceGeometry
+from catadioptric.simulator.files.io import atomic_path, write_json
+from catadioptric.simulator.optics.patterns import BasisPatterns, basis_series
+from catadioptric.simulator.rendering.render import OnePassRenderer, Renderer
 from catadioptric.simulator.runtime import mi
-from catadioptric.simulator.scene import DeviceScene, DistantScene
+from catadioptric.simulator.rendering.scene import DeviceScene, DistantScene
 
 CAPS = [0, 1, 20, 21, 50, 51]
 

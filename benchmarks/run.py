@@ -34,12 +34,12 @@ import time
 import numpy as np
 
 from catadioptric.scenes.pcb import LABELS, PCB
-from catadioptric.simulator.geometry import DeviceGeometry
-from catadioptric.simulator.io import write_json
-from catadioptric.simulator.patterns import BasisPatterns, basis_series
-from catadioptric.simulator.render import OnePassRenderer, Renderer
+from catadioptric.simulator.optics.geometry import DeviceGeometry
+from catadioptric.simulator.files.io import write_json
+from catadioptric.simulator.optics.patterns import BasisPatterns, basis_series
+from catadioptric.simulator.rendering.render import OnePassRenderer, Renderer
 from catadioptric.simulator.runtime import dr, mi
-from catadioptric.simulator.scene import DeviceScene, DistantScene
+from catadioptric.simulator.rendering.scene import DeviceScene, DistantScene
 
 CAPS = [0, 1, 20, 21, 50, 51]  # two caps on each of rings 1, 3, 4
 SEEDS = (1, 2, 3)
@@ -259,7 +259,7 @@ def charts(r, out):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from catadioptric.simulator.io import atomic_path
+    from catadioptric.simulator.files.io import atomic_path
     fig, axes = plt.subplots(1, 4, figsize=(21, 4.4))
     for ax, cls in zip(axes[:3], LABELS):
         for i, (name, pts) in enumerate(r["curves"].items()):

@@ -15,7 +15,7 @@ import tempfile
 import time
 
 from catadioptric.sweep import load_sweep, run_sweep
-from catadioptric.simulator.io import write_json
+from catadioptric.simulator.files.io import write_json
 
 SWEEP = """[sweep]
 name = "bench: 16 points"

@@ -1,7 +1,7 @@
 """Where the device rung's variance comes from (issue: the device as the default).
 
 The camera-side estimator of the device rung (``device_field``,
-:mod:`catadioptric.simulator.integrators.device_field`) draws, per camera sample, a point
+:mod:`catadioptric.simulator.rendering.integrators.device_field`) draws, per camera sample, a point
 x on the object (the pixel footprint), a walk x → x₁ → … of ``mirror_scatters`` − 1 BSDF
 samples (the mirror's interreflection), and per cap K projector-plane points p uniform over
 the cap's disk, each connected to x (and to every walk vertex) through R(p) on the mirror
@@ -40,12 +40,12 @@ import time
 import numpy as np
 
 from catadioptric.scenes.pcb import LABELS, PCB, PCBParams
-from catadioptric.simulator.geometry import DeviceGeometry, cap_disk
-from catadioptric.simulator.io import write_json
-from catadioptric.simulator.patterns import BasisPatterns
-from catadioptric.simulator.render import OnePassRenderer
+from catadioptric.simulator.optics.geometry import DeviceGeometry, cap_disk
+from catadioptric.simulator.files.io import write_json
+from catadioptric.simulator.optics.patterns import BasisPatterns
+from catadioptric.simulator.rendering.render import OnePassRenderer
 from catadioptric.simulator.runtime import dr
-from catadioptric.simulator.scene import DeviceScene
+from catadioptric.simulator.rendering.scene import DeviceScene
 
 #: two caps on each of rings 1, 3 and 4 of the default basis (as benchmarks/run.py)
 CAPS = [0, 1, 20, 21, 50, 51]

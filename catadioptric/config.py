@@ -2,10 +2,10 @@
 
 A scene file has optional sections; every key is optional and unknown keys are errors:
 
-- ``[device]`` (the paraboloid, :class:`catadioptric.simulator.geometry.DeviceGeometry`),
-  ``[optics]`` (device rung, :class:`catadioptric.simulator.device.DeviceOptics`),
+- ``[device]`` (the paraboloid, :class:`catadioptric.simulator.optics.geometry.DeviceGeometry`),
+  ``[optics]`` (device rung, :class:`catadioptric.simulator.optics.device.DeviceOptics`),
   ``[basis]`` (:class:`BasisSettings`: m caps of δ), ``[camera]`` (:class:`CameraSettings`),
-  ``[projector]`` (:class:`catadioptric.simulator.camera.ProjectorModel`), ``[render]``
+  ``[projector]`` (:class:`catadioptric.simulator.capture.camera.ProjectorModel`), ``[render]``
   (:class:`RenderSettings`) — each section is that typed, validated dataclass, and its
   keys are the dataclass's fields;
 - the object, one of: ``[pcb]`` (the built-in synthetic board, :class:`catadioptric.scenes.pcb.PCBParams`,
@@ -29,11 +29,11 @@ import os
 import tomllib
 
 from catadioptric.simulator import checks as ck
-from catadioptric.simulator.camera import ProjectorModel
-from catadioptric.simulator.device import DeviceOptics
+from catadioptric.simulator.capture.camera import ProjectorModel
+from catadioptric.simulator.optics.device import DeviceOptics
 from catadioptric.simulator.errors import InputError
-from catadioptric.simulator.geometry import DeviceGeometry
-from catadioptric.simulator.patterns import DEFAULT_DELTA_DEG, DEFAULT_M, BasisPatterns
+from catadioptric.simulator.optics.geometry import DeviceGeometry
+from catadioptric.simulator.optics.patterns import DEFAULT_DELTA_DEG, DEFAULT_M, BasisPatterns
 
 _G = DeviceGeometry()
 
@@ -95,7 +95,7 @@ class BasisSettings:
 @dataclasses.dataclass(frozen=True)
 class CameraSettings:
     """``[camera]``: the image (resolution [px], square field [mm] around F) and the sensor
-    (:class:`catadioptric.simulator.camera.CameraModel`: exposure, full well [e⁻], read
+    (:class:`catadioptric.simulator.capture.camera.CameraModel`: exposure, full well [e⁻], read
     noise [e⁻], ADC bits, HDR exposures; zeros = an ideal camera)."""
 
     resolution: int = 96
@@ -111,8 +111,8 @@ class CameraSettings:
         object.__setattr__(self, "hdr_exposures", tuple(self.hdr_exposures))
 
     def model(self):
-        """The sensor: a :class:`~catadioptric.simulator.camera.CameraModel`."""
-        from catadioptric.simulator.camera import CameraModel
+        """The sensor: a :class:`~catadioptric.simulator.capture.camera.CameraModel`."""
+        from catadioptric.simulator.capture.camera import CameraModel
         return CameraModel(exposure=self.exposure, full_well=self.full_well,
                            read_noise=self.read_noise, bit_depth=self.bit_depth,
                            hdr_exposures=self.hdr_exposures)

@@ -5,8 +5,8 @@ probe is lit from), which the sweeps' objectives also use; then the checks, each
 function that computes and returns its results (``catadioptric validate-geometry``
 composes them; the charts are in :mod:`.device_figures`). The tracers they build on are
 optics and stay in the simulator: Φ traced through the mirror mesh
-(:func:`catadioptric.simulator.device.trace_phi`) and rays through the faceted lens
-(:func:`catadioptric.simulator.fresnel_lens.trace_lens`, which the calibration uses too).
+(:func:`catadioptric.simulator.optics.device.trace_phi`) and rays through the faceted lens
+(:func:`catadioptric.simulator.optics.fresnel_lens.trace_lens`, which the calibration uses too).
 Lengths [mm], angles [deg] in the returned dictionaries, radiance [W/(sr·m²)] relative
 (calibrated unit radiance at F = 1). The checks:
 
@@ -31,17 +31,17 @@ import math
 
 import numpy as np
 
-from catadioptric.simulator import lens as lens_plugin
-from catadioptric.simulator.calibration import Calibration, lambertian_cap_radiance
-from catadioptric.simulator.device import DeviceOptics, mirror_shape, scaled_optics, trace_phi
+from catadioptric.simulator.optics import lens as lens_plugin
+from catadioptric.simulator.optics.calibration import Calibration, lambertian_cap_radiance
+from catadioptric.simulator.optics.device import DeviceOptics, mirror_shape, scaled_optics, trace_phi
 from catadioptric.simulator.errors import InputError
-from catadioptric.simulator.geometry import (DeviceGeometry, angle_between, angle_to_axis,
+from catadioptric.simulator.optics.geometry import (DeviceGeometry, angle_between, angle_to_axis,
                                              direction, projection_jacobian)
-from catadioptric.simulator.patterns import (BasisPatterns, Pattern, basis_series,
+from catadioptric.simulator.optics.patterns import (BasisPatterns, Pattern, basis_series,
                                              uniform_pattern)
-from catadioptric.simulator.render import Renderer
+from catadioptric.simulator.rendering.render import Renderer
 from catadioptric.simulator.runtime import mi
-from catadioptric.simulator.scene import DeviceScene
+from catadioptric.simulator.rendering.scene import DeviceScene
 
 #: The field must stay within this fraction of its centre value over the object.
 HOMOGENEITY_TOLERANCE = 0.05
@@ -118,7 +118,7 @@ def field_profile(geometry: DeviceGeometry, optics: DeviceOptics, *, radius_mm: 
     """Irradiance on a white Lambertian disk at F under the calibrated uniform pattern,
     against the distance r from F (the focus spot and the field homogeneity).
 
-    Rendered from the camera side (:class:`catadioptric.simulator.render.Renderer`, ``method="camera_side"``).
+    Rendered from the camera side (:class:`catadioptric.simulator.rendering.render.Renderer`, ``method="camera_side"``).
     The disk's radius is ``radius_mm`` ≤ the hole radius, so it casts no shadow on the beam.
     Returns ``r_mm`` (bin centres, 0.5 mm bins), ``relative`` E(r)/E(0), ``spot_fwhm_mm``
     (diameter where E falls to half, or None if it does not within ``radius_mm``),
@@ -203,7 +203,7 @@ def _probe_means(scene, render, patterns, radius_mm):
 def raster_cap_radiance(scene, patterns, albedo: float = 1.0) -> np.ndarray:
     """What a Lambertian probe at F reflects under each pattern *as the projector raster
     holds it*: ρ/π·Σ_p T_p·cos θ_p·dω_p with dω_p = A_px·cos⁴(θ_p/2)/f² (the inverse of the
-    projection Jacobian, :func:`catadioptric.simulator.geometry.projection_jacobian`), T_p the raster's
+    projection Jacobian, :func:`catadioptric.simulator.optics.geometry.projection_jacobian`), T_p the raster's
     coverage of pixel p and θ_p = Φ⁻¹ of its centre. With the calibration, pixel p sends
     radiance T_p to F; this removes the raster's discretisation (pixel coverage by s×s
     supersampling) from a comparison with the distant rung's closed form."""
@@ -384,7 +384,7 @@ def calibration_checks(g, optics, basis, *, quick: bool) -> dict:
 
 
 def lens_check(g, optics, basis, ideal_ptracer: dict, ideal_caps, *, quick: bool) -> dict:
-    from catadioptric.simulator.fresnel_lens import trace_lens
+    from catadioptric.simulator.optics.fresnel_lens import trace_lens
     lens = trace_lens(n_rays=5000 if quick else 40000, aperture_mm=g.rim_radius_mm,
                       focal_length_mm=optics.lens_focal_length_mm,
                       radius_mm=optics.lens_radius_mm, pitch_mm=optics.lens_pitch_mm,

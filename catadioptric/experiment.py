@@ -28,7 +28,7 @@ from catadioptric.features.evaluation import (KMeansClassifier, cross_validated_
                                  cross_validated_curve)
 from catadioptric.features.optical import optical_scores, pattern_pairs
 from catadioptric.features.selection import ForwardSelection
-from catadioptric.simulator.patterns import uniform_pattern
+from catadioptric.simulator.optics.patterns import uniform_pattern
 
 from .outputs import se
 from .renderers import Renderers

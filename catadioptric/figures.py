@@ -11,8 +11,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
-from catadioptric.simulator.io import atomic_path  # noqa: E402
-from catadioptric.simulator.patterns import PatternPair, ProjectorRaster  # noqa: E402
+from catadioptric.simulator.files.io import atomic_path  # noqa: E402
+from catadioptric.simulator.optics.patterns import PatternPair, ProjectorRaster  # noqa: E402
 
 #: colours of classes in segmentations and scatter plots (mixed and background separately)
 CLASS_COLOURS = ["#2e7d32", "#c0c0c0", "#d4a017", "#1f77b4", "#d62728", "#9467bd",

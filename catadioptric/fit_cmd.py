@@ -21,8 +21,8 @@ def cmd_fit(args) -> int:
     that ``render --patterns`` takes."""
     from catadioptric.features import FDA, NMF, PCA
     from catadioptric.features.selection import ForwardSelection
-    from catadioptric.simulator.exr import read_series
-    from catadioptric.simulator.io import write_json
+    from catadioptric.simulator.files.exr import read_series
+    from catadioptric.simulator.files.io import write_json
 
     out = check_output_file(args.out, suffix=".json", what="--out")
     images, names, labels, meta = read_series(args.series)
@@ -114,7 +114,7 @@ def score_images(images, names, meta) -> tuple[np.ndarray, list[str]]:
 
 def cmd_score(args) -> int:
     """A rendered pattern file → score images: ``DIR/scores.exr`` and one PNG per score."""
-    from catadioptric.simulator.exr import read_series, write_series
+    from catadioptric.simulator.files.exr import read_series, write_series
 
     from . import figures
     out = check_output_dir(args.out, what="--out")
@@ -131,7 +131,7 @@ def cmd_score(args) -> int:
                                field_mm=field, title=f"score {n}")
     report = score_report(scores, labels, classes)
     if report is not None:
-        from catadioptric.simulator.io import write_json
+        from catadioptric.simulator.files.io import write_json
         write_json(os.path.join(out, "scores.json"), report)
     if not args.quiet:
         print(f"wrote {os.path.join(out, 'scores.exr')} and {len(scores)} PNGs"

@@ -12,8 +12,8 @@ import time
 
 
 def cmd_validate_geometry(args) -> int:
-    from catadioptric.simulator.device import paraboloid_mesh
-    from catadioptric.simulator.io import atomic_path, write_json
+    from catadioptric.simulator.optics.device import paraboloid_mesh
+    from catadioptric.simulator.files.io import atomic_path, write_json
 
     from .paths import check_output_dir
     from .configure import scene_config

@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 
-from catadioptric.simulator.io import write_json, write_npz
+from catadioptric.simulator.files.io import write_json, write_npz
 
 ACCURACY_PROTOCOL = (
     "{folds}-fold stratified cross-validation over the scored pixels (one class, not mixed, "

@@ -66,7 +66,7 @@ def parse_patterns(spec: str, basis):
     row is split into a ± pair (eqs. 15–16).
 
     Returns (patterns, description for the metadata)."""
-    from catadioptric.simulator.patterns import Pattern, basis_series, split_pattern, uniform_pattern
+    from catadioptric.simulator.optics.patterns import Pattern, basis_series, split_pattern, uniform_pattern
 
     if spec == "uniform":
         return [uniform_pattern()], {"kind": "uniform"}

@@ -58,15 +58,15 @@ def render_images(method, renderer, patterns, parts, *, quiet: bool,
         with Progress(n, "rendering (one pass)", unit="row", quiet=quiet) as bar:
             return renderer.render_basis(parts=parts, progress=bar.update,
                                          rows_per_part=rows_per_part)
-    from catadioptric.simulator.series import render_resumable
+    from catadioptric.simulator.files.series import render_resumable
     with Progress(len(patterns), "rendering", unit="pattern", quiet=quiet) as bar:
         return render_resumable(renderer, patterns, parts, progress=bar.update)
 
 
 def cmd_render(args) -> int:
-    from catadioptric.simulator.exr import write_series
-    from catadioptric.simulator.io import remove_stale_temps
-    from catadioptric.simulator.series import SeriesParts
+    from catadioptric.simulator.files.exr import write_series
+    from catadioptric.simulator.files.io import remove_stale_temps
+    from catadioptric.simulator.files.series import SeriesParts
 
     from .mitsuba_log import collected_warnings
     from .renderers import make_renderer
@@ -154,7 +154,7 @@ def cmd_info(args) -> int:
     if args.file is None and args.scene is None:
         raise InputError("info: give a series file, or --scene FILE")
     if args.file is not None:
-        from catadioptric.simulator.exr import read_series
+        from catadioptric.simulator.files.exr import read_series
         images, names, labels, meta = read_series(args.file)
         if not names:
             print(f"{args.file}: a catadioptric series with no pattern channels")
@@ -220,8 +220,8 @@ def object_rows(setup) -> list:
 
 def cmd_export(args) -> int:
     """Write DIR/scene.xml (plain Mitsuba 3), DIR/meshes/*.ply and DIR/textures/*.exr."""
-    from catadioptric.simulator.export import write_scene_xml
-    from catadioptric.simulator.patterns import uniform_pattern
+    from catadioptric.simulator.files.export import write_scene_xml
+    from catadioptric.simulator.optics.patterns import uniform_pattern
 
     from .workflow import build_setup
     out = check_output_dir(args.out, what="--out")

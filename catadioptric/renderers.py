@@ -30,7 +30,7 @@ def make_renderer(setup, settings, *, method: str = "per-pattern",
     (spp × emitter_samples samples); ``one-pass``: every basis image in one pass (spp camera
     samples); ``light-tracer``: ``ptracer``, spp × emitter_samples light paths per pixel.
     ``spp`` and ``emitter_samples`` default to the settings' per-pattern counts."""
-    from catadioptric.simulator.render import OnePassRenderer, Renderer
+    from catadioptric.simulator.rendering.render import OnePassRenderer, Renderer
     if method not in METHODS:
         raise ValueError(f"method {method!r}: must be one of {', '.join(METHODS)}")
     s = settings

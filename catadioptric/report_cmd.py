@@ -12,7 +12,7 @@ import sys
 
 import numpy as np
 
-from catadioptric.simulator.io import write_json
+from catadioptric.simulator.files.io import write_json
 
 from . import figures, outputs
 from .config import SceneConfig
@@ -44,7 +44,7 @@ def load_demo(out: str, scene: str | None, *, quiet: bool):
 
 
 def outputs_default(x):
-    from catadioptric.simulator.io import _jsonable
+    from catadioptric.simulator.files.io import _jsonable
     return _jsonable(x)
 
 
@@ -150,7 +150,7 @@ def report_extras(out, setup, series, settings, stability, sweeps) -> dict:
 def report_figures(out, setup, acc, cross, settings, *, n) -> dict:
     from catadioptric.features import FDA, PCA
     from catadioptric.features.optical import pattern_pairs
-    from catadioptric.simulator.patterns import ProjectorRaster
+    from catadioptric.simulator.optics.patterns import ProjectorRaster
     paths = {}
     fig, axes = figures.plt.subplots(1, 2, figsize=(13, 4.4))
     figures.accuracy_chart(None, acc, n=n, title="cross-validated, one object", ax=axes[0])

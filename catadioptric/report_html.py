@@ -65,7 +65,7 @@ def relight_data(setup, series_images, patterns, *, raster_size=128) -> dict:
     the fitted patterns (normalised to max |w| = 1), and the caps' projector raster
     through Φ (cap index, 255 = none, and coverage 0–255 per pixel; caps do not overlap in
     the default basis — where they do, a pixel shows its largest cap)."""
-    from catadioptric.simulator.patterns import ProjectorRaster
+    from catadioptric.simulator.optics.patterns import ProjectorRaster
     m, h, w = series_images.shape
     f16 = np.ascontiguousarray(series_images.astype(np.float16))
     raster = ProjectorRaster(setup.basis, setup.geometry, resolution=raster_size, supersample=4)
@@ -245,7 +245,7 @@ def sweeps_section(sweeps) -> str:
 
 def write_report(path, r, out, *, relight=None, stability=None, stability_dir=None,
                  sweeps=(), device_png=None) -> None:
-    from catadioptric.simulator.io import atomic_path
+    from catadioptric.simulator.files.io import atomic_path
     figs = {**r.get("figures", {}), **r.get("report_figures", {})}
     captions = {
         "uniform": "The object under the uniform pattern (radiance, relative units).",

@@ -64,7 +64,7 @@ def cmd_stability(args) -> int:
     out = check_output_dir(args.out, what="--out")
     from .configure import configure
     cfg = configure(args.scene)
-    from catadioptric.simulator.io import write_json
+    from catadioptric.simulator.files.io import write_json
 
     from .stability.runner import run_stability
     from .stability.figures import NAMES, write_charts

@@ -16,8 +16,8 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from catadioptric.features import FDA, PCA
-from catadioptric.simulator.geometry import DeviceGeometry
-from catadioptric.simulator.patterns import BasisPatterns, uniform_pattern
+from catadioptric.simulator.optics.geometry import DeviceGeometry
+from catadioptric.simulator.optics.patterns import BasisPatterns, uniform_pattern
 
 from .config import ConfigError, RenderSettings, SceneConfig
 from .renderers import Renderers
@@ -46,7 +46,7 @@ class Setup:
     geometry: DeviceGeometry
     basis: BasisPatterns
     obj: object  # scenes: PCB, GerberBoard or MeshObjects
-    scene: object  # catadioptric.simulator.scene.DistantScene or DeviceScene
+    scene: object  # catadioptric.simulator.rendering.scene.DistantScene or DeviceScene
     labels: np.ndarray  # (H, W) int8: class, MIXED (-1) or BACKGROUND (-2)
     #: labelled shape id → camera rays (label_supersample² per pixel) that hit it first
     seen: dict = dataclasses.field(default_factory=dict)
@@ -93,7 +93,7 @@ def build_setup(cfg: SceneConfig, *, rung: str | None = None, obj=None) -> Setup
     ``[render] rung``). ``local`` is the distant scene rendered without shadow rays.
     ``obj``: another instance of the object (e.g. a second board) instead of the file's."""
     from catadioptric.scenes import build_object
-    from catadioptric.simulator.scene import DeviceScene, DistantScene
+    from catadioptric.simulator.rendering.scene import DeviceScene, DistantScene
 
     rung = rung or cfg.render.rung
     geometry = cfg.device
@@ -398,7 +398,7 @@ def fda_segmentation(setup: Setup, fda_scores, seed: int) -> np.ndarray:
     on the FDA score images ``fda_scores`` (l, H, W), fitted on the scored pixels; the
     background keeps -2 and mixed pixels :data:`MIXED`."""
     from catadioptric.features.evaluation import KMeansClassifier
-    from catadioptric.simulator.scene import MIXED
+    from catadioptric.simulator.rendering.scene import MIXED
     mask = setup.mask.reshape(setup.labels.shape)
     feats = np.stack([f[mask] for f in fda_scores], 1)
     clf = KMeansClassifier(len(setup.classes), seed=seed).fit(feats, setup.y)

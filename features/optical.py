@@ -1,7 +1,7 @@
 """Optical feature extraction: loadings → ± pattern pairs → rendered score images.
 
 For a loading w_k the optical score image is ``s⁺·g(L⁺) − s⁻·g(L⁻)`` (eqs. 14–16, with
-the scales of :func:`catadioptric.simulator.patterns.split_pattern`); it must equal the image-space score
+the scales of :func:`catadioptric.simulator.optics.patterns.split_pattern`); it must equal the image-space score
 ``G·w_k`` (eq. 9) up to rendering noise.
 """
 from __future__ import annotations
@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from catadioptric.simulator.errors import InputError
-from catadioptric.simulator.patterns import BasisPatterns, PatternPair, split_pattern
+from catadioptric.simulator.optics.patterns import BasisPatterns, PatternPair, split_pattern
 
 
 def pattern_pairs(loadings: np.ndarray, basis: BasisPatterns, *, prefix: str) -> list[PatternPair]:

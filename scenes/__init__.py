@@ -9,7 +9,7 @@ Every object offers the same small interface (what the application layer needs):
 - ``mitsuba_shapes()`` — ``{shape id: mi.Shape}`` with BSDFs attached;
 - ``shape_labels()`` — ``{shape id: class index}`` (shapes absent are background, not
   scored); the ground truth per pixel comes from what the camera sees
-  (:meth:`catadioptric.simulator.scene.DistantScene.pixel_labels`);
+  (:meth:`catadioptric.simulator.rendering.scene.DistantScene.pixel_labels`);
 - ``export_meshes(folder)`` — ``{shape id: (PLY path, BSDF dict)}`` for plain Mitsuba;
 - ``describe()`` — a JSON-able description for metadata.
 """

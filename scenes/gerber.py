@@ -350,7 +350,7 @@ class GerberBoard:
                 "labels": self.spec["labels"]}
 
     def export_meshes(self, folder) -> dict:
-        from catadioptric.simulator.export import write_ply
+        from catadioptric.simulator.files.export import write_ply
         out = {}
         bsdfs = self.bsdfs()
         for region, mesh in self.meshes.items():
@@ -374,7 +374,7 @@ def _fix_gerbonara_output(path: str) -> None:
     with open(path) as f:
         text = f.read()
     text = text.replace("\nG75\n", "\nG75*\n").replace("G01**", "G01*")
-    from catadioptric.simulator.io import atomic_path
+    from catadioptric.simulator.files.io import atomic_path
     with atomic_path(path, suffix=".gbr") as tmp:
         with open(tmp, "w") as f:
             f.write(text)

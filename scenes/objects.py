@@ -227,7 +227,7 @@ class MeshObjects:
                 "extent_mm": self.size_mm}
 
     def export_meshes(self, folder) -> dict:
-        from catadioptric.simulator.export import write_ply
+        from catadioptric.simulator.files.export import write_ply
         out = {}
         for o, mesh, bsdf in zip(self.spec["objects"], self.meshes, self.bsdfs()):
             path = os.path.join(folder, f"{o['name']}.ply")

@@ -252,9 +252,9 @@ class PCB:
 
     def pixel_labels(self, points) -> np.ndarray:
         """Label per pixel from (H, W, S, 2) board points of S subsamples each (e.g.
-        :meth:`catadioptric.simulator.scene.DistantScene.pixel_points`); MIXED where they disagree. This
+        :meth:`catadioptric.simulator.rendering.scene.DistantScene.pixel_points`); MIXED where they disagree. This
         is the layout's own ground truth, independent of the renderer's geometry (the
-        application uses the ray-traced :meth:`catadioptric.simulator.scene.DistantScene.pixel_labels`;
+        application uses the ray-traced :meth:`catadioptric.simulator.rendering.scene.DistantScene.pixel_labels`;
         the tests compare the two)."""
         points = np.asarray(points)
         lab = self.material_at(points[..., 0], points[..., 1])
@@ -326,7 +326,7 @@ class PCB:
         used in Mitsuba, no normals) into ``directory``; returns {material: path}."""
         import os
 
-        from catadioptric.simulator.export import write_ply
+        from catadioptric.simulator.files.export import write_ply
         s = self.params.size_mm
         paths = {}
         for name, mesh in self.meshes().items():

@@ -47,7 +47,7 @@ def _files(tmp):
     with OpenEXR.File({"type": OpenEXR.scanlineimage},
                       {"R": np.zeros((4, 4), np.float32)}) as f:
         f.write(str(tmp / "plain.exr"))
-    from catadioptric.simulator.exr import write_series
+    from catadioptric.simulator.files.exr import write_series
     _no_channels(tmp / "nochan.exr")
     write_series(tmp / "uniform.exr", np.ones((1, 4, 4), np.float32), ["uniform"],
                  metadata={"patterns": {"kind": "uniform"}})

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from catadioptric.simulator.camera import CameraModel, ProjectorModel
+from catadioptric.simulator.capture.camera import CameraModel, ProjectorModel
 
 RNG = np.random.default_rng(0)
 

@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from catadioptric.simulator.device import paraboloid_mesh, trace_phi
-from catadioptric.simulator.geometry import DeviceGeometry
+from catadioptric.simulator.optics.device import paraboloid_mesh, trace_phi
+from catadioptric.simulator.optics.geometry import DeviceGeometry
 
 GEOM = DeviceGeometry()
 

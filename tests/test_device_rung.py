@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 
 from catadioptric.scenes.pcb import PCB, PCBParams
-from catadioptric.simulator.calibration import Calibration
-from catadioptric.simulator.device import DeviceOptics, mirror_transfer
-from catadioptric.simulator.geometry import FLOAT32_EPS, DeviceGeometry
-from catadioptric.simulator.integrators import DeviceFieldIntegrator
-from catadioptric.simulator.patterns import BasisPatterns, Pattern, basis_series, uniform_pattern
-from catadioptric.simulator.render import OnePassRenderer, Renderer
+from catadioptric.simulator.optics.calibration import Calibration
+from catadioptric.simulator.optics.device import DeviceOptics, mirror_transfer
+from catadioptric.simulator.optics.geometry import FLOAT32_EPS, DeviceGeometry
+from catadioptric.simulator.rendering.integrators import DeviceFieldIntegrator
+from catadioptric.simulator.optics.patterns import BasisPatterns, Pattern, basis_series, uniform_pattern
+from catadioptric.simulator.rendering.render import OnePassRenderer, Renderer
 from catadioptric.simulator.runtime import mi
-from catadioptric.simulator.scene import DeviceScene
+from catadioptric.simulator.rendering.scene import DeviceScene
 from catadioptric.device_checks import (
     calibration_check,
     lit_side,
@@ -234,7 +234,7 @@ def test_device_field_plugin_from_a_dictionary():
     parameters, the mirror found by id, the calibration derived from the mirror's own BSDF
     when none is given — and then equal to the scene's calibration (same images, bit for
     bit). Bad parameters and scenes are refused with errors that name them."""
-    from catadioptric.simulator.integrators.props import basis_props
+    from catadioptric.simulator.rendering.integrators.props import basis_props
     scene = DeviceScene(probe_shapes(4.0), BASIS, geometry=GEOM, resolution=4, field_mm=4.0)
     given = mi.load_dict({"type": "device_field", **basis_props(BASIS),
                           **scene.light.integrator_props()})
@@ -272,7 +272,7 @@ def test_analytic_mirror_connection_equals_the_traced_one():
     occlusion tests; without the plate the same caps differ by more than 10 % (the plate's
     shadow is in the images, not below the bound). Two scattering events: the walk's
     vertices on the plate, the probe and the mirror are connected the same way."""
-    from catadioptric.simulator.integrators.props import basis_props
+    from catadioptric.simulator.rendering.integrators.props import basis_props
     T = mi.ScalarTransform4f
     basis = BasisPatterns.regular(GEOM, m=12, delta_deg=25)
     plate = {"plate": {"type": "rectangle",

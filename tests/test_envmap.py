@@ -4,10 +4,10 @@ import math
 import numpy as np
 import pytest
 
-from catadioptric.simulator.geometry import DeviceGeometry, angle_between, central_angle, direction
-from catadioptric.simulator.patterns import BasisPatterns, Pattern, fibonacci_band
+from catadioptric.simulator.optics.geometry import DeviceGeometry, angle_between, central_angle, direction
+from catadioptric.simulator.optics.patterns import BasisPatterns, Pattern, fibonacci_band
 from catadioptric.simulator.runtime import dr, mi
-from catadioptric.simulator.scene import DistantScene
+from catadioptric.simulator.rendering.scene import DistantScene
 
 GEOM = DeviceGeometry()
 BASIS = BasisPatterns.regular(GEOM)

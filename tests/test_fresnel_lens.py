@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from catadioptric.simulator.fresnel_lens import (
+from catadioptric.simulator.optics.fresnel_lens import (
     FACET,
     FLAT,
     RIM,

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from catadioptric.simulator.geometry import (
+from catadioptric.simulator.optics.geometry import (
     DeviceGeometry,
     angle_between,
     angle_to_axis,

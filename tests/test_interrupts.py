@@ -10,7 +10,7 @@ the run and what was saved; the rerun writes the bytes of an uninterrupted run. 
 inside a Dr.Jit kernel of a per-pattern render: tests/test_bad_input.py.)
 
 The moments are reached deterministically, not by timing: the test hook
-``CATADIOPTRIC_TEST_HOLD_WRITE`` (simulator/io.py) makes the writer of one named file
+``CATADIOPTRIC_TEST_HOLD_WRITE`` (simulator/files/io.py) makes the writer of one named file
 create a flag file once its temporary file is complete and wait there for the signal.
 """
 import os

@@ -4,7 +4,7 @@ import os
 import numpy as np
 import pytest
 
-from catadioptric.simulator.io import atomic_path, write_json, write_npz
+from catadioptric.simulator.files.io import atomic_path, write_json, write_npz
 
 
 def test_npz_round_trip(tmp_path):

@@ -67,10 +67,10 @@ def _layer(name: str) -> int:
 def test_the_scan_sees_the_packages():
     """The oracle for the scan itself: modules known to import each other are found."""
     assert "catadioptric.workflow" in GRAPH["catadioptric.demo_cmd"]
-    assert "catadioptric.simulator.render" in GRAPH["catadioptric.renderers"]
-    assert "catadioptric.simulator.geometry" in GRAPH["catadioptric.simulator.device"]
+    assert "catadioptric.simulator.rendering.render" in GRAPH["catadioptric.renderers"]
+    assert "catadioptric.simulator.optics.geometry" in GRAPH["catadioptric.simulator.optics.device"]
     assert len(MODULES) > 60
-    assert _layer("catadioptric.simulator.render") == 0 and _layer("catadioptric.cli") == 3
+    assert _layer("catadioptric.simulator.rendering.render") == 0 and _layer("catadioptric.cli") == 3
 
 
 def test_no_module_imports_a_higher_layer():
@@ -111,3 +111,22 @@ def test_one_renderer_factory():
                     and node.func.id in ("Renderer", "OnePassRenderer")):
                 makers.append(m)
     assert set(makers) == {"catadioptric.renderers", "catadioptric.device_checks"}, makers
+
+
+def test_the_simulator_subpackages_show_its_layers():
+    """Inside the simulator: ``optics`` (device, patterns, calibration), ``capture`` (camera
+    and projector models) and ``files`` import no other subpackage; ``rendering`` (scenes,
+    integrators, renderers) imports ``optics`` and nothing above it. The shared modules
+    (errors, checks, runtime, _llvm) import none of the subpackages."""
+    sim = "catadioptric.simulator."
+    subs = ("optics", "rendering", "capture", "files")
+
+    def sub(name):
+        rest = name[len(sim):].split(".")[0] if name.startswith(sim) else None
+        return rest if rest in subs else None
+    allowed = {"optics": set(), "capture": set(), "files": set(), "rendering": {"optics"},
+               None: set()}
+    bad = [(m, y) for m, ys in GRAPH.items() if m.startswith(sim) for y in ys
+           if sub(y) and sub(y) != sub(m) and sub(y) not in allowed[sub(m)]]
+    assert not bad, bad
+    assert {sub(m) for m in MODULES if m.startswith(sim)} == set(subs) | {None}

@@ -16,10 +16,10 @@ import pytest
 from catadioptric.features import FDA
 from catadioptric.features.optical import optical_scores, pattern_pairs
 from catadioptric.scenes.pcb import PCB, PCBParams
-from catadioptric.simulator.geometry import DeviceGeometry
-from catadioptric.simulator.patterns import BasisPatterns, basis_series
-from catadioptric.simulator.render import Renderer
-from catadioptric.simulator.scene import DistantScene
+from catadioptric.simulator.optics.geometry import DeviceGeometry
+from catadioptric.simulator.optics.patterns import BasisPatterns, basis_series
+from catadioptric.simulator.rendering.render import Renderer
+from catadioptric.simulator.rendering.scene import DistantScene
 
 FACTOR = 1.25
 

@@ -56,7 +56,7 @@ def test_the_wheel_adds_one_top_level_package(wheel, tmp_path):
     with open(os.path.join(site, "_deps.pth"), "w") as f:
         f.write(sysconfig.get_paths()["purelib"] + "\n")
     code = (
-        "import features, catadioptric.features.linear as l, catadioptric.simulator.geometry as g, "
+        "import features, catadioptric.features.linear as l, catadioptric.simulator.optics.geometry as g, "
         "catadioptric.scenes.pcb as p, importlib.util as u\n"
         "assert features.WHAT == 'unrelated', features.__file__\n"
         f"assert all(m.__file__.startswith({site!r}) for m in (l, g, p)), (l, g, p)\n"

@@ -3,8 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from catadioptric.simulator.geometry import DeviceGeometry, cap_solid_angle, central_angle
-from catadioptric.simulator.patterns import (
+from catadioptric.simulator.optics.geometry import DeviceGeometry, cap_solid_angle, central_angle
+from catadioptric.simulator.optics.patterns import (
     BasisPatterns,
     EnvmapRaster,
     Pattern,

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from catadioptric.scenes.pcb import PCB, PCBParams
-from catadioptric.simulator.geometry import DeviceGeometry
-from catadioptric.simulator.patterns import BasisPatterns, basis_series
-from catadioptric.simulator.render import OnePassRenderer, Renderer
+from catadioptric.simulator.optics.geometry import DeviceGeometry
+from catadioptric.simulator.optics.patterns import BasisPatterns, basis_series
+from catadioptric.simulator.rendering.render import OnePassRenderer, Renderer
 from catadioptric.simulator.runtime import mi
-from catadioptric.simulator.scene import DistantScene
+from catadioptric.simulator.rendering.scene import DistantScene
 
 CAPS = [0, 5, 11]
 

@@ -13,11 +13,11 @@ import math
 import numpy as np
 import pytest
 
-from catadioptric.simulator.geometry import DeviceGeometry
-from catadioptric.simulator.patterns import BasisPatterns, Pattern
-from catadioptric.simulator.render import Renderer
+from catadioptric.simulator.optics.geometry import DeviceGeometry
+from catadioptric.simulator.optics.patterns import BasisPatterns, Pattern
+from catadioptric.simulator.rendering.render import Renderer
 from catadioptric.simulator.runtime import dr, mi
-from catadioptric.simulator.scene import DistantScene
+from catadioptric.simulator.rendering.scene import DistantScene
 
 RHO = 0.5
 DISC_TOL = 0.005

@@ -156,9 +156,9 @@ def test_ray_traced_labels_match_the_layout():
     """The PCB's labels two ways: from its 2-D layout (exact, analytic) and from the camera
     rays hitting its meshes; they differ only where the meshes approximate the layout (disks
     as 48-gons): ≤ 0.2 % of the pixels."""
-    from catadioptric.simulator.geometry import DeviceGeometry
-    from catadioptric.simulator.patterns import BasisPatterns
-    from catadioptric.simulator.scene import DistantScene
+    from catadioptric.simulator.optics.geometry import DeviceGeometry
+    from catadioptric.simulator.optics.patterns import BasisPatterns
+    from catadioptric.simulator.rendering.scene import DistantScene
     pcb = PCB(PCBParams(texture_res=32))
     scene = DistantScene(pcb.mitsuba_shapes(), BasisPatterns.regular(DeviceGeometry(), m=4),
                          resolution=96, max_depth=2)
@@ -171,9 +171,9 @@ def test_gerber_round_trip(tmp_path):
     """The built-in board written out as Gerber (gerbonara) reads back to the same labels:
     every pixel that is pure in both has the same class."""
     from catadioptric.scenes import build_object, normalise_object
-    from catadioptric.simulator.geometry import DeviceGeometry
-    from catadioptric.simulator.patterns import BasisPatterns
-    from catadioptric.simulator.scene import DistantScene
+    from catadioptric.simulator.optics.geometry import DeviceGeometry
+    from catadioptric.simulator.optics.patterns import BasisPatterns
+    from catadioptric.simulator.rendering.scene import DistantScene
     pcb = PCB(PCBParams(texture_res=32))
     paths = gerber.write_pcb(pcb, str(tmp_path))
     board = build_object(normalise_object("gerber", gerber.scene_table(paths, pcb),
@@ -279,7 +279,7 @@ def test_fit_and_score_round_trip(tmp_path):
     assert set(ev["recall"]["linear"]) == {"left", "right"}
     # two paints that differ in colour: the one FDA score separates them
     assert ev["accuracy"]["linear"] > 0.9 and ev["accuracy"]["kmeans"] > 0.9, ev
-    from catadioptric.simulator.exr import series_matrix
+    from catadioptric.simulator.files.exr import series_matrix
     G, y, _ = series_matrix(series)
     # the sides against an oracle: the class means of G·w computed here
     gw = G @ np.array(fit["weights"][0])
@@ -306,7 +306,7 @@ def test_fit_and_score_round_trip(tmp_path):
         sj = json.loads((out / "scores.json").read_text())
         assert sj["sides"][0]["positive"] == side["positive"], sj
         assert sj["accuracy"]["linear"] > 0.9
-        from catadioptric.simulator.exr import read_series
+        from catadioptric.simulator.files.exr import read_series
         img, names, _, _ = read_series(out / "scores.exr")
         assert names == ["fda_1"]
         scores.append(img[0])

@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from catadioptric.simulator.exr import SeriesFileError, read_series, series_matrix, write_series
+from catadioptric.simulator.files.exr import SeriesFileError, read_series, series_matrix, write_series
 from clirun import run_cli, run_subprocess
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -127,7 +127,7 @@ def test_camera_settings_are_not_part_of_the_resume_key(tmp_path):
 
 def test_same_command_same_bytes(tmp_path):
     """Two identical renders give byte-identical files (one pass and per pattern; the
-    light tracer is the one exception, see catadioptric.simulator.render): one in this
+    light tracer is the one exception, see catadioptric.simulator.rendering.render): one in this
     process, after whatever the suite rendered before (kernels cached in memory, other
     scenes loaded), one in a fresh interpreter."""
     for extra in (["--patterns", "basis:12", "--delta", "25"],
@@ -208,8 +208,8 @@ def test_export_opens_in_plain_mitsuba(tmp_path):
     """The exported XML loads with mi.load_file and renders what the in-memory scene renders."""
     from catadioptric.config import load_scene_config
     from catadioptric.workflow import build_setup
-    from catadioptric.simulator.patterns import uniform_pattern
-    from catadioptric.simulator.render import Renderer
+    from catadioptric.simulator.optics.patterns import uniform_pattern
+    from catadioptric.simulator.rendering.render import Renderer
     from catadioptric.simulator.runtime import mi
 
     toml = tmp_path / "s.toml"
@@ -243,7 +243,7 @@ def test_camera_flags_quantise_the_series(tmp_path):
 
 
 def test_parts_folder_without_manifest_is_fresh(tmp_path):
-    from catadioptric.simulator.series import ResumeMismatchError, SeriesParts
+    from catadioptric.simulator.files.series import ResumeMismatchError, SeriesParts
     folder = tmp_path / "x.exr.parts"
     folder.mkdir()  # a run that died between mkdir and the manifest
     parts = SeriesParts(str(folder), {"a": 1})

@@ -121,7 +121,7 @@ def test_scene_config_is_typed_and_changed_only_by_validated_copies(tmp_path):
     import dataclasses
 
     from catadioptric.config import RenderSettings, SceneConfig
-    from catadioptric.simulator.geometry import DeviceGeometry
+    from catadioptric.simulator.optics.geometry import DeviceGeometry
     p = tmp_path / "s.toml"
     p.write_text("[device]\nfocal_length_mm = 40.0\n[render]\nspp = 8\n")
     cfg = load_scene_config(str(p))

@@ -13,7 +13,7 @@ from catadioptric.stability.config import StabilityConfig
 from catadioptric.stability.fda import map_clustering, map_fda
 from catadioptric.stability.projector import map_projector
 from catadioptric.stability.rendered import crossing, holdout_accuracy, render_scene
-from catadioptric.simulator.capture import Sensor, capture, predicted_variance
+from catadioptric.simulator.capture.budget import Sensor, capture, predicted_variance
 from clirun import run_cli
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -127,8 +127,8 @@ def test_fda_conditioning_and_clustering(rendered):
 def test_basis_coverage_and_truncation():
     """(f) coverage grows with δ; cos²θ is reproduced better by larger caps (the span of
     non-overlapping narrow caps leaves most of the band at zero)."""
-    from catadioptric.simulator.geometry import DeviceGeometry
-    from catadioptric.simulator.patterns import BasisPatterns
+    from catadioptric.simulator.optics.geometry import DeviceGeometry
+    from catadioptric.simulator.optics.patterns import BasisPatterns
     g = DeviceGeometry()
     narrow, wide = (BasisPatterns.regular(g, m=60, delta_deg=d) for d in (10.0, 30.0))
     assert band_coverage(narrow) < 0.3 < band_coverage(wide)

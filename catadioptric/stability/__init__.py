@@ -5,7 +5,7 @@ than one point of its best accuracy, or where optical ≠ image-space beyond noi
 
 a. :func:`.camera.map_camera` — camera noise (read noise × full well) at a fixed budget: score SNR
    and accuracy, optical (noisy ± captures) against image-space (noisy basis captures, then
-   G·w): the multiplexing gain, against the prediction of :mod:`catadioptric.simulator.capture`;
+   G·w): the multiplexing gain, against the prediction of :mod:`catadioptric.simulator.capture.budget`;
 b. :func:`.projector.map_projector` — projector bit depth and a gamma mismatch: optical-score error and
    accuracy;
 c. :func:`.device.map_device` — object size and displacement from F on the device rung for three f

@@ -6,14 +6,14 @@ import math
 import numpy as np
 
 from catadioptric.features.evaluation import cross_validated_accuracy
-from catadioptric.simulator.patterns import uniform_pattern
+from catadioptric.simulator.optics.patterns import uniform_pattern
 
 from .config import StabilityConfig
 
 
 def band_coverage(basis, n: int = 20000) -> float:
     """Fraction of the band's solid angle inside at least one cap."""
-    from catadioptric.simulator.patterns import fibonacci_band
+    from catadioptric.simulator.optics.patterns import fibonacci_band
     th, ph = fibonacci_band(n, basis.theta_min, basis.theta_max)
     return float(np.mean(basis.membership(th, ph).any(-1)))
 
@@ -27,7 +27,7 @@ SMOOTH_PATTERNS = {
 def truncation_error(basis, pattern, n: int = 20000) -> float:
     """Relative RMS (over solid angle) of the best approximation of a pattern by the caps
     (least squares over the band)."""
-    from catadioptric.simulator.patterns import fibonacci_band
+    from catadioptric.simulator.optics.patterns import fibonacci_band
     th, ph = fibonacci_band(n, basis.theta_min, basis.theta_max)
     A = basis.membership(th, ph).astype(float)
     L = pattern(th, ph)

@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from catadioptric.simulator.capture import Sensor, capture, exposures, predicted_variance
+from catadioptric.simulator.capture.budget import Sensor, capture, exposures, predicted_variance
 
 from .config import StabilityConfig
 from .rendered import Rendered, crossing, holdout_accuracy, mean_se

@@ -20,7 +20,7 @@ def map_device(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
     pixels at d see)."""
     from ..renderers import Renderers
     from ..workflow import DemoSettings, build_setup
-    from catadioptric.simulator.device import scaled_optics
+    from catadioptric.simulator.optics.device import scaled_optics
     res = sc.device_resolution
     base = cfg_scene.replace(where="stability map c", camera={"resolution": res})
     s = DemoSettings.from_scene(cfg_scene, seed=sc.seed, fda_shrinkage=sc.fda_shrinkage)

@@ -15,7 +15,7 @@ def projected_weights(w_part, scale, projector) -> np.ndarray:
 
 def map_projector(rd: Rendered, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
     """(b): optical-score error and accuracy against projector bits and gamma mismatch."""
-    from catadioptric.simulator.camera import ProjectorModel
+    from catadioptric.simulator.capture.camera import ProjectorModel
 
     def scores(projector):
         out = []

@@ -10,7 +10,7 @@ import numpy as np
 from catadioptric.features import FDA, PCA
 from catadioptric.features.evaluation import KMeansClassifier
 from catadioptric.features.optical import pattern_pairs
-from catadioptric.simulator.patterns import uniform_pattern
+from catadioptric.simulator.optics.patterns import uniform_pattern
 
 from .config import StabilityConfig
 

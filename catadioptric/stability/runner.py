@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from catadioptric.simulator.capture import Sensor, exposures, predicted_variance
+from catadioptric.simulator.capture.budget import Sensor, exposures, predicted_variance
 
 from .basis import map_basis
 from .camera import map_camera, map_cancellation

@@ -20,7 +20,7 @@ from .spec import grid_points, point_config, point_key, random_points
 def evaluate_point(spec, values, cache_dir: str | None = None) -> dict:
     """Compute one point's objectives (a pure function of its configuration); with
     ``cache_dir``, the result is written there atomically under its key."""
-    from catadioptric.simulator.io import write_json
+    from catadioptric.simulator.files.io import write_json
     t0 = time.perf_counter()
     row = {"point": values, "status": "ok"}
     try:

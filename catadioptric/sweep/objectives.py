@@ -13,7 +13,7 @@ OBJECTIVE_DEFAULTS = {"radius_mm": 10.0, "spp": 64, "field_resolution": 32, "see
 
 
 def _geometry_optics(cfg):
-    from catadioptric.simulator.device import scaled_optics
+    from catadioptric.simulator.optics.device import scaled_optics
     g, optics = cfg.device, cfg.optics
     if "lens_radius_mm" not in cfg.given("optics") and optics.lens_radius_mm < g.rim_radius_mm:
         optics = scaled_optics(optics, g)  # a lens that covers the rim, same field of view
@@ -72,7 +72,7 @@ def obj_basis(cfg, s):
 def obj_accuracy(cfg, s):
     """Cross-validated accuracy (5 folds) of uniform light, FDA (all discriminants), PCA
     (3), forward selection (4 images), with the series' time and worst-class noise."""
-    from catadioptric.simulator.patterns import uniform_pattern
+    from catadioptric.simulator.optics.patterns import uniform_pattern
 
     from ..outputs import se
     from ..renderers import Renderers

@@ -10,7 +10,7 @@ from .charts import charts
 def write_results(out: str, spec, result) -> dict:
     import csv
 
-    from catadioptric.simulator.io import atomic_path, write_json
+    from catadioptric.simulator.files.io import atomic_path, write_json
     keys = list(spec["axes"])
     objs = []
     for o in spec["objectives"]:

@@ -131,7 +131,7 @@ def point_config(spec, values: dict):
     (:class:`catadioptric.config.SceneConfig`). The lens follows the mirror — radius 1.05 ×
     rim, focal length 3 × rim, the default's ratios (as ``validate-geometry`` does for
     other f) — unless the lens keys are given."""
-    from catadioptric.simulator.device import scaled_optics
+    from catadioptric.simulator.optics.device import scaled_optics
 
     cfg = spec["base_config"]
     sections, pcb = {}, {}

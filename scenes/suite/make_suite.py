@@ -21,7 +21,7 @@ GERBER = os.path.join(HERE, "gerber")
 
 
 def _ply(name, vertices, faces):
-    from catadioptric.simulator.export import write_ply
+    from catadioptric.simulator.files.export import write_ply
     os.makedirs(MESHES, exist_ok=True)
     write_ply(os.path.join(MESHES, name), np.asarray(vertices, float), np.asarray(faces, int))
     return f"meshes/{name}"
@@ -358,7 +358,7 @@ copper = ""
 
 
 def main():
-    from catadioptric.simulator.geometry import DeviceGeometry
+    from catadioptric.simulator.optics.geometry import DeviceGeometry
     theta_min = DeviceGeometry().theta_min_deg
     files = {"two_paints.toml": two_paints(theta_min), "brushed_aluminium.toml": brushed(),
              "scratched_part.toml": scratched(), "pcb.toml": pcb(),

@@ -1,5 +1,5 @@
 """Sample streams keyed by the *global* sample index, and the sampling helpers every
-integrator of :mod:`catadioptric.simulator.integrators` shares.
+integrator of :mod:`catadioptric.simulator.rendering.integrators` shares.
 
 Random numbers
 --------------
@@ -30,8 +30,8 @@ from __future__ import annotations
 import math
 import zlib
 
-from ..errors import InputError
-from ..runtime import dr, mi
+from ...errors import InputError
+from ...runtime import dr, mi
 
 STRATIFIED_SAMPLERS = ("StratifiedSampler", "MultijitterSampler", "OrthogonalSampler",
                        "LowDiscrepancySampler")
@@ -144,7 +144,7 @@ class SampleStream:
 def make_stream_sampler():
     """A ``mi.Sampler`` that draws from a :class:`SampleStream`: it lets Mitsuba's own C++
     integrators (``direct``, ``path``) take the layer's global-index samples. Registered as
-    ``catadioptric_stream``; :class:`catadioptric.simulator.integrators.deterministic` sets its stream."""
+    ``catadioptric_stream``; :class:`catadioptric.simulator.rendering.integrators.deterministic` sets its stream."""
 
     class StreamSampler(mi.Sampler):
         def __init__(self, props=None):

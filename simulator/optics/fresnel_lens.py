@@ -65,7 +65,7 @@ import time
 import numpy as np
 import trimesh
 
-from .errors import InputError
+from ..errors import InputError
 
 #: face kinds in ``mesh.metadata["face_kind"]``
 FLAT, FACET, WALL, RIM = 0, 1, 2, 3
@@ -212,7 +212,7 @@ def lens_shape(mesh: trimesh.Trimesh | None = None, **lens_kwargs):
     ``int_ior`` = the design's PMMA index, ``ext_ior`` = 1.0; face normals only (flat facets).
     Pass a mesh from :func:`fresnel_lens_mesh` or its keyword parameters, not both.
     """
-    from .runtime import mi
+    from ..runtime import mi
     if mesh is None:
         mesh = fresnel_lens_mesh(**lens_kwargs)
     elif lens_kwargs:
@@ -330,7 +330,7 @@ def trace_lens(mesh: trimesh.Trimesh | None = None, *, n_rays: int = 20000,
     (entrance: 0.9241, 0.9119), independent of p and N. Times (p = 0.5 mm, N = 256): mesh
     0.07 s, Mitsuba scene (BVH) 0.4 s, trace 1.1 s; at N = 2048: 0.9 s, 3.2 s, 1.4 s.
     """
-    from .runtime import mi
+    from ..runtime import mi
     if not (isinstance(n_rays, int) and n_rays >= 1):
         raise InputError(f"n_rays must be a positive integer, got {n_rays!r}")
     if not (isinstance(max_interactions, int) and max_interactions >= 2):

@@ -6,15 +6,15 @@ ray from the focal point leaves parallel to the optical axis: this is what the d
 Fresnel lens is meant to do for the projector at its focal point (design notes,
 "Fresnel lens"). The lens is centred on the world z axis and its plane must be
 perpendicular to it; it is non-absorbing and has no Fresnel reflection (the faceted mesh
-in :mod:`catadioptric.simulator.fresnel_lens` measures what this hides). Radiance along a ray is
+in :mod:`catadioptric.simulator.optics.fresnel_lens` measures what this hides). Radiance along a ray is
 unchanged (weight 1): an ideal lens conserves étendue.
 
 Registered under ``ideal_lens``, not ``thinlens``, which is Mitsuba's thin-lens *sensor*.
 """
 from __future__ import annotations
 
-from .errors import InputError
-from .runtime import dr, mi
+from ..errors import InputError
+from ..runtime import dr, mi
 
 PLUGIN = "ideal_lens"
 

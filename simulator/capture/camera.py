@@ -11,7 +11,7 @@ import dataclasses
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 
 
 @dataclasses.dataclass(frozen=True)

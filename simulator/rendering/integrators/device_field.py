@@ -51,7 +51,7 @@ distant rung (calibrated unit radiance arrives at F as 1).
    - Id of the mirror shape in the scene. (Default: ``mirror``)
  * - calibration_theta_deg, calibration_factor, beam_irradiance
    - string, |float|
-   - The calibration c(θ) on a grid of θ and E⊥ (:mod:`catadioptric.simulator.calibration`). (Default:
+   - The calibration c(θ) on a grid of θ and E⊥ (:mod:`catadioptric.simulator.optics.calibration`). (Default:
      derived from the scene's mirror BSDF)
  * - mirror_scatters
    - |int|
@@ -98,10 +98,10 @@ import math
 
 import numpy as np
 
-from ..device import DeviceOptics
-from ..errors import InputError
-from ..geometry import DeviceGeometry, cap_disk
-from ..runtime import dr, mi
+from ...optics.device import DeviceOptics
+from ...errors import InputError
+from ...optics.geometry import DeviceGeometry, cap_disk
+from ...runtime import dr, mi
 from . import props as P
 from .base import CameraPassIntegrator, register
 from .sampling import disk_sample
@@ -239,7 +239,7 @@ class _DeviceIntegrator(CameraPassIntegrator):
     def calibration_of(self, scene):
         """(θ grid [rad], c(θ), E⊥): given, or derived from the mirror's BSDF."""
         if self.calibration is None:
-            from ..calibration import Calibration
+            from ...optics.calibration import Calibration
             g = DeviceGeometry(focal_length_mm=self.f, hole_radius_mm=self.hole,
                                rim_radius_mm=self.rim)
             cal = Calibration.derive(g, bsdf=self.mirror_of(scene).bsdf())

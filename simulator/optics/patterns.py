@@ -25,7 +25,7 @@ import math
 import numpy as np
 import scipy.sparse as sp
 
-from .errors import InputError
+from ..errors import InputError
 from .geometry import DeviceGeometry, direction
 
 DEFAULT_M = 60

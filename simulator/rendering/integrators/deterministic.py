@@ -26,8 +26,8 @@ dimensions), which is slower. ``direct`` has no loop.
 """
 from __future__ import annotations
 
-from ..errors import InputError
-from ..runtime import dr, mi
+from ...errors import InputError
+from ...runtime import dr, mi
 from . import props as P
 from .base import CameraPassIntegrator, register
 from .sampling import make_stream_sampler

@@ -1,7 +1,7 @@
 """Radiometric calibration of the device: the projector image that makes L(ω) arrive at F.
 
 The radiance reaching the object point F from ω is L(ω) = K(θ)·E⊥·T(Φ(ω))
-(:func:`catadioptric.simulator.device.mirror_transfer`: mirror reflectance at incidence θ/2 and the GGX
+(:func:`catadioptric.simulator.optics.device.mirror_transfer`: mirror reflectance at incidence θ/2 and the GGX
 lobe's peak; the ideal lens transmits everything; the projector's pixel-to-ray mapping is
 exact; the faceted lens adds its transmittance, :func:`lens_transmittance`). K grows with θ (≈ 1/cos(θ/2): +41 % from the axis to the horizon), so a flat
 projector image does not give a flat L. The calibration, like the paper's colorimeter
@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from .device import DeviceOptics, mirror_transfer
-from .errors import InputError
+from ..errors import InputError
 from .geometry import DeviceGeometry
 
 
@@ -82,7 +82,7 @@ def lens_transmittance(geometry: DeviceGeometry, optics: DeviceOptics, theta, *,
     """Power transmittance of the faceted Fresnel lens for the ray that reaches the mirror
     at Φ(θ): two Fresnel interfaces times the fraction of rays that leave through their
     facet (not a draft wall), traced through the lens mesh in bins of radius
-    (:func:`catadioptric.simulator.fresnel_lens.trace_lens`). 1 for the ideal lens."""
+    (:func:`catadioptric.simulator.optics.fresnel_lens.trace_lens`). 1 for the ideal lens."""
     theta = np.asarray(theta, dtype=float)
     if optics.lens == "ideal":
         return np.ones_like(theta)

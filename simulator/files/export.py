@@ -12,7 +12,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 from .io import atomic_path
 
 #: plugin type → XML element (category)

@@ -13,7 +13,7 @@ import os
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 from .io import _jsonable, atomic_path
 
 META_KEY = "catadioptric"

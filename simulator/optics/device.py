@@ -4,7 +4,7 @@
 Fresnel lens (focal length, plane, radius, ideal or faceted), the mirror's GGX roughness and
 metal, the projector's resolution (its field of view follows from the lens), and the camera
 distance. :func:`mirror_transfer` is the device's radiometric transfer at F, derived from the
-mirror BSDF itself (``catadioptric.simulator.calibration`` turns it into a calibration).
+mirror BSDF itself (``catadioptric.simulator.optics.calibration`` turns it into a calibration).
 
 The mirror ``z = f − r²/(4f)`` for r in [r_hole, r_rim] is tessellated on rings × segments
 with *analytic* vertex normals ``n ∝ −(x/2f, y/2f, 1)`` (pointing toward F, the reflecting
@@ -18,9 +18,9 @@ import math
 
 import numpy as np
 
-from . import checks as ck
-from .checks import check_fields
-from .errors import InputError
+from .. import checks as ck
+from ..checks import check_fields
+from ..errors import InputError
 from .geometry import DeviceGeometry, angle_between, direction
 
 LENS_KINDS = ("ideal", "faceted")
@@ -55,8 +55,8 @@ class DeviceOptics:
     lens_radius_mm:
         Clear radius of the lens [mm]; must cover the rim radius.
     lens:
-        ``"ideal"`` (thin lens, :mod:`catadioptric.simulator.lens`) or ``"faceted"`` (PMMA Fresnel mesh,
-        :mod:`catadioptric.simulator.fresnel_lens`).
+        ``"ideal"`` (thin lens, :mod:`catadioptric.simulator.optics.lens`) or ``"faceted"`` (PMMA Fresnel mesh,
+        :mod:`catadioptric.simulator.optics.fresnel_lens`).
     lens_pitch_mm:
         Groove pitch of the faceted lens [mm].
     mirror_alpha:
@@ -169,7 +169,7 @@ def paraboloid_mesh(geometry: DeviceGeometry, *, rings: int = 160, segments: int
 def mirror_shape(geometry: DeviceGeometry, *, rings: int = 160, segments: int = 256,
                  bsdf: dict | None = None):
     """The mirror as a Mitsuba mesh (``mi.Mesh``) with its analytic vertex normals."""
-    from .runtime import mi
+    from ..runtime import mi
     mesh = paraboloid_mesh(geometry, rings=rings, segments=segments)
     v = np.asarray(mesh.vertices, np.float32)
     fcs = np.asarray(mesh.faces, np.uint32)
@@ -193,7 +193,7 @@ def trace_phi(geometry: DeviceGeometry, *, n_rays: int = 20000, theta_max_deg: f
     compared with Φ⁻¹(ρ, φ) = (2·atan(ρ/2f), φ) (eq. 5). Also returns how far the reflected
     rays pass from F [mm]. Returns arrays ``theta`` [rad], ``error_deg``, ``miss_mm``.
     """
-    from .runtime import mi
+    from ..runtime import mi
     rng = np.random.default_rng(seed)
     th = rng.uniform(geometry.theta_min + 1e-6, math.radians(theta_max_deg), n_rays)
     ph = rng.uniform(0, 2 * math.pi, n_rays)
@@ -231,7 +231,7 @@ def mirror_transfer(geometry: DeviceGeometry, optics: DeviceOptics | None, theta
     the transfer the renderers see, Fresnel term and shadowing included. ``bsdf``: a
     mirror ``mi.BSDF`` to use instead of ``optics.mirror_bsdf()``.
     """
-    from .runtime import dr, mi
+    from ..runtime import dr, mi
     th = np.atleast_1d(np.asarray(theta, dtype=np.float64))
     f = geometry.focal_length_mm
     rho = 2 * f * np.tan(th / 2)

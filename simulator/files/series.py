@@ -18,7 +18,7 @@ import shutil
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 from .io import atomic_path, remove_stale_temps, write_json
 
 
@@ -34,7 +34,7 @@ class SeriesParts:
     """The on-disk store of finished pattern images of one job."""
 
     def __init__(self, folder: str, job: dict):
-        from . import __version__
+        from .. import __version__
         job = {**job, "catadioptric": __version__}  # parts of another version are not reused
         self.folder = folder
         self.digest = job_digest(job)

@@ -55,7 +55,7 @@ from __future__ import annotations
 
 import math
 
-from ..runtime import dr, mi
+from ...runtime import dr, mi
 from . import props as P
 from .base import CameraPassIntegrator, register
 from .sampling import cap_chord_pdf, chord_sample_cap, power_heuristic

@@ -20,15 +20,15 @@ import dataclasses
 
 import numpy as np
 
-from .errors import InputError
-from .patterns import (
+from ..errors import InputError
+from ..optics.patterns import (
     ENVMAP_TO_WORLD,
     BasisPatterns,
     EnvmapRaster,
     Pattern,
     uniform_pattern,
 )
-from .runtime import dr, mi
+from ..runtime import dr, mi
 
 
 # ---------------------------------------------------------------------------------------
@@ -51,16 +51,16 @@ class DeviceLight:
     with id ``mirror_id``, calibrated by ``calibration``."""
 
     basis: BasisPatterns
-    geometry: object  # catadioptric.simulator.geometry.DeviceGeometry
-    optics: object  # catadioptric.simulator.device.DeviceOptics
-    calibration: object  # catadioptric.simulator.calibration.Calibration
+    geometry: object  # catadioptric.simulator.optics.geometry.DeviceGeometry
+    optics: object  # catadioptric.simulator.optics.device.DeviceOptics
+    calibration: object  # catadioptric.simulator.optics.calibration.Calibration
     lens: str  # "ideal", "faceted", or "none" (the collimated rung)
     direct_only: bool  # the object's own light is direct (max_depth 2)
     projector: object = None
     mirror_id: str = "mirror"
 
     def camera_side_problem(self) -> str | None:
-        """Why the camera-side transport (:mod:`catadioptric.simulator.integrators.device_field`) does
+        """Why the camera-side transport (:mod:`catadioptric.simulator.rendering.integrators.device_field`) does
         not apply, or None where it does."""
         if self.lens == "faceted":
             return ("the camera-side device renderer assumes the ideal lens; the faceted lens "
@@ -204,7 +204,7 @@ class DistantScene(_SceneWrapper):
         Width of the lat-long envmap bitmap [texels]; height is width/2 + 1.
     max_depth:
         Path depth of the scene's own ``path`` integrator (2 = direct light only, 3 = one
-        interreflection); :class:`catadioptric.simulator.render.Renderer` may use another integrator.
+        interreflection); :class:`catadioptric.simulator.rendering.render.Renderer` may use another integrator.
     sampler:
         Mitsuba sampler; ``multijitter`` (stratified) gave 3–5× less noise than
         ``independent`` at equal spp on the PCB under cap patterns.
@@ -221,7 +221,7 @@ class DistantScene(_SceneWrapper):
         self.field_mm = float(field_mm)
         self.max_depth = max_depth
         self.sampler = sampler
-        self.projector = projector  # catadioptric.simulator.camera.ProjectorModel or None (ideal)
+        self.projector = projector  # catadioptric.simulator.capture.camera.ProjectorModel or None (ideal)
         self.raster = EnvmapRaster(basis, width=envmap_width)
         half = 0.5 * self.field_mm
         to_world = (mi.ScalarTransform4f().look_at(origin=[0, 0, 100.0], target=[0, 0, 0],
@@ -271,7 +271,7 @@ class DistantScene(_SceneWrapper):
         self.pattern = pattern
 
     def export_dict(self, shapes: dict) -> dict:
-        """The scene as a plain dictionary (for :func:`catadioptric.simulator.export.write_scene_xml`):
+        """The scene as a plain dictionary (for :func:`catadioptric.simulator.files.export.write_scene_xml`):
         camera, integrator and the envmap of the current pattern, plus ``shapes`` (which must
         be file-based, e.g. ``ply``)."""
         d = dict(self._base)
@@ -298,8 +298,8 @@ class DeviceScene(_SceneWrapper):
     basis:
         The basis patterns that :meth:`set_pattern` rasterises into the projector image.
     geometry, optics:
-        :class:`catadioptric.simulator.geometry.DeviceGeometry` (Φ, hole, rim) and
-        :class:`catadioptric.simulator.device.DeviceOptics` (lens, mirror roughness, projector, camera).
+        :class:`catadioptric.simulator.optics.geometry.DeviceGeometry` (Φ, hole, rim) and
+        :class:`catadioptric.simulator.optics.device.DeviceOptics` (lens, mirror roughness, projector, camera).
     rung:
         ``"device"``: ``projector`` emitter at the lens's focal point + lens (ideal thin lens
         or faceted PMMA mesh); ``"collimated"``: a ``directionalarea`` emitter in the lens
@@ -307,7 +307,7 @@ class DeviceScene(_SceneWrapper):
         produces: the two agree in expectation; the projector importance-samples its bright
         pixels, ``directionalarea`` samples its area uniformly).
     calibration:
-        :class:`catadioptric.simulator.calibration.Calibration`; default: derived from the mirror BSDF.
+        :class:`catadioptric.simulator.optics.calibration.Calibration`; default: derived from the mirror BSDF.
         The projector image of a pattern is ``L(Φ⁻¹(p))·c(θ(p))`` with the beam irradiance
         E⊥ = 1/K(θ_min), so that L arrives at F.
     resolution, field_mm:
@@ -319,7 +319,7 @@ class DeviceScene(_SceneWrapper):
         scatters on top (the rough concave mirror re-scatters its own light: +3.3 % on the
         outer ring at α = 0.2).
     projector:
-        :class:`catadioptric.simulator.camera.ProjectorModel` (gamma, quantisation) or ``None`` (ideal).
+        :class:`catadioptric.simulator.capture.camera.ProjectorModel` (gamma, quantisation) or ``None`` (ideal).
     sampler:
         Mitsuba sampler of the sensor. ``multijitter`` (stratified; the default, as for
         :class:`DistantScene`): the camera-side integrators stratify every dimension of a
@@ -340,10 +340,10 @@ class DeviceScene(_SceneWrapper):
         import dataclasses
         import math
 
-        from . import lens as lens_plugin
-        from .calibration import Calibration
-        from .device import DeviceOptics, mirror_shape
-        from .patterns import ProjectorRaster
+        from ..optics import lens as lens_plugin
+        from ..optics.calibration import Calibration
+        from ..optics.device import DeviceOptics, mirror_shape
+        from ..optics.patterns import ProjectorRaster
 
         _check_common(resolution, field_mm, max_depth)
         if rung not in ("device", "collimated"):
@@ -405,7 +405,7 @@ class DeviceScene(_SceneWrapper):
                              @ mi.ScalarTransform4f().scale(optics.lens_radius_mm),
                              "bsdf": {"type": lens_plugin.PLUGIN, "focal_length": fl}}
             else:
-                from .fresnel_lens import fresnel_lens_mesh, lens_shape
+                from ..optics.fresnel_lens import fresnel_lens_mesh, lens_shape
                 d["lens"] = lens_shape(fresnel_lens_mesh(
                     focal_length_mm=fl, radius_mm=optics.lens_radius_mm,
                     pitch_mm=optics.lens_pitch_mm, z_mm=zl))

@@ -1,8 +1,8 @@
 """Reading the integrators' plugin parameters (``mi.Properties``) with clear errors, and the
-basis of caps they share (:class:`catadioptric.simulator.patterns.BasisPatterns`).
+basis of caps they share (:class:`catadioptric.simulator.optics.patterns.BasisPatterns`).
 
 A basis is given either *regularly* — ``m``, ``delta_deg`` and the band ``theta_min_deg`` /
-``theta_max_deg`` (rings of equal solid angle, :func:`catadioptric.simulator.patterns.ring_directions`) —
+``theta_max_deg`` (rings of equal solid angle, :func:`catadioptric.simulator.optics.patterns.ring_directions`) —
 or *explicitly*: ``theta_deg`` and ``phi_deg`` (the cap centres: ``mi.Float`` arrays, or
 strings of numbers, which keep float64 exactly: :func:`floats`) with
 ``delta_deg`` and the band. :func:`basis_props` writes the explicit form of any basis.
@@ -13,8 +13,8 @@ import math
 
 import numpy as np
 
-from ..errors import InputError
-from ..patterns import BasisPatterns, ring_directions
+from ...errors import InputError
+from ...optics.patterns import BasisPatterns, ring_directions
 
 
 def get(props, key, default, kind, *, plugin: str, check=None, what: str = ""):

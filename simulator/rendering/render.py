@@ -1,8 +1,8 @@
 """Rendering: images of a scene under patterns, and illumination series (eq. 9).
 
-Two front-ends over the integrator layer (:mod:`catadioptric.simulator.integrators`), each choosing from
-the scene's typed :attr:`light` (:class:`catadioptric.simulator.scene.DistantLight` or
-:class:`catadioptric.simulator.scene.DeviceLight`) what renders it:
+Two front-ends over the integrator layer (:mod:`catadioptric.simulator.rendering.integrators`), each choosing from
+the scene's typed :attr:`light` (:class:`catadioptric.simulator.rendering.scene.DistantLight` or
+:class:`catadioptric.simulator.rendering.scene.DeviceLight`) what renders it:
 
 - :class:`Renderer` — one image per pattern, the pattern swapped through ``mi.traverse``:
   on the distant rung Mitsuba's ``direct`` (``emitter_samples`` light samples per camera
@@ -17,7 +17,7 @@ Images are radiance at the camera [W/(sr·m²)], relative (a pattern value 1 is 
 projector's full calibrated output): linear response, no noise, no tone mapping.
 
 Determinism: every camera-side render is bitwise reproducible for a given seed (global
-sample index streams, ordered pixel sums; :mod:`catadioptric.simulator.integrators.base`). A pattern's
+sample index streams, ordered pixel sums; :mod:`catadioptric.simulator.rendering.integrators.base`). A pattern's
 seed is derived from ``(seed, pattern name)``, so a pattern rendered twice gives the same
 image and different patterns get independent noise. The light tracer is the exception: it
 splats into the film with atomic adds, so its last bits follow thread timing (two renders
@@ -33,9 +33,9 @@ from typing import Callable, Sequence
 import numpy as np
 
 from . import integrators  # noqa: F401  (registers the plugins)
-from .errors import InputError
-from .patterns import Pattern
-from .runtime import dr, mi
+from ..errors import InputError
+from ..optics.patterns import Pattern
+from ..runtime import dr, mi
 from .scene import DeviceLight, DistantLight
 
 
@@ -73,7 +73,7 @@ class Renderer:
     Parameters
     ----------
     scene:
-        :class:`catadioptric.simulator.scene.DistantScene` or :class:`catadioptric.simulator.scene.DeviceScene`.
+        :class:`catadioptric.simulator.rendering.scene.DistantScene` or :class:`catadioptric.simulator.rendering.scene.DeviceScene`.
     spp:
         Camera samples per pixel (>= 1); for the light tracer, light paths per pixel.
     seed:
@@ -82,7 +82,7 @@ class Renderer:
         Light samples per camera sample. Distant rung: ``None`` renders with Mitsuba's
         ``path`` (``max_depth`` of the scene), an integer N with ``direct`` (N emitter
         samples and one BSDF sample, combined by MIS; ``path`` runs with evaluated loops under
-        a stratified sampler, :mod:`catadioptric.simulator.integrators.deterministic`): light sampling
+        a stratified sampler, :mod:`catadioptric.simulator.rendering.integrators.deterministic`): light sampling
         dominates the noise
         under cap patterns, so N > 1 buys noise more cheaply than spp (≈ 2× at equal noise
         on the PCB). Interreflection on the PCB is ≤ 0.6 % of the substrate's radiance under
@@ -261,7 +261,7 @@ class OnePassRenderer:
     def render_basis(self, *, parts=None, progress: Callable[[int], None] | None = None,
                      rows_per_part: int | None = None) -> np.ndarray:
         """The m basis images, (m, H, W) float32 [W/(sr·m²)] per unit (calibrated) cap
-        radiance. With ``parts`` (:class:`catadioptric.simulator.series.SeriesParts`) every block of rows
+        radiance. With ``parts`` (:class:`catadioptric.simulator.files.series.SeriesParts`) every block of rows
         is saved when done and loaded instead of rendered when already there (resume);
         ``progress(rows)`` after each block."""
         t0 = time.perf_counter()

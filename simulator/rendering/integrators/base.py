@@ -33,8 +33,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from ..errors import InputError
-from ..runtime import dr, mi
+from ...errors import InputError
+from ...runtime import dr, mi
 from .sampling import SampleStream, sampler_kind
 
 #: Default camera samples per block.
