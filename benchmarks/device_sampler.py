@@ -2,11 +2,16 @@
 ``device_field`` as it was (issue: the device as the default).
 
 The 60-image basis series of the default board on the default device at 128² (``--res``),
-``device_field`` in one pass with 2 scattering events (the scene file's default), in three
+``device_field`` in one pass with 2 scattering events (the scene file's default), in four
 configurations at several spp, two seeds per point (three with ``--seeds 3``):
-``independent, traced`` (device_field as it was: independent sensor samples, the ray to the
-mirror traced through its mesh), ``multijitter, traced`` (stratified sensor samples) and
-``multijitter, analytic`` (the defaults now: stratified, the mirror point from eq. 3).
+``independent, traced, walk through the objects`` (device_field as it was: independent
+sensor samples, the ray to the mirror traced through its mesh, the walk over every
+surface), ``multijitter, traced, …`` (stratified sensor samples), ``multijitter, analytic,
+…`` (the mirror point from eq. 3) and ``multijitter, analytic`` (the defaults now: the walk
+on the mirror only, ``object_interreflection = false``). What the last leaves out — the
+object's own interreflection — is measured from the same samples (the two analytic curves
+at their largest common spp: their difference is that light itself), per class and for
+the worst cap.
 Noise per class as in ``benchmarks/run.py`` (:func:`benchmarks.run.class_noise`), the time
 to a matched noise interpolated on both measured curves (log–log,
 :func:`benchmarks.run.interp_time`, never extrapolated) at every noise level both curves
@@ -40,27 +45,34 @@ def main(argv=None):
     a = ap.parse_args(argv)
     log = lambda *m: print(*m, file=sys.stderr, flush=True)  # noqa: E731
     res = 24 if a.quick else a.res
-    spps = {("independent", "traced"): (8, 16) if a.quick else (16, 32, 64),
-            ("multijitter", "traced"): (4, 8) if a.quick else (4, 8, 16, 32),
-            ("multijitter", "analytic"): (4, 8) if a.quick else (8, 16, 32, 64, 128, 256, 512)}
-    base, new = ("independent", "traced"), ("multijitter", "analytic")
-    keys = {k: f"{k[0]}, {k[1]}" for k in spps}  # the curves' names
+    # (sampler, connection, walk through the objects) → spp of the curve
+    spps = {("independent", "traced", True): (8, 16) if a.quick else (16, 32, 64),
+            ("multijitter", "traced", True): (4, 8) if a.quick else (4, 8, 16, 32),
+            ("multijitter", "analytic", True): (4, 8) if a.quick else (8, 32, 128, 256),
+            ("multijitter", "analytic", False): (4, 8) if a.quick else (
+                8, 16, 32, 64, 128, 256, 512)}
+    base, new = ("independent", "traced", True), ("multijitter", "analytic", False)
+    keys = {k: f"{k[0]}, {k[1]}" + (", walk through the objects" if k[2] else "")
+            for k in spps}  # the curves' names
     g = DeviceGeometry()
     basis = BasisPatterns.regular(g)
     pcb = PCB()
     seeds = tuple(range(1, a.seeds + 1))
-    curves = {}
-    for (sampler, connection), counts in spps.items():
+    curves, images = {}, {}
+    for (sampler, connection, objects), counts in spps.items():
         scene = DeviceScene(pcb.mitsuba_shapes(), basis, geometry=g, resolution=res,
                             sampler=sampler)
         labels = scene.pixel_labels(pcb.shape_labels())
-        key = keys[sampler, connection]
+        key = keys[sampler, connection, objects]
         curves[key] = []
         for spp in counts:
-            p = curve_point(f"{key} spp {spp}", lambda seed, spp=spp, sc=scene, c=connection: (
+            p = curve_point(f"{key} spp {spp}", lambda seed, spp=spp, sc=scene, c=connection,
+                            o=objects: (
                 lambda: OnePassRenderer(sc, spp=spp, seed=seed, mirror_scatters=2,
-                                        mirror_connection=c).render_basis()),
-                labels, seeds=seeds)
+                                        mirror_connection=c,
+                                        object_interreflection=o).render_basis()),
+                labels, seeds=seeds, keep=True)
+            images[key, spp] = p.pop("images")
             p["spp"] = spp
             curves[key].append(p)
             log(p["config"], round(p["series_seconds"]["median"], 1), "s",
@@ -82,9 +94,26 @@ def main(argv=None):
             out[cls] = rows
         return out
 
+    objects = ("multijitter", "analytic", True)
     matched = matched_noise(keys[base], keys[new])
-    matched_sampler = matched_noise(keys[base], keys[("multijitter", "traced")])
-    matched_connection = matched_noise(keys[("multijitter", "traced")], keys[new])
+    matched_sampler = matched_noise(keys[base], keys[("multijitter", "traced", True)])
+    matched_connection = matched_noise(keys[("multijitter", "traced", True)], keys[objects])
+    matched_walk = matched_noise(keys[objects], keys[new])
+    # what keeping the walk on the mirror leaves out: with the same seeds both curves draw
+    # the same samples, so their difference is the object's own interreflection itself
+    spp_c = max(set(spps[objects]) & set(spps[new]))
+    d = images[keys[objects], spp_c] - images[keys[new], spp_c]
+    full = images[keys[objects], spp_c].mean(0)
+    left_out = {}
+    for k, cls in enumerate(LABELS):
+        sel = labels == k
+        per_cap = d.mean(0)[:, sel].mean(1) / full[:, sel].mean(1)
+        se = (d[:, :, sel].mean(2).std(0, ddof=1) / np.sqrt(d.shape[0])
+              / full[:, sel].mean(1))
+        j = int(np.argmax(per_cap))
+        left_out[cls] = {"class_mean": float(d.mean(0)[:, sel].mean() / full[:, sel].mean()),
+                         "cap_max": float(per_cap[j]), "cap_max_se": float(se[j]),
+                         "cap_max_index": j, "cap_max_theta_deg": float(np.degrees(basis.theta[j]))}
     worst = min((r["speedup"] for rows in matched.values() for r in rows), default=None)
     # the 2 % series: the time at which the worst class of the default (stratified) curve
     # reaches 2 %, interpolated between measured points; None where no point reaches it
@@ -103,6 +132,10 @@ def main(argv=None):
               "matched": matched, "speedup_worst": worst,
               "matched_sampler_only": matched_sampler,
               "matched_connection_only": matched_connection,
+              "matched_walk_on_the_mirror_only": matched_walk,
+              # the object's own interreflection (left out by the default), relative to the
+              # class's mean: over all caps, and the largest cap (± its SE), at spp_c
+              "object_interreflection_left_out": {"spp": spp_c, "by_class": left_out},
               # the keys of the device-as-default work: against device_field as it was
               # (independent samples), and the 2 % series time (None: not reached at the
               # measured points, never extrapolated)

@@ -71,9 +71,13 @@ def measure(make, seeds=SEEDS, scale=1.0):
                             "max": max(times), "all": times}
 
 
-def curve_point(label, make, labels, **kw):
+def curve_point(label, make, labels, keep: bool = False, **kw):
+    """A curve's point: its time and noise (``keep``: with the images, under "images")."""
     imgs, t = measure(make, **kw)
-    return {"config": label, "series_seconds": t, "noise": class_noise(imgs, labels)}
+    out = {"config": label, "series_seconds": t, "noise": class_noise(imgs, labels)}
+    if keep:
+        out["images"] = imgs
+    return out
 
 
 def until_noise(target, spps, renderer, labels, name, log):

@@ -225,9 +225,9 @@ def calibration_check(geometry: DeviceGeometry, optics: DeviceOptics, basis: Bas
     divided by the distant rung's ρ/π·∫_cap cos θ dω (closed form; the distant renderers
     match it, ``tests/test_lambert.py``). ``method``: ``"camera"`` (camera-side renderer)
     or ``"ptracer"`` (light tracing through projector, lens and mirror; spp = light paths
-    per pixel). Both follow ``optics.mirror_bounces`` scattering events (``mirror_scatters``
-    overrides it for the camera side: 1 = single mirror scatter, what the calibration
-    corrects; more adds the mirror's interreflection, which it cannot). The seeds (≥ 2) give the noise: ``se`` is the standard error of the mean
+    per pixel). Both follow ``optics.mirror_bounces`` scattering events over every surface
+    (``mirror_scatters`` overrides the count for the camera side: 1 = single mirror scatter,
+    what the calibration corrects; more adds the mirror's interreflection, which it cannot). The seeds (≥ 2) give the noise: ``se`` is the standard error of the mean
     ratio per cap (n − 1 degrees of freedom), ``se_pooled`` its RMS over the caps (outer
     caps are noisier than inner ones). The probe radius is small so that the field fall-off
     (second order in r; parallax cancels to first order on a disk centred at F) stays below
@@ -248,7 +248,8 @@ def calibration_check(geometry: DeviceGeometry, optics: DeviceOptics, basis: Bas
     for s in seeds:
         if method == "camera":
             r = Renderer(scene, spp=spp, seed=s, emitter_samples=4,
-                         mirror_scatters=mirror_scatters, method="camera_side")
+                         mirror_scatters=mirror_scatters, method="camera_side",
+                         object_interreflection=True)  # the light tracer's transport
         else:
             r = Renderer(scene, spp=spp, seed=s)
         ratios.append(_probe_means(scene, r.render_one, pats, probe_radius_mm) / ref)

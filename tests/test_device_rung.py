@@ -138,8 +138,9 @@ def test_calibrated_device_equals_distant_at_F():
 def probe_renders():
     """A 6 mm Lambertian probe: the light tracer (spp 4096 paths per pixel, 16² px) and the
     camera-side renderer with the same transport (3 scattering events: mirror
-    interreflection and object → mirror → object included), 8 seeds each, under the uniform
-    pattern and three caps."""
+    interreflection and object → mirror → object included, ``object_interreflection``; left
+    out, the camera side is 0.4–0.7 % darker here, which this test detects), 8 seeds each,
+    under the uniform pattern and three caps."""
     scene = DeviceScene(probe_shapes(6.0), BASIS, geometry=GEOM, resolution=16, field_mm=12.0)
     pats = [uniform_pattern()] + [basis_series(BASIS)[j] for j in (0, 22, 50)]
     pts = scene.pixel_points(1)[:, :, 0, :]
@@ -147,7 +148,8 @@ def probe_renders():
     seeds = range(1, 9)
     light = np.array([[Renderer(scene, spp=4096, seed=s).render_one(p)[inside].mean()
                        for p in pats] for s in seeds])
-    cam = np.array([[Renderer(scene, spp=32, seed=s, emitter_samples=2, method="camera_side")
+    cam = np.array([[Renderer(scene, spp=32, seed=s, emitter_samples=2, method="camera_side",
+                              object_interreflection=True)
                      .render_one(p)[inside].mean() for p in pats] for s in seeds])
     return pats, light, cam
 
@@ -270,8 +272,9 @@ def test_analytic_mirror_connection_equals_the_traced_one():
     default board). The scene has a plate floating above half the probe, which shadows part
     of the mirror from it and blocks part of the beam, so the bound also covers the
     occlusion tests; without the plate the same caps differ by more than 10 % (the plate's
-    shadow is in the images, not below the bound). Two scattering events: the walk's
-    vertices on the plate, the probe and the mirror are connected the same way."""
+    shadow is in the images, not below the bound). Two scattering events, the walk through
+    the objects too (``object_interreflection``): its vertices on the plate, the probe and
+    the mirror are connected the same way."""
     from catadioptric.simulator.rendering.integrators.props import basis_props
     T = mi.ScalarTransform4f
     basis = BasisPatterns.regular(GEOM, m=12, delta_deg=25)
@@ -285,7 +288,7 @@ def test_analytic_mirror_connection_equals_the_traced_one():
         for mode in modes:
             integ = mi.load_dict({"type": "device_field", **basis_props(basis),
                                   **scene.light.integrator_props(), "mirror_scatters": 2,
-                                  "mirror_connection": mode})
+                                  "mirror_connection": mode, "object_interreflection": True})
             images[name, mode] = np.array(mi.render(scene.scene, integrator=integ, spp=16,
                                                     seed=3), dtype=np.float64)
     a, t = images["plate", "analytic"], images["plate", "traced"]
@@ -297,6 +300,36 @@ def test_analytic_mirror_connection_equals_the_traced_one():
     assert np.max(np.abs(bare / mean_t - 1)) > 0.1
     with pytest.raises(Exception, match="mirror_connection"):
         mi.load_dict({"type": "device_field", "mirror_connection": "magic"})
+
+
+def test_object_interreflection_is_the_walk_through_the_objects():
+    """``object_interreflection = false`` (the default) keeps the walk on the mirror. With
+    the same samples it equals the full walk bit for bit where the walk cannot reach an
+    object (a flat probe alone: from it the walk meets the mirror or leaves), and beside a
+    wall standing on the probe's edge (seen edge-on by the camera) it lacks exactly the light
+    the wall sends on: a sum of non-negative terms, so never more, and measurably less."""
+    from catadioptric.simulator.rendering.integrators.props import basis_props
+    T = mi.ScalarTransform4f
+    basis = BasisPatterns.regular(GEOM, m=12, delta_deg=25)
+    wall = {"wall": {"type": "rectangle",  # x = 6.5 mm, z in [0, 4], facing −x
+                     "to_world": T().translate([6.5, 0.0, 2.0]) @ T().rotate([0, 1, 0], -90)
+                     @ T().scale([2.0, 6.0, 1.0]),
+                     "bsdf": {"type": "diffuse", "reflectance": 0.9}}}
+    out = {}
+    for name, shapes in (("bare", probe_shapes(6.0)), ("wall", {**probe_shapes(6.0), **wall})):
+        scene = DeviceScene(shapes, basis, geometry=GEOM, resolution=12, field_mm=12.0)
+        for oi in (False, True):
+            integ = mi.load_dict({"type": "device_field", **basis_props(basis),
+                                  **scene.light.integrator_props(), "mirror_scatters": 2,
+                                  "object_interreflection": oi})
+            out[name, oi] = np.array(mi.render(scene.scene, integrator=integ, spp=16, seed=5),
+                                     dtype=np.float64)
+    np.testing.assert_array_equal(out["bare", False], out["bare", True])
+    lost = out["wall", True] - out["wall", False]
+    assert np.all(lost >= -1e-6 * out["wall", True].max()), lost.min()
+    assert lost.sum() > 1e-3 * out["wall", True].sum(), lost.sum() / out["wall", True].sum()
+    with pytest.raises(Exception, match="object_interreflection"):
+        mi.load_dict({"type": "device_field", "object_interreflection": "false"})
 
 
 def light_tracer_order_bound(spp: int, pixels: int, depth: int) -> float:
@@ -357,8 +390,8 @@ def test_device_optical_score_against_the_light_tracer():
     lab = scene.pixel_labels({"left": 0, "right": 1})
     mask = lab >= 0
     assert mask.sum() == 256
-    G = [OnePassRenderer(scene, spp=1024, seed=s).render_basis().reshape(12, -1).T
-         for s in (1, 2)]
+    G = [OnePassRenderer(scene, spp=1024, seed=s, object_interreflection=True)
+         .render_basis().reshape(12, -1).T for s in (1, 2)]  # the light tracer's transport
     fda = FDA(shrinkage=0.3).fit(0.5 * (G[0] + G[1]), lab.ravel())
     pair = pattern_pairs(fda.loadings_, basis, prefix="f")[0]
     assert pair.n_images == 2

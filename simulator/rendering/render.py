@@ -94,10 +94,14 @@ class Renderer:
     mirror_scatters:
         Device rung, camera side: scattering events followed (default:
         ``optics.mirror_bounces``, the light tracer's).
+    object_interreflection:
+        Device rung, camera side: the walk also through the object (default False: the
+        object's light is direct, :mod:`.integrators.device_field`).
     """
 
     def __init__(self, scene, *, spp: int = 64, seed: int = 0, emitter_samples: int | None = None,
-                 method: str | None = None, mirror_scatters: int | None = None):
+                 method: str | None = None, mirror_scatters: int | None = None,
+                 object_interreflection: bool | None = None):
         check_spp_seed(spp, seed)
         if emitter_samples is not None:
             _check_positive_int("emitter_samples", emitter_samples)
@@ -128,6 +132,8 @@ class Renderer:
                 props = light.integrator_props()
                 if mirror_scatters is not None:
                     props["mirror_scatters"] = mirror_scatters
+                if object_interreflection is not None:
+                    props["object_interreflection"] = object_interreflection
                 n = scene.optics.projector_resolution
                 self._texture = mi.load_dict({
                     "type": "bitmap", "bitmap": mi.Bitmap(np.zeros((n, n, 1), np.float32)),
@@ -210,12 +216,14 @@ class OnePassRenderer:
     per cap and camera sample (cost ∝ m·spp·K); distant rung: ``bsdf_sampling`` (MIS with
     one BSDF sample per camera sample), ``shadow_rays`` (False: the local rung); device
     rung: ``mirror_scatters`` (default ``optics.mirror_bounces``), ``mirror_connection``
-    (``analytic``, the default, or ``traced``: :mod:`.integrators.device_field`).
+    (``analytic``, the default, or ``traced``) and ``object_interreflection`` (default
+    False): :mod:`.integrators.device_field`.
     """
 
     def __init__(self, scene, *, spp: int = 64, seed: int = 0, cap_samples: int = 1,
                  bsdf_sampling: bool = False, shadow_rays: bool = True,
-                 mirror_scatters: int | None = None, mirror_connection: str | None = None):
+                 mirror_scatters: int | None = None, mirror_connection: str | None = None,
+                 object_interreflection: bool | None = None):
         from .integrators.props import basis_props
         check_spp_seed(spp, seed)
         _check_positive_int("cap_samples", cap_samples)
@@ -226,9 +234,9 @@ class OnePassRenderer:
                              "projector model (gamma, quantisation) render per pattern")
         props = {**basis_props(light.basis), "cap_samples": cap_samples}
         if isinstance(light, DistantLight):
-            if mirror_scatters is not None or mirror_connection is not None:
-                raise InputError("mirror_scatters and mirror_connection apply to the device "
-                                 "rung")
+            if (mirror_scatters, mirror_connection, object_interreflection) != (None,) * 3:
+                raise InputError("mirror_scatters, mirror_connection and "
+                                 "object_interreflection apply to the device rung")
             if scene.max_depth != 2:
                 raise InputError("the one-pass renderer computes direct light (max_depth 2)")
             self.integrator = mi.load_dict({"type": "reflectance_field", **props,
@@ -245,6 +253,8 @@ class OnePassRenderer:
                 props["mirror_scatters"] = mirror_scatters
             if mirror_connection is not None:
                 props["mirror_connection"] = mirror_connection
+            if object_interreflection is not None:
+                props["object_interreflection"] = object_interreflection
             self.integrator = mi.load_dict({"type": "device_field", **props})
         else:
             raise TypeError(f"cannot render a {type(scene).__name__}: it has no known light")

@@ -57,6 +57,15 @@ distant rung (calibrated unit radiance arrives at F as 1).
    - |int|
    - Scattering events from the beam to the object point seen (1 = beam → mirror → object;
      each further event is one vertex of the walk). (Default: 3)
+ * - object_interreflection
+   - |bool|
+   - Whether the walk of ``mirror_scatters`` also passes through the object (its own
+     interreflection: object → object, object → mirror → object): ``false`` keeps the walk
+     on the mirror, so that the object's light is direct, as ``max_depth = 2`` says and as
+     the distant rung renders it; the light tracer follows every surface. On the default
+     board the object's own interreflection is 0.45 % (substrate), 0.13 % (silver) and
+     0.07 % (gold) of a class's mean and all but ≤ 1.3 % of the walk's variance
+     (``benchmarks/device_sampler.py``). (Default: false)
  * - mirror_connection
    - string
    - How an object point is connected to the mirror point R(p): ``analytic`` (R and its
@@ -105,6 +114,12 @@ from ...runtime import dr, mi
 from . import props as P
 from .base import CameraPassIntegrator, register
 from .sampling import disk_sample
+
+def _strict_bool(v) -> bool:
+    if not isinstance(v, bool):  # bool("false") would be True
+        raise TypeError(v)
+    return v
+
 
 #: The plugins' defaults are the simulator's own: the default paraboloid and optics.
 _GEOMETRY, _OPTICS = DeviceGeometry(), DeviceOptics()
@@ -164,11 +179,13 @@ def transport(scene, si, bsdf, ctx, ok, chain, px, py, **kw):
     return val
 
 
-def scatter_chain(scene, si, bsdf, ctx, valid, stream, n: int):
-    """The walk for multiple scattering: n − 1 BSDF samples from the object onward (over any
-    surface: mirror or object). Returns ``[(x_k, bsdf_k, w_k, ok_k)]`` for k = 1 … n − 1: the
-    vertex (its ``wi`` points back along the chain), its BSDF, the product of the sample
-    weights f·cos/pdf up to it, and its mask."""
+def scatter_chain(scene, si, bsdf, ctx, valid, stream, n: int, mirror_ptr=None):
+    """The walk for multiple scattering: n − 1 BSDF samples from the object onward, over any
+    surface, or — ``mirror_ptr`` given — over the mirror only (a vertex elsewhere ends the
+    walk: the object's own interreflection left out). Returns ``[(x_k, bsdf_k, w_k, ok_k)]``
+    for k = 1 … n − 1: the vertex (its ``wi`` points back along the chain), its BSDF, the
+    product of the sample weights f·cos/pdf up to it, and its mask. The samples drawn do not
+    depend on ``mirror_ptr`` (the same seed, the same walk)."""
     chain = []
     cur_si, cur_bsdf, w, ok = si, bsdf, mi.Float(1.0), valid
     for _ in range(n - 1):
@@ -176,6 +193,8 @@ def scatter_chain(scene, si, bsdf, ctx, valid, stream, n: int):
         ok = ok & (bs.pdf > 0) & mi.has_flag(bs.sampled_type, mi.BSDFFlags.Smooth)
         nxt = scene.ray_intersect(cur_si.spawn_ray(cur_si.to_world(bs.wo)), ok)
         ok &= nxt.is_valid()
+        if mirror_ptr is not None:
+            ok &= nxt.shape == mirror_ptr
         w = dr.select(ok, w * bw[0], 0.0)
         dr.eval(nxt, ok, w)
         cur_si, cur_bsdf = nxt, nxt.bsdf()
@@ -213,6 +232,9 @@ class _DeviceIntegrator(CameraPassIntegrator):
                              "with the same length")
         self.calibration = None if th is None else (np.radians(th), fac, P.get(
             props, "beam_irradiance", 1.0, float, **dict(pos, what="a positive number")))
+        self.object_interreflection = P.get(
+            props, "object_interreflection", False, _strict_bool, plugin=pl,
+            what="true or false")
         self.mirror_connection = P.get(
             props, "mirror_connection", "analytic", str, plugin=pl,
             what="'analytic' or 'traced'", check=lambda v: v in ("analytic", "traced"))
@@ -297,7 +319,8 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
         r_lo, r_hi = self.hole, min(self.rim, 2 * f * math.tan(b.theta_max / 2))
         kw = self._connection(scene)
         # the walk object → x1 → … is drawn once per camera sample and shared by all caps
-        chain = scatter_chain(scene, si, bsdf, ctx, valid, st, self.mirror_scatters)
+        chain = scatter_chain(scene, si, bsdf, ctx, valid, st, self.mirror_scatters,
+                              None if self.object_interreflection else kw["mirror_ptr"])
         K = self.cap_samples
         group = []
         for j in range(b.m):
@@ -365,7 +388,8 @@ class DevicePatternIntegrator(_DeviceIntegrator):
         _, _, e = self.calibration_of(scene)
         half = self.half
         kw = self._connection(scene)
-        chain = scatter_chain(scene, si, bsdf, ctx, valid, st, self.mirror_scatters)
+        chain = scatter_chain(scene, si, bsdf, ctx, valid, st, self.mirror_scatters,
+                              None if self.object_interreflection else kw["mirror_ptr"])
         uv, pdf_uv = self.image.sample_position(st.next_2d(), valid)
         q = mi.SurfaceInteraction3f()
         q.uv = uv
