@@ -174,6 +174,10 @@ def test_a_failing_point_is_recorded_and_the_sweep_goes_on(tmp_path):
     ('[sweep\n', "TOML"),
     ('[sweep]\nobjectives = ["parallax_deg"]\n[grid]\n"camera.resolutoin" = [8]\n',
      "resolutoin"),
+    ('[sweep]\nobjectives = ["parallax_deg"]\n[grid]\n"optics.mirror_alpha" = [0.1]\n'
+     '[objective_settings]\nseeds = 1\n', "seeds = 1"),
+    ('[sweep]\nobjectives = ["parallax_deg"]\n[grid]\n"optics.mirror_alpha" = [0.1]\n'
+     '[objective_settings]\nspp = "many"\n', "spp"),
 ])
 def test_bad_sweep_files(tmp_path, body, word):
     f = tmp_path / "bad.toml"

@@ -1,15 +1,40 @@
-"""The objectives of a sweep point: each function takes (cfg, settings) and returns
+"""The objectives of a sweep point: each function takes (cfg, :class:`ObjectiveSettings`) and returns
 {name: value} (and ``<name>_se`` where measured); their directions and the Pareto front."""
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
 import numpy as np
 
+from catadioptric.simulator import checks as ck
 
-OBJECTIVE_DEFAULTS = {"radius_mm": 10.0, "spp": 64, "field_resolution": 32, "seeds": 2,
-                      "accuracy_resolution": 48, "series_spp": 128}
+
+@dataclasses.dataclass(frozen=True)
+class ObjectiveSettings:
+    """``[objective_settings]`` of a sweep file: what the objectives render with.
+
+    radius_mm: the object's radius for the field and the parallax [mm]; spp, seeds,
+    field_resolution: the field profile's renders (camera samples, seeds ≥ 2 for its SE,
+    pixels); accuracy_resolution, series_spp: the accuracy objectives' series."""
+
+    radius_mm: float = 10.0
+    spp: int = 64
+    field_resolution: int = 32
+    seeds: int = 2
+    accuracy_resolution: int = 48
+    series_spp: int = 128
+
+    def __post_init__(self):
+        ck.check_fields(dataclasses.asdict(self), {
+            "radius_mm": ck.num(0, 1e3, open_lo=True), "spp": ck.int_in(1, 1 << 20),
+            "field_resolution": ck.int_in(4, 4096), "seeds": ck.int_in(2, 64),
+            "accuracy_resolution": ck.int_in(4, 4096), "series_spp": ck.int_in(2, 1 << 20)},
+            "[objective_settings]")
+
+
+OBJECTIVE_DEFAULTS = dataclasses.asdict(ObjectiveSettings())
 
 
 def _geometry_optics(cfg):
@@ -26,9 +51,9 @@ def obj_field(cfg, s):
     the projector's power on the object: the mean over ``seeds`` renders, with its SE."""
     from catadioptric.device_checks import field_profile
     g, optics = _geometry_optics(cfg)
-    runs = [field_profile(g, optics, resolution=s["field_resolution"], spp=s["spp"],
-                          samples=2, object_radius_mm=min(s["radius_mm"], g.hole_radius_mm),
-                          radius_mm=g.hole_radius_mm, seed=k) for k in range(max(2, s["seeds"]))]
+    runs = [field_profile(g, optics, resolution=s.field_resolution, spp=s.spp,
+                          samples=2, object_radius_mm=min(s.radius_mm, g.hole_radius_mm),
+                          radius_mm=g.hole_radius_mm, seed=k) for k in range(max(2, s.seeds))]
     out = {}
     for name, key in (("field_homogeneity", "relative_at_object_edge"),
                       ("power_on_object", "efficiency")):
@@ -43,8 +68,8 @@ def obj_crosstalk(cfg, s):
     g, optics = _geometry_optics(cfg)
     basis = cfg.basis.patterns(g)
     outer = [int(np.argmax(basis.theta))]
-    kw = dict(method="camera", caps=outer, spp=max(8, s["spp"] // 4),
-              seeds=tuple(range(1, s["seeds"] + 1)))
+    kw = dict(method="camera", caps=outer, spp=max(8, s.spp // 4),
+              seeds=tuple(range(1, s.seeds + 1)))
     one = calibration_check(g, optics, basis, mirror_scatters=1, **kw)
     full = calibration_check(g, optics, basis, **kw)
     r1, rn = one["ratio"][0], full["ratio"][0]
@@ -57,7 +82,7 @@ def obj_crosstalk(cfg, s):
 def obj_parallax(cfg, s):
     from catadioptric.device_checks import parallax
     g, _ = _geometry_optics(cfg)
-    p = parallax(g, radii_mm=(s["radius_mm"],))
+    p = parallax(g, radii_mm=(s.radius_mm,))
     return {"parallax_deg": p["max_deg"][0], "parallax_rms_deg": p["rms_deg"][0]}
 
 
@@ -77,15 +102,15 @@ def obj_accuracy(cfg, s):
     from ..outputs import se
     from ..renderers import Renderers
     from ..workflow import DemoSettings, build_setup, method_accuracies
-    c = cfg.replace(where="sweep point", camera={"resolution": s["accuracy_resolution"]})
+    c = cfg.replace(where="sweep point", camera={"resolution": s.accuracy_resolution})
     rung = c.render.rung if c.render.rung in ("distant", "device") else "distant"
     setup = build_setup(c, rung=rung)
     settings = DemoSettings.from_scene(c, seed=1)
     rr = Renderers(setup, settings)
     t0 = time.perf_counter()
-    a = rr.series(1, s["series_spp"]).render_basis()
+    a = rr.series(1, s.series_spp).render_basis()
     secs = time.perf_counter() - t0
-    b = rr.series(2, s["series_spp"]).render_basis()
+    b = rr.series(2, s.series_spp).render_basis()
     m = setup.mask
     X = a.reshape(a.shape[0], -1).T[m]
     y = setup.y

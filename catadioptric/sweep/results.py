@@ -2,6 +2,7 @@
 names)."""
 from __future__ import annotations
 
+import dataclasses
 import os
 
 from .charts import charts
@@ -25,7 +26,8 @@ def write_results(out: str, spec, result) -> dict:
             for r in result["rows"]:
                 w.writerow([r["point"].get(k) for k in keys] + [r.get(o) for o in objs]
                            + [r.get("seconds"), r.get("status"), r.get("error", "")])
-    summary = {"sweep": {k: v for k, v in spec.items() if k != "base_config"},
+    summary = {"sweep": {**{k: v for k, v in spec.items() if k != "base_config"},
+                         "settings": dataclasses.asdict(spec["settings"])},
                "rows": result["rows"], "seconds": result["seconds"],
                "engine": {k: v for k, v in result.items() if k not in ("rows", "seconds")},
                "failed": sum(r["status"] != "ok" for r in result["rows"])}

@@ -15,7 +15,7 @@ import numpy as np
 from catadioptric.simulator.errors import InputError
 
 from ..config import DEFAULTS
-from .objectives import DIRECTIONS, OBJECTIVES, OBJECTIVE_DEFAULTS
+from .objectives import DIRECTIONS, OBJECTIVES, OBJECTIVE_DEFAULTS, ObjectiveSettings
 
 
 SECTIONS = ("device", "optics", "basis", "camera", "projector", "render", "pcb")
@@ -81,10 +81,14 @@ def load_sweep(path: str) -> dict:
     fixed = raw.get("fixed", {})
     for key in fixed:
         _check_key(path, cfg, key)
-    settings = {**OBJECTIVE_DEFAULTS, **raw.get("objective_settings", {})}
-    if set(settings) - set(OBJECTIVE_DEFAULTS):
+    given = raw.get("objective_settings", {})
+    if set(given) - set(OBJECTIVE_DEFAULTS):
         _fail(path, f"[objective_settings]: unknown key(s) "
-                    f"{sorted(set(settings) - set(OBJECTIVE_DEFAULTS))}")
+                    f"{sorted(set(given) - set(OBJECTIVE_DEFAULTS))}")
+    try:
+        settings = ObjectiveSettings(**given)
+    except InputError as e:
+        _fail(path, str(e))
     samples = sw.get("samples", 16)
     if search != "grid" and not (isinstance(samples, int) and samples >= 1):
         _fail(path, f"[sweep] samples = {samples!r}: must be an integer >= 1")
@@ -180,6 +184,7 @@ def point_key(spec, values) -> str:
     from catadioptric.simulator import __version__
     cfg = point_config(spec, values)
     blob = json.dumps({"config": cfg.to_dict(), "objectives": sorted(spec["objectives"]),
-                       "settings": spec["settings"], "version": __version__},
+                       "settings": dataclasses.asdict(spec["settings"]),
+                       "version": __version__},
                       sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
