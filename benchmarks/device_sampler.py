@@ -7,11 +7,13 @@ configurations at several spp, two seeds per point (three with ``--seeds 3``):
 ``independent, traced, walk through the objects`` (device_field as it was: independent
 sensor samples, the ray to the mirror traced through its mesh, the walk over every
 surface), ``multijitter, traced, …`` (stratified sensor samples), ``multijitter, analytic,
-…`` (the mirror point from eq. 3) and ``multijitter, analytic`` (the defaults now: the walk
-on the mirror only, ``object_interreflection = false``). What the last leaves out — the
-object's own interreflection — is measured from the same samples (the two analytic curves
-at their largest common spp: their difference is that light itself), per class and for
-the worst cap.
+…`` (the mirror point from eq. 3), all in one pass, and ``multijitter, analytic, walk on
+the mirror at spp/4`` (the defaults now: ``object_interreflection = false``, the walk's
+vertices in a pass of their own at a quarter of the camera samples, ``walk_rate = 4``).
+What the default leaves out — the object's own interreflection — is measured from the
+same samples: the full walk and the walk on the mirror, both in one pass at the largest
+spp of the two analytic curves, differ by that light alone; per class and for the worst
+cap.
 Noise per class as in ``benchmarks/run.py`` (:func:`benchmarks.run.class_noise`), the time
 to a matched noise interpolated on both measured curves (log–log,
 :func:`benchmarks.run.interp_time`, never extrapolated) at every noise level both curves
@@ -33,7 +35,7 @@ from catadioptric.simulator.optics.patterns import BasisPatterns
 from catadioptric.simulator.rendering.render import OnePassRenderer
 from catadioptric.simulator.rendering.scene import DeviceScene
 
-from .run import curve_point, interp_time
+from .run import class_noise, curve_point, interp_time
 
 
 def main(argv=None):
@@ -50,9 +52,10 @@ def main(argv=None):
             ("multijitter", "traced", True): (4, 8) if a.quick else (4, 8, 16, 32),
             ("multijitter", "analytic", True): (4, 8) if a.quick else (8, 32, 128, 256),
             ("multijitter", "analytic", False): (4, 8) if a.quick else (
-                8, 16, 32, 64, 128, 256, 512)}
+                2, 4, 8, 16, 32, 64, 128, 256, 512)}
     base, new = ("independent", "traced", True), ("multijitter", "analytic", False)
-    keys = {k: f"{k[0]}, {k[1]}" + (", walk through the objects" if k[2] else "")
+    keys = {k: f"{k[0]}, {k[1]}" + (", walk through the objects" if k[2] else
+                                     ", walk on the mirror at spp/4")
             for k in spps}  # the curves' names
     g = DeviceGeometry()
     basis = BasisPatterns.regular(g)
@@ -69,8 +72,8 @@ def main(argv=None):
             p = curve_point(f"{key} spp {spp}", lambda seed, spp=spp, sc=scene, c=connection,
                             o=objects: (
                 lambda: OnePassRenderer(sc, spp=spp, seed=seed, mirror_scatters=2,
-                                        mirror_connection=c,
-                                        object_interreflection=o).render_basis()),
+                                        mirror_connection=c, object_interreflection=o,
+                                        walk_rate=1 if o else None).render_basis()),
                 labels, seeds=seeds, keep=True)
             images[key, spp] = p.pop("images")
             p["spp"] = spp
@@ -102,8 +105,20 @@ def main(argv=None):
     # what keeping the walk on the mirror leaves out: with the same seeds both curves draw
     # the same samples, so their difference is the object's own interreflection itself
     spp_c = max(set(spps[objects]) & set(spps[new]))
-    d = images[keys[objects], spp_c] - images[keys[new], spp_c]
+    scene = DeviceScene(pcb.mitsuba_shapes(), basis, geometry=g, resolution=res)
+    mirror_walk = np.array([OnePassRenderer(scene, spp=spp_c, seed=s, mirror_scatters=2,
+                                            walk_rate=1).render_basis() for s in seeds])
+    d = images[keys[objects], spp_c] - mirror_walk
     full = images[keys[objects], spp_c].mean(0)
+    # the noise (relative to the class mean) of the full walk, of the walk on the mirror and
+    # of their difference, the object's own interreflection: whose variance is whose
+    walk_noise = {"walk_through_the_objects": next(
+                      q["noise"] for q in curves[keys[objects]] if q["spp"] == spp_c),
+                  "walk_on_the_mirror": class_noise(mirror_walk, labels),
+                  "object_interreflection_term": {
+                      cls: float(np.sqrt(np.mean(d.std(axis=0, ddof=1)[:, labels == k] ** 2))
+                                 / full[:, labels == k].mean())
+                      for k, cls in enumerate(LABELS)}}
     left_out = {}
     for k, cls in enumerate(LABELS):
         sel = labels == k
@@ -135,7 +150,8 @@ def main(argv=None):
               "matched_walk_on_the_mirror_only": matched_walk,
               # the object's own interreflection (left out by the default), relative to the
               # class's mean: over all caps, and the largest cap (± its SE), at spp_c
-              "object_interreflection_left_out": {"spp": spp_c, "by_class": left_out},
+              "object_interreflection_left_out": {"spp": spp_c, "by_class": left_out,
+                                                  "noise_one_pass": walk_noise},
               # the keys of the device-as-default work: against device_field as it was
               # (independent samples), and the 2 % series time (None: not reached at the
               # measured points, never extrapolated)

@@ -36,6 +36,28 @@ from catadioptric.simulator.rendering.scene import DeviceScene, DistantScene
 CAPS = [0, 1, 20, 21, 50, 51]
 
 
+def class_bias(img, img_diff, ref, ref_diff, labels) -> dict:
+    """Per class, the mean of a rung's two renders against the reference's over the class's
+    pixels, relative to the reference, per cap: the largest |difference| and its SE (from
+    each side's two renders; ``ref_diff`` is the second reference render minus their mean),
+    and over all caps (the class mean). What a rung's approximation does to each class, beyond the RMS."""
+    from catadioptric.scenes.pcb import LABELS
+    out = {}
+    for k, name in enumerate(LABELS):
+        sel = labels == k
+        if not sel.any():
+            continue
+        r = ref[:, sel].mean(1)
+        d = img[:, sel].mean(1) / r - 1
+        # the SE of a mean of two renders is half their difference (one degree of freedom)
+        se = np.sqrt((img_diff[:, sel].mean(1) / 2) ** 2 + ref_diff[:, sel].mean(1) ** 2) / r
+        j = int(np.argmax(np.abs(d)))
+        out[name] = {"class_mean": float(img[:, sel].mean() / ref[:, sel].mean() - 1),
+                     "cap_max_abs": float(abs(d[j])), "cap_max_se": float(se[j]),
+                     "cap_max": CAPS[j]}
+    return out
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--out", default="out/bench")
@@ -53,7 +75,8 @@ def main(argv=None):
     dev = DeviceScene(shapes, basis, geometry=g, resolution=a.res)  # optics: 3 scatters
     col = DeviceScene(shapes, basis, geometry=g, rung="collimated", resolution=a.res)
     dis = DistantScene(shapes, basis, resolution=a.res, max_depth=2)
-    mask = pcb.pixel_labels(dev.pixel_points(4)) >= 0
+    labels = pcb.pixel_labels(dev.pixel_points(4))
+    mask = labels >= 0
     series = [basis_series(basis)[j] for j in CAPS]
     scale = len(basis.theta) / len(CAPS)
 
@@ -120,7 +143,9 @@ def main(argv=None):
             noise = float(np.sqrt(np.mean(((i1 - i2)[:, mask]) ** 2) / 2) / norm)
             excess = float(np.sqrt(max(0.0, err ** 2 - noise ** 2 - ref_noise ** 2)))
             rows.append({"config": label, "series_seconds": t, "relative_rms_error": err,
-                         "noise": noise, "excess": excess})
+                         "noise": noise, "excess": excess,
+                         "by_class": class_bias(0.5 * (i1 + i2), i1 - i2, ref, ref2 - ref,
+                                                labels)})
             log(rung, rows[-1])
         result["rungs"][rung] = rows
     # what leaving out the shadow rays costs on this object: local against distant, one pass

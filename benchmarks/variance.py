@@ -14,6 +14,8 @@ into nested terms, measured here from independent renders (per-pixel variance ov
   V_cap = (V(K=1) − V(K=K₂)) / (1 − 1/K₂), single scatter;
 - *pixel footprint* (what remains with many cap samples): V(K=K₂) − V_cap/K₂;
 - *each further scattering event*: the increase of V(K=K₂) from mirror_scatters n − 1 to n;
+  the second split by where the walk's vertex lies — on the mirror (the walk kept there,
+  ``object_interreflection = false``) or on the object (the rest);
 - the *object's BSDF lobe* inside V_cap: the same board with every metal's α raised to
   ``--rough-alpha`` (a broader lobe; its class means change too, so the comparison is of
   relative variances);
@@ -73,24 +75,26 @@ def relative_variance(renders, labels, spp: int, *, se: bool = False) -> dict:
     return out
 
 
-def render_config(scene, labels, *, spp, cap_samples, scatters, seeds):
-    """Renders of ``scene`` with each seed: the per-class relative variance per camera
-    sample (with its SE), the time per render (compile excluded) and the class means."""
+def render_config(scene, labels, *, spp, cap_samples, scatters, seeds, objects=True):
+    """Renders of ``scene`` with each seed, in one pass (``walk_rate`` 1), the walk over
+    every surface (``objects``) or the mirror alone: the per-class relative variance per
+    camera sample (with its SE), the time per render (compile excluded) and the class
+    means."""
     imgs, t = [], 0.0
+    kw = dict(cap_samples=cap_samples, mirror_scatters=scatters, walk_rate=1,
+              object_interreflection=objects)
     # compiled first, at the same spp (a stratified stream's kernel differs from the one
     # of spp 1), so that the times are the renders' own
-    OnePassRenderer(scene, spp=spp, seed=99, cap_samples=cap_samples,
-                    mirror_scatters=scatters).render_basis()
+    OnePassRenderer(scene, spp=spp, seed=99, **kw).render_basis()
     for s in seeds:
         t0 = time.perf_counter()
-        imgs.append(OnePassRenderer(scene, spp=spp, seed=s, cap_samples=cap_samples,
-                                    mirror_scatters=scatters).render_basis())
+        imgs.append(OnePassRenderer(scene, spp=spp, seed=s, **kw).render_basis())
         dr.sync_thread()
         t += time.perf_counter() - t0
     imgs = np.array(imgs)
     rv = relative_variance(imgs, labels, spp, se=True)
     return {"spp": spp, "cap_samples": cap_samples, "mirror_scatters": scatters,
-            "seconds_per_render": round(t / len(seeds), 2),
+            "object_interreflection": objects, "seconds_per_render": round(t / len(seeds), 2),
             "relative_variance": {c: v for c, (v, _) in rv.items()},
             "relative_variance_se": {c: e for c, (_, e) in rv.items()},
             "mean": {name: float(imgs.mean(axis=0)[:, labels == k].mean())
@@ -157,6 +161,12 @@ def decompose(runs: dict, k2: int) -> dict:
             "pixel_footprint": comb((-c / k2, "s1_k1"), (1 + c / k2, "s1_kN")),
             f"second_event (K = {k2})": comb((1, "s2_kN"), (-1, "s1_kN")),
             f"third_event (K = {k2})": comb((1, "s3_kN"), (-1, "s2_kN")),
+            # the second event split by where the walk's vertex lies (same samples)
+            f"second_event, vertex on the mirror (K = {k2})": comb((1, "s2m_kN"),
+                                                                   (-1, "s1_kN")),
+            f"second_event, vertex on the object (K = {k2})": comb((1, "s2_kN"),
+                                                                   (-1, "s2m_kN")),
+            "second_event, vertex on the object (K = 1)": comb((1, "s2_k1"), (-1, "s2m_k1")),
             "total at the defaults (scatters 2, K = 1)": comb((1, "s2_k1")),
             "broad_lobe cap_sampling (K = 1)": comb((c, "rough_s1_k1"), (-c, "rough_s1_kN")),
             "stratified total (scatters 2, K = 1)": comb((1, "strat_s2_k1")),
@@ -195,11 +205,12 @@ def main(argv=None):
                    "strat_": [("s2_k1", 2, 1)],
                    "": [("s1_k1", 1, 1), ("s1_kN", 1, a.cap_samples),
                         ("s2_kN", 2, a.cap_samples), ("s3_kN", 3, a.cap_samples),
-                        ("s2_k1", 2, 1)]}[tag]
+                        ("s2_k1", 2, 1), ("s2m_kN", 2, a.cap_samples), ("s2m_k1", 2, 1)]}[tag]
         for key, s, k in configs:
             spp = a.spp
             runs[tag + key] = render_config(scene, labels, spp=spp, cap_samples=k,
-                                            scatters=s, seeds=seeds)
+                                            scatters=s, seeds=seeds,
+                                            objects=not key.startswith("s2m"))
             log(tag + key, runs[tag + key]["seconds_per_render"], "s",
                 {c: round(x, 3) for c, x in runs[tag + key]["relative_variance"].items()})
     terms = decompose(runs, a.cap_samples)

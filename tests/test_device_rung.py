@@ -251,6 +251,8 @@ def test_device_field_plugin_from_a_dictionary():
         mi.load_dict({"type": "device_field", "mirror_scatters": 0})
     with pytest.raises(Exception, match="unknown parameter"):
         mi.load_dict({"type": "device_field", "focal_lenght_mm": 50.0})
+    with pytest.raises(Exception, match="direct = false needs mirror_scatters >= 2"):
+        mi.load_dict({"type": "device_field", "direct": False, "mirror_scatters": 1})
     other = mi.load_dict({"type": "device_field", "mirror": "nothing"})
     with pytest.raises(ValueError, match="nothing"):
         other.render(scene.scene, seed=0, spp=1)
@@ -330,6 +332,37 @@ def test_object_interreflection_is_the_walk_through_the_objects():
     assert lost.sum() > 1e-3 * out["wall", True].sum(), lost.sum() / out["wall", True].sum()
     with pytest.raises(Exception, match="object_interreflection"):
         mi.load_dict({"type": "device_field", "object_interreflection": "false"})
+
+
+def test_what_the_default_walk_leaves_out_on_the_default_board():
+    """The approximation of the defaults (the walk on the mirror) against the full walk, on
+    the default board and device (48², spp 64, two seeds): with the same samples the two
+    differ by the object's own interreflection alone, which stays within the bounds the
+    README states — ≤ 1 % of every class's mean, ≤ 5 % of any cap's (measured at 128²:
+    0.70 / 0.10 / 0.04 % and 3.9 % at most, the substrate's outer ring) — each within 3 SE
+    of the seed-to-seed spread; and it is there (> 0.2 % for the substrate), so the test can
+    tell the options apart."""
+    from catadioptric.scenes.pcb import LABELS
+    pcb = PCB()
+    scene = DeviceScene(pcb.mitsuba_shapes(), BASIS, geometry=GEOM, resolution=48)
+    labels = scene.pixel_labels(pcb.shape_labels())
+    full, mirror = (np.array([OnePassRenderer(scene, spp=64, seed=s, mirror_scatters=2,
+                                              walk_rate=1, object_interreflection=o)
+                              .render_basis() for s in (1, 2)], dtype=np.float64)
+                    for o in (True, False))
+    d = full - mirror
+    assert d.min() >= -1e-6 * full.max()
+    shares = {}
+    for k, name in enumerate(LABELS):
+        sel = labels == k
+        mean = full.mean(0)[:, sel].mean(1)  # per cap
+        per_seed = d[:, :, sel].mean(2) / mean  # (seeds, caps)
+        cap, se = per_seed.mean(0), per_seed.std(0, ddof=1) / np.sqrt(2)
+        cls = d.mean(0)[:, sel].mean() / full.mean(0)[:, sel].mean()
+        shares[name] = cls
+        assert cls <= 0.01, (name, cls)
+        assert np.all(cap - 3 * se <= 0.05), (name, cap.max())
+    assert shares["substrate"] > 0.002, shares
 
 
 def light_tracer_order_bound(spp: int, pixels: int, depth: int) -> float:

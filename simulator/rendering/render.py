@@ -217,13 +217,18 @@ class OnePassRenderer:
     one BSDF sample per camera sample), ``shadow_rays`` (False: the local rung); device
     rung: ``mirror_scatters`` (default ``optics.mirror_bounces``), ``mirror_connection``
     (``analytic``, the default, or ``traced``) and ``object_interreflection`` (default
-    False): :mod:`.integrators.device_field`.
+    False): :mod:`.integrators.device_field`; ``walk_rate`` (default 4): with more than one
+    scattering event, the light the walk's vertices bring (after the first scattering: on
+    the default board ≤ 1 % of a class's mean, ≤ 20 % of an outer cap's, and smooth) is
+    rendered in a pass of its own at spp / walk_rate camera samples (at least 1; seed
+    :func:`pattern_seed` (seed, "walk")), the object point's own connection at spp; 1
+    renders both in one pass. Both are unbiased; the walk's pass costs a quarter.
     """
 
     def __init__(self, scene, *, spp: int = 64, seed: int = 0, cap_samples: int = 1,
                  bsdf_sampling: bool = False, shadow_rays: bool = True,
                  mirror_scatters: int | None = None, mirror_connection: str | None = None,
-                 object_interreflection: bool | None = None):
+                 object_interreflection: bool | None = None, walk_rate: int | None = None):
         from .integrators.props import basis_props
         check_spp_seed(spp, seed)
         _check_positive_int("cap_samples", cap_samples)
@@ -234,9 +239,10 @@ class OnePassRenderer:
                              "projector model (gamma, quantisation) render per pattern")
         props = {**basis_props(light.basis), "cap_samples": cap_samples}
         if isinstance(light, DistantLight):
-            if (mirror_scatters, mirror_connection, object_interreflection) != (None,) * 3:
-                raise InputError("mirror_scatters, mirror_connection and "
-                                 "object_interreflection apply to the device rung")
+            if (mirror_scatters, mirror_connection, object_interreflection,
+                    walk_rate) != (None,) * 4:
+                raise InputError("mirror_scatters, mirror_connection, object_interreflection "
+                                 "and walk_rate apply to the device rung")
             if scene.max_depth != 2:
                 raise InputError("the one-pass renderer computes direct light (max_depth 2)")
             self.integrator = mi.load_dict({"type": "reflectance_field", **props,
@@ -255,10 +261,23 @@ class OnePassRenderer:
                 props["mirror_connection"] = mirror_connection
             if object_interreflection is not None:
                 props["object_interreflection"] = object_interreflection
+            walk_rate = 4 if walk_rate is None else walk_rate
+            _check_positive_int("walk_rate", walk_rate)
             self.integrator = mi.load_dict({"type": "device_field", **props})
+            if walk_rate > 1 and self.integrator.mirror_scatters > 1:
+                # the object point's own connection at spp, the walk's vertices at spp/rate
+                self.walk_spp = max(1, spp // walk_rate)
+                self.walk_seed = pattern_seed(seed, "walk")
+                self.walk_integrator = mi.load_dict({"type": "device_field", **props,
+                                                     "direct": False})
+                self.integrator = mi.load_dict({"type": "device_field", **props,
+                                                "mirror_scatters": 1})
         else:
             raise TypeError(f"cannot render a {type(scene).__name__}: it has no known light")
         self.stats = RenderStats()
+
+    walk_integrator = None  # the walk's own pass (device rung, walk_rate > 1)
+    walk_spp = walk_seed = None
 
     def chunks(self, rows: int | None = None, samples_per_chunk: int = 1 << 22
                ) -> list[tuple[int, int]]:
@@ -287,6 +306,10 @@ class OnePassRenderer:
                 t = self.integrator.render_rows(self.scene.scene, seed=self.seed, spp=self.spp,
                                                 rows=(r0, r1))
                 out[r0:r1] = np.array(t, dtype=np.float32)
+                if self.walk_integrator is not None:
+                    out[r0:r1] += np.array(self.walk_integrator.render_rows(
+                        self.scene.scene, seed=self.walk_seed, spp=self.walk_spp,
+                        rows=(r0, r1)), dtype=np.float32)
                 rendered += r1 - r0
                 if parts is not None:
                     parts.save(key, out[r0:r1])
@@ -297,6 +320,9 @@ class OnePassRenderer:
         return np.ascontiguousarray(np.moveaxis(out, -1, 0))
 
     def describe(self) -> dict:
+        walk = ({} if self.walk_integrator is None else
+                {"walk_integrator": str(self.walk_integrator).strip(),
+                 "walk_spp": self.walk_spp, "walk_seed": self.walk_seed})
         return {"renderer": "one pass", "integrator": str(self.integrator).strip(),
-                "spp": self.spp, "seed": self.seed, "deterministic": True,
+                "spp": self.spp, "seed": self.seed, **walk, "deterministic": True,
                 "sampler": getattr(self.scene, "sampler", "independent"), **versions()}

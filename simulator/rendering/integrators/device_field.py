@@ -66,6 +66,11 @@ distant rung (calibrated unit radiance arrives at F as 1).
      board the object's own interreflection is 0.45 % (substrate), 0.13 % (silver) and
      0.07 % (gold) of a class's mean and all but ≤ 1.3 % of the walk's variance
      (``benchmarks/device_sampler.py``). (Default: false)
+ * - direct
+   - |bool|
+   - Whether the object point is connected to the beam itself; ``false`` renders the walk's
+     vertices alone (the light scattered again on its way), which the one-pass renderer
+     adds at a quarter of the camera samples (``walk_rate``). (Default: true)
  * - mirror_connection
    - string
    - How an object point is connected to the mirror point R(p): ``analytic`` (R and its
@@ -169,11 +174,12 @@ def connect(scene, si, bsdf, ctx, valid, px, py, *, f: float, z_lens: float, mir
     return dr.select(ok, f_obj * m_val * geo, 0.0)
 
 
-def transport(scene, si, bsdf, ctx, ok, chain, px, py, **kw):
+def transport(scene, si, bsdf, ctx, ok, chain, px, py, direct: bool = True, **kw):
     """Light from projector-plane points (px, py) reaching ``si``: directly (beam → R(p) →
-    object) and through each vertex of the walk ``chain`` (beam → R(p) → x_k → … → object),
-    without E⊥·T/q. ``kw``: ``f``, ``z_lens``, ``mirror_ptr`` of :func:`connect`."""
-    val = connect(scene, si, bsdf, ctx, ok, px, py, **kw)
+    object; unless ``direct`` is false) and through each vertex of the walk ``chain`` (beam
+    → R(p) → x_k → … → object), without E⊥·T/q. ``kw``: ``f``, ``z_lens``, ``mirror_ptr``
+    of :func:`connect`."""
+    val = connect(scene, si, bsdf, ctx, ok, px, py, **kw) if direct else mi.Float(0.0)
     for si_k, bsdf_k, w_k, ok_k in chain:
         val += w_k * connect(scene, si_k, bsdf_k, ctx, ok & ok_k, px, py, **kw)
     return val
@@ -235,6 +241,11 @@ class _DeviceIntegrator(CameraPassIntegrator):
         self.object_interreflection = P.get(
             props, "object_interreflection", False, _strict_bool, plugin=pl,
             what="true or false")
+        self.direct = P.get(props, "direct", True, _strict_bool, plugin=pl,
+                            what="true or false")
+        if not self.direct and self.mirror_scatters < 2:
+            raise InputError(f"{pl}: direct = false needs mirror_scatters >= 2 (the walk is "
+                             "all there is to render)")
         self.mirror_connection = P.get(
             props, "mirror_connection", "analytic", str, plugin=pl,
             what="'analytic' or 'traced'", check=lambda v: v in ("analytic", "traced"))
@@ -306,7 +317,8 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
 
     def to_string(self):
         return (f"DeviceFieldIntegrator[m={self.basis.m}, f={self.f} mm, "
-                f"mirror_scatters={self.mirror_scatters}, cap_samples={self.cap_samples}]")
+                f"mirror_scatters={self.mirror_scatters}, cap_samples={self.cap_samples}, "
+                f"direct={self.direct}, object_interreflection={self.object_interreflection}]")
 
     def channels(self, scene, cs):
         b, f, st = self.basis, self.f, cs.stream
@@ -338,7 +350,7 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
                 fr = x - mi.Float(i0)
                 c = (dr.gather(mi.Float, cal_c, i0) * (1 - fr)
                      + dr.gather(mi.Float, cal_c, dr.minimum(i0 + 1, nc - 1)) * fr)
-                val = transport(scene, si, bsdf, ctx, ok, chain, px, py, **kw)
+                val = transport(scene, si, bsdf, ctx, ok, chain, px, py, self.direct, **kw)
                 ch = ch + val * (c * e * area / K)
             group.append(ch)
             if len(group) == self.cap_group or j == b.m - 1:
@@ -396,7 +408,8 @@ class DevicePatternIntegrator(_DeviceIntegrator):
         t_val = self.image.eval_1(q, valid)
         px, py = -half + 2 * half * uv.x, -half + 2 * half * uv.y
         pdf_p = pdf_uv / (2 * half) ** 2
-        val = transport(scene, si, bsdf, ctx, valid & (pdf_p > 0), chain, px, py, **kw)
+        val = transport(scene, si, bsdf, ctx, valid & (pdf_p > 0), chain, px, py,
+                        self.direct, **kw)
         yield dr.select(pdf_p > 0, val * e * t_val / pdf_p, 0.0)
 
 
