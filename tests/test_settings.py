@@ -144,3 +144,21 @@ def test_scene_config_is_typed_and_changed_only_by_validated_copies(tmp_path):
         cfg.replace(device={"focal_length_mm": 60.0})
     back = SceneConfig.from_dict(json.loads(json.dumps(new.to_dict())))
     assert back == new
+
+
+def test_a_sweep_takes_the_scene_files_series_spp(tmp_path):
+    """The sweep's accuracy objectives render the series with its scene file's ``[render]
+    series_spp`` unless the sweep file's ``[objective_settings]`` sets one (read from the
+    configuration each point renders, without running the sweep)."""
+    from catadioptric.sweep.objectives import accuracy_config
+    from catadioptric.sweep.spec import grid_points, load_sweep, point_config
+    (tmp_path / "s.toml").write_text("[render]\nseries_spp = 40\n")
+    body = ('[sweep]\nscene = "s.toml"\nobjectives = ["accuracy_fda"]\n'
+            '[grid]\n"optics.mirror_alpha" = [0.1]\n')
+    for extra, want in (("", 40), ("[objective_settings]\nseries_spp = 24\n", 24)):
+        f = tmp_path / "sweep.toml"
+        f.write_text(body + extra)
+        spec = load_sweep(str(f))
+        cfg = accuracy_config(point_config(spec, grid_points(spec)[0]), spec["settings"])
+        assert cfg.render.series_spp == want
+        assert cfg.camera.resolution == spec["settings"].accuracy_resolution

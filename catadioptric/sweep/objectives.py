@@ -16,21 +16,23 @@ class ObjectiveSettings:
     """``[objective_settings]`` of a sweep file: what the objectives render with.
 
     radius_mm: the object's radius for the field and the parallax [mm]; spp, seeds,
-    field_resolution: the field profile's renders (camera samples, seeds ≥ 2 for its SE,
-    pixels); accuracy_resolution, series_spp: the accuracy objectives' series."""
+    field_resolution: the field profile's renders (light paths per pixel, seeds ≥ 2 for its
+    SE, pixels); accuracy_resolution, series_spp: the accuracy objectives' series (None:
+    the sweep scene's ``[render] series_spp``, as every command takes it)."""
 
     radius_mm: float = 10.0
     spp: int = 64
     field_resolution: int = 32
     seeds: int = 2
     accuracy_resolution: int = 48
-    series_spp: int = 128
+    series_spp: int | None = None
 
     def __post_init__(self):
         ck.check_fields(dataclasses.asdict(self), {
             "radius_mm": ck.num(0, 1e3, open_lo=True), "spp": ck.int_in(1, 1 << 20),
             "field_resolution": ck.int_in(4, 4096), "seeds": ck.int_in(2, 64),
-            "accuracy_resolution": ck.int_in(4, 4096), "series_spp": ck.int_in(2, 1 << 20)},
+            "accuracy_resolution": ck.int_in(4, 4096),
+            "series_spp": lambda v: None if v is None else ck.int_in(2, 1 << 20)(v)},
             "[objective_settings]")
 
 
@@ -94,6 +96,13 @@ def obj_basis(cfg, s):
                                                for f in SMOOTH_PATTERNS.values()]))}
 
 
+def accuracy_config(cfg, s: ObjectiveSettings):
+    """The scene the accuracy objectives render: the point's, at ``accuracy_resolution``,
+    with the objective settings' ``series_spp`` where the sweep file sets it."""
+    return cfg.replace(where="sweep point", camera={"resolution": s.accuracy_resolution},
+                       render={"series_spp": s.series_spp})
+
+
 def obj_accuracy(cfg, s):
     """Cross-validated accuracy (5 folds) of uniform light, FDA (all discriminants), PCA
     (3), forward selection (4 images), with the series' time and worst-class noise."""
@@ -102,15 +111,15 @@ def obj_accuracy(cfg, s):
     from ..outputs import se
     from ..renderers import Renderers
     from ..workflow import DemoSettings, build_setup, method_accuracies
-    c = cfg.replace(where="sweep point", camera={"resolution": s.accuracy_resolution})
+    c = accuracy_config(cfg, s)
     rung = c.render.rung if c.render.rung in ("distant", "device") else "distant"
     setup = build_setup(c, rung=rung)
     settings = DemoSettings.from_scene(c, seed=1)
     rr = Renderers(setup, settings)
     t0 = time.perf_counter()
-    a = rr.series(1, s.series_spp).render_basis()
+    a = rr.series(1, c.render.series_spp).render_basis()
     secs = time.perf_counter() - t0
-    b = rr.series(2, s.series_spp).render_basis()
+    b = rr.series(2, c.render.series_spp).render_basis()
     m = setup.mask
     X = a.reshape(a.shape[0], -1).T[m]
     y = setup.y
