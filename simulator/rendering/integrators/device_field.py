@@ -63,9 +63,11 @@ distant rung (calibrated unit radiance arrives at F as 1).
      interreflection: object → object, object → mirror → object): ``false`` keeps the walk
      on the mirror, so that the object's light is direct, as ``max_depth = 2`` says and as
      the distant rung renders it; the light tracer follows every surface. On the default
-     board the object's own interreflection is 0.45 % (substrate), 0.13 % (silver) and
-     0.07 % (gold) of a class's mean and all but ≤ 1.3 % of the walk's variance
-     (``benchmarks/device_sampler.py``). (Default: false)
+     board at 2 events the object's own interreflection is 0.70 % (substrate), 0.10 %
+     (silver) and 0.04 % (gold) of a class's mean (worst cap 3.9 %) and 85 % of the
+     substrate's variance (``benchmarks/device_sampler.py``, 128²); at 3 events the part
+     through the object (object → mirror → object) adds up to 1.4 / 2.4 / 1.4 %
+     (``benchmarks/ladder.py``). (Default: false)
  * - direct
    - |bool|
    - Whether the object point is connected to the beam itself; ``false`` renders the walk's
