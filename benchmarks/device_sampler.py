@@ -106,6 +106,7 @@ def main(argv=None):
     # the same samples, so their difference is the object's own interreflection itself
     spp_c = max(set(spps[objects]) & set(spps[new]))
     scene = DeviceScene(pcb.mitsuba_shapes(), basis, geometry=g, resolution=res)
+    labels = scene.pixel_labels(pcb.shape_labels())
     mirror_walk = np.array([OnePassRenderer(scene, spp=spp_c, seed=s, mirror_scatters=2,
                                             walk_rate=1).render_basis() for s in seeds])
     d = images[keys[objects], spp_c] - mirror_walk

@@ -29,13 +29,13 @@ import os
 import tomllib
 
 from catadioptric.simulator import checks as ck
-from catadioptric.simulator.capture.camera import ProjectorModel
+from catadioptric.simulator.capture.camera import CameraModel, ProjectorModel
 from catadioptric.simulator.optics.device import DeviceOptics
 from catadioptric.simulator.errors import InputError
 from catadioptric.simulator.optics.geometry import DeviceGeometry
 from catadioptric.simulator.optics.patterns import DEFAULT_DELTA_DEG, DEFAULT_M, BasisPatterns
 
-_G = DeviceGeometry()
+_CAMERA = CameraModel()
 
 RUNGS = ("distant", "local", "collimated", "device")
 OBJECT_SECTIONS = ("pcb", "gerber", "object")
@@ -100,22 +100,21 @@ class CameraSettings:
 
     resolution: int = 96
     field_mm: float = 18.0
-    exposure: float = 1.0
-    full_well: float = 0.0
-    read_noise: float = 0.0
-    bit_depth: int = 0
-    hdr_exposures: tuple = ()
+    # the sensor's keys and defaults are CameraModel's own
+    exposure: float = _CAMERA.exposure
+    full_well: float = _CAMERA.full_well
+    read_noise: float = _CAMERA.read_noise
+    bit_depth: int = _CAMERA.bit_depth
+    hdr_exposures: tuple = _CAMERA.hdr_exposures
 
     def __post_init__(self):
         _checked(self, "camera")
         object.__setattr__(self, "hdr_exposures", tuple(self.hdr_exposures))
 
-    def model(self):
+    def model(self) -> CameraModel:
         """The sensor: a :class:`~catadioptric.simulator.capture.camera.CameraModel`."""
-        from catadioptric.simulator.capture.camera import CameraModel
-        return CameraModel(exposure=self.exposure, full_well=self.full_well,
-                           read_noise=self.read_noise, bit_depth=self.bit_depth,
-                           hdr_exposures=self.hdr_exposures)
+        return CameraModel(**{f.name: getattr(self, f.name)
+                              for f in dataclasses.fields(CameraModel)})
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,4 +1,5 @@
-"""The objectives of a sweep point: each function takes (cfg, :class:`ObjectiveSettings`) and returns
+"""The objectives of a sweep point: each function takes (cfg, :class:`ObjectiveSettings`) and
+returns
 {name: value} (and ``<name>_se`` where measured); their directions and the Pareto front."""
 from __future__ import annotations
 

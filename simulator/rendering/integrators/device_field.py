@@ -22,9 +22,10 @@ against the other.
 
 *Multiple scattering* (``mirror_scatters``): the rough concave mirror also scatters light
 onto itself, and light the object sends up comes partly back. Per camera sample a random
-walk object → x1 → x2 … of BSDF samples over any surface is drawn once, and every vertex
-x_k is connected to the beam like the object (same p, weighted by the walk's sample
-weights): the path space of the light tracer at depth 3 + n (ideal lens).
+walk object → x1 → x2 … of BSDF samples is drawn once, and every vertex x_k is connected
+to the beam like the object (same p, weighted by the walk's sample weights). Over every
+surface (``object_interreflection = true``) that is the path space of the light tracer at
+depth 3 + n (ideal lens); by default the walk stays on the mirror.
 
 - ``device_field``: for every cap j, p uniform over the cap's image in the projector plane —
   a disk, because Φ is the stereographic projection, which maps circles to circles — times
@@ -35,7 +36,7 @@ weights): the path space of the light tracer at depth 3 + n (ideal lens).
 
 Valid for the ideal lens (and the collimated rung): the faceted Fresnel lens bends rays off
 the axis and needs the light tracer. Direct light on the object only (the object's own
-interreflection enters through the walk). Units: radiance [W/(sr·m²)] relative, as the
+interreflection enters through the walk, with ``object_interreflection``). Units: radiance [W/(sr·m²)] relative, as the
 distant rung (calibrated unit radiance arrives at F as 1).
 
 .. pluginparameters::
@@ -121,6 +122,7 @@ from ...runtime import dr, mi
 from . import props as P
 from .base import CameraPassIntegrator, register
 from .sampling import disk_sample
+
 
 def _strict_bool(v) -> bool:
     if not isinstance(v, bool):  # bool("false") would be True
