@@ -136,19 +136,22 @@ def test_calibrated_device_equals_distant_at_F():
 
 @pytest.fixture(scope="module")
 def probe_renders():
-    """A 6 mm Lambertian probe: the light tracer (spp 4096 paths per pixel, 16² px) and the
-    camera-side renderer with the same transport (3 scattering events: mirror
-    interreflection and object → mirror → object included, ``object_interreflection``; left
-    out, the camera side is 0.4–0.7 % darker here, which this test detects), 8 seeds each,
-    under the uniform pattern and three caps."""
-    scene = DeviceScene(probe_shapes(6.0), BASIS, geometry=GEOM, resolution=16, field_mm=12.0)
+    """A 12 mm Lambertian probe (below the hole radius: it casts no shadow on the beam): the
+    light tracer (spp 1024 paths per pixel, 16² px over a 24 mm field) and the camera-side
+    renderer with the same transport (3 scattering events: mirror interreflection and
+    object → mirror → object included, ``object_interreflection``), 8 seeds each, under the
+    uniform pattern and three caps. The probe is large because the rough mirror spreads the
+    beam at F: on a 6 mm probe (field 12 mm) the light tracer needed 4× the paths for no
+    smaller standard errors (spp 4096: 31 s against 10 s, AMD EPYC). Left out, object → mirror → object makes the camera
+    side 2.1–2.6 % darker than the light tracer here (18–67 SE), which this test detects."""
+    scene = DeviceScene(probe_shapes(12.0), BASIS, geometry=GEOM, resolution=16, field_mm=24.0)
     pats = [uniform_pattern()] + [basis_series(BASIS)[j] for j in (0, 22, 50)]
     pts = scene.pixel_points(1)[:, :, 0, :]
-    inside = np.hypot(pts[..., 0], pts[..., 1]) + math.sqrt(0.5) * 12.0 / 16 <= 6.0
+    inside = np.hypot(pts[..., 0], pts[..., 1]) + math.sqrt(0.5) * 24.0 / 16 <= 12.0
     seeds = range(1, 9)
-    light = np.array([[Renderer(scene, spp=4096, seed=s).render_one(p)[inside].mean()
+    light = np.array([[Renderer(scene, spp=1024, seed=s).render_one(p)[inside].mean()
                        for p in pats] for s in seeds])
-    cam = np.array([[Renderer(scene, spp=32, seed=s, emitter_samples=2, method="camera_side",
+    cam = np.array([[Renderer(scene, spp=128, seed=s, emitter_samples=2, method="camera_side",
                               object_interreflection=True)
                      .render_one(p)[inside].mean() for p in pats] for s in seeds])
     return pats, light, cam
@@ -157,7 +160,7 @@ def probe_renders():
 def test_camera_side_equals_light_tracer(probe_renders):
     """Per pattern, the two means agree within 4.5 standard errors (from the 8 seeds of each
     side: 7 degrees of freedom, P(|t| > 4.5) ≈ 3e-3 per pattern); the light tracer's noise
-    differs between patterns (≈ 0.4–1.7 % per render at spp 4096), so nothing is pooled."""
+    differs between patterns (≈ 0.1–0.4 % per render at spp 1024), so nothing is pooled."""
     pats, light, cam = probe_renders
     n = light.shape[0]
     se = np.sqrt(light.var(0, ddof=1) / n + cam.var(0, ddof=1) / n)
@@ -191,16 +194,18 @@ def test_interreflection_within_the_calibration_tolerance():
 def test_collimated_rung_equals_device():
     """directionalarea in the lens plane = projector + ideal lens (mean over the probe,
     uniform pattern: ``directionalarea`` samples its area uniformly, so a small cap would
-    leave almost all its light paths dark). Four seeds per rung give the standard errors."""
+    leave almost all its light paths dark; on a 6 mm probe the same standard error took 8× the
+    paths: the rough mirror spreads the beam at F). Four
+    seeds per rung give the standard errors."""
     out = {}
     for rung in ("device", "collimated"):
-        scene = DeviceScene(probe_shapes(6.0), BASIS, geometry=GEOM, rung=rung, resolution=8,
-                            field_mm=8.0)
-        out[rung] = np.array([Renderer(scene, spp=32768, seed=s).render_one(
+        scene = DeviceScene(probe_shapes(12.0), BASIS, geometry=GEOM, rung=rung, resolution=8,
+                            field_mm=24.0)
+        out[rung] = np.array([Renderer(scene, spp=4096, seed=s).render_one(
             uniform_pattern()).mean() for s in range(1, 5)])
     d, c = out["device"], out["collimated"]
     se = math.sqrt(d.var(ddof=1) / d.size + c.var(ddof=1) / c.size)
-    # 2 M light paths per render, a few % of them reach the probe: SE ≲ 1 %
+    # 0.26 M light paths per render: SE ≈ 0.4 % (measured)
     assert se < 0.015 * d.mean()
     assert abs(d.mean() - c.mean()) <= 4 * se, (d, c)
 
@@ -407,28 +412,31 @@ def test_device_optical_score_against_the_light_tracer():
     target, fitted on the camera-side one-pass series, rendered with ``ptracer`` through
     projector, lens and mirror (3 scattering events), combined s⁺g(L⁺) − s⁻g(L⁻), equals
     G·w within the bound from two renders of each side (catadioptric.features.optical.optical_check);
-    the same combination with the negative part's scale 20 % off does not (power)."""
+    the same combination with the negative part's scale 20 % off does not (power). The
+    target fills a 24 mm field: the rough mirror spreads the beam at F, and a 16 mm field
+    needed 2× the paths for no smaller a bound (spp 16384: 18 s against 10 s, AMD EPYC)."""
     from catadioptric.features import FDA
     from catadioptric.features.optical import optical_check, pattern_pairs
     T = mi.ScalarTransform4f
     shapes = {"left": {"type": "rectangle",
-                       "to_world": T().translate([-4, 0, 0]) @ T().scale([4, 8, 1]),
+                       "to_world": T().translate([-6, 0, 0]) @ T().scale([6, 12, 1]),
                        "bsdf": {"type": "roughplastic", "alpha": 0.3,
                                 "diffuse_reflectance": 0.4}},
               "right": {"type": "rectangle",
-                        "to_world": T().translate([4, 0, 0]) @ T().scale([4, 8, 1]),
+                        "to_world": T().translate([6, 0, 0]) @ T().scale([6, 12, 1]),
                         "bsdf": {"type": "roughconductor", "material": "Al", "alpha": 0.4}}}
     basis = BasisPatterns.regular(GEOM, m=12, delta_deg=25)
-    scene = DeviceScene(shapes, basis, geometry=GEOM, resolution=16, field_mm=16.0)
+    scene = DeviceScene(shapes, basis, geometry=GEOM, resolution=16, field_mm=24.0)
     lab = scene.pixel_labels({"left": 0, "right": 1})
     mask = lab >= 0
-    assert mask.sum() == 256
+    # 224 px: the field's corners lie beyond what the camera sees through the hole
+    assert mask.sum() >= 200
     G = [OnePassRenderer(scene, spp=1024, seed=s, object_interreflection=True)
          .render_basis().reshape(12, -1).T for s in (1, 2)]  # the light tracer's transport
     fda = FDA(shrinkage=0.3).fit(0.5 * (G[0] + G[1]), lab.ravel())
     pair = pattern_pairs(fda.loadings_, basis, prefix="f")[0]
     assert pair.n_images == 2
-    parts = [Renderer(scene, spp=16384, seed=s).render(pair.patterns) for s in (3, 4)]
+    parts = [Renderer(scene, spp=8192, seed=s).render(pair.patterns) for s in (3, 4)]
     dig = [(g @ pair.weights).reshape(16, 16) for g in G]
 
     def combine(imgs, neg_scale=1.0):

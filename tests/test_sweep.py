@@ -121,8 +121,8 @@ field_resolution = 8
 
 
 def test_resume_after_killing_the_driver(tmp_path, ray_tmp):
-    """SIGKILL the driver once a point is cached: the finished points survive, no Ray
-    process is left behind, and the rerun computes only the missing ones."""
+    """SIGKILL the driver of an embedded cluster once a point is cached: the finished points
+    survive, no Ray process is left behind, and the rerun computes only the missing ones."""
     f = _sweep_file(tmp_path, '"optics.mirror_alpha" = [0.1, 0.15, 0.2, 0.25, 0.3, 0.35]')
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "catadioptric.cli", "sweep", "--config",
@@ -145,7 +145,9 @@ def test_resume_after_killing_the_driver(tmp_path, ray_tmp):
     # every process of the killed sweep is gone, so the cache no longer changes
     cached = len([p for p in points.iterdir() if p.suffix == ".json"])
     assert cached >= done  # the points running at the kill may still have been written
-    r = cli("sweep", "--config", str(f), "--out", str(out), "--workers", "2")
+    # the rerun in this process (--serial, no second cluster: what is cached is the same
+    # for both engines, and the rerun on a cluster is test_cluster_driver_killed_and_rerun's)
+    r = run_cli("sweep", "--config", f, "--out", out, "--serial")
     assert r.returncode == 0, r.stderr
     assert f"6 points, {cached} cached, {6 - cached} to compute" in r.stderr
     assert len(_results(out)) == 6
