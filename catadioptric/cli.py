@@ -100,9 +100,11 @@ def build_parser() -> argparse.ArgumentParser:
                                     "optically, optical vs image-space, accuracy")
     _scene(d)
     d.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
-    d.add_argument("--rung", default=None, choices=["distant", "device"],
-                   help="fidelity rung (default: the scene file's, distant); device: projector "
-                        "+ lens + mirror, and the gap to a distant-rung series")
+    d.add_argument("--rung", default=None, choices=["distant", "device", "auto"],
+                   help="fidelity rung (default: the scene file's [render] rung, auto: the "
+                        "device where the distant rung's measured error for the object's "
+                        "size exceeds [render] rung_error, as for the built-in board); device: "
+                        "projector + lens + mirror, and the gap to a distant-rung series")
     d.add_argument("--res", type=_positive_int, default=None, help="image size [px]")
     d.add_argument("--spp", type=_positive_int, default=None,
                    help="samples per pixel of the uniform image (default: the scene file's "
@@ -147,10 +149,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "series only); device: projector + lens + mirror; collimated: "
                         "directionalarea beam + mirror; auto: the distant rung where its "
                         "measured error for the object's size is within --rung-error, else "
-                        "the device (default: the scene file's)")
-    r.add_argument("--rung-error", type=_finite(0, open_lo=True), default=0.05,
+                        "the device (default: the scene file's [render] rung, auto)")
+    r.add_argument("--rung-error", type=_finite(0, open_lo=True), default=None,
                    help="--rung auto: the largest relative RMS error of the distant series "
-                        "against the device accepted (default 0.05)")
+                        "against the device accepted (default: [render] rung_error, 0.05)")
     r.add_argument("--rung-table", default=None,
                    help="--rung auto: the error table of `catadioptric stability` (default: "
                         "the one shipped, catadioptric/data/rung_errors.json)")
@@ -294,16 +296,19 @@ def _dispatch(args) -> int:
         from .demo_cmd import run_demo
         from .paths import check_output_dir
         from .configure import check_request, configure
+        from .rung import resolve_rung
         from .workflow import DemoSettings
         check_output_dir(args.out, what="--out")
-        cfg = configure(args.scene, res=args.res, delta=args.delta,
+        cfg = configure(args.scene, res=args.res, delta=args.delta, rung=args.rung,
                         patterns=f"basis:{args.m}" if args.m else "")
         flags = dict(spp=args.spp, series_spp=args.series_spp, optical_spp=args.optical_spp)
         settings = DemoSettings.from_scene(cfg, seed=args.seed, **flags)
         sources = DemoSettings.sources(cfg, **flags)
         check_request(cfg, images=cfg.basis.m, spp=settings.series_spp, one_pass=True,
-                      force=args.force, quiet=args.quiet, rung=args.rung)
-        run_demo(args.out, cfg, settings, rung=args.rung, quiet=args.quiet, sources=sources)
+                      force=args.force, quiet=args.quiet)
+        cfg, rung_choice = resolve_rung(cfg, quiet=args.quiet)
+        run_demo(args.out, cfg, settings, quiet=args.quiet, sources=sources,
+                 rung_choice=rung_choice)
     elif args.command == "report":
         from .config import load_scene_config
         from .paths import check_output_dir

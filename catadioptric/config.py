@@ -60,7 +60,8 @@ SCHEMA = {
                "hdr_exposures": ck.num_list(0, 1e6, open_lo=True)},
     "projector": {"gamma": ck.num(0.1, 10), "bits": ck.int_in(0, 16),
                   "true_gamma": ck.num(0.1, 10, optional=True)},
-    "render": {"rung": ck.one_of(*RUNGS), "spp": ck.int_in(1, 1 << 20),
+    "render": {"rung": ck.one_of(*RUNGS, "auto"), "rung_error": ck.num(0, 10, open_lo=True),
+               "spp": ck.int_in(1, 1 << 20),
                "emitter_samples": ck.int_in(1, 4096), "max_depth": ck.int_in(2, 64),
                "envmap_width": ck.int_in(8, 1 << 15), "series_spp": ck.int_in(2, 1 << 20),
                "optical_spp": ck.int_in(2, 1 << 20),
@@ -122,7 +123,13 @@ class RenderSettings:
     """``[render]``: the rung and every sample count the commands render with.
 
     ===========================  ==========================================================
-    rung                         distant, local, collimated or device (the scene ladder)
+    rung                         distant, local, collimated or device (the scene ladder), or
+                                 auto (the default): the distant rung where the shipped rung
+                                 error table (stability map c) puts its error for the
+                                 object's radius within ``rung_error``, else the device
+                                 (:func:`catadioptric.configure.resolve_rung`)
+    rung_error                   ``auto``: the largest relative RMS error of the distant
+                                 series against the device's accepted (0.05)
     spp, emitter_samples         per-pattern renders (``render``, the demo's uniform image):
                                  camera samples per pixel, light samples per camera sample
     max_depth                    path depth of the object's own light (2 = direct)
@@ -141,7 +148,8 @@ class RenderSettings:
     ===========================  ==========================================================
     """
 
-    rung: str = "distant"
+    rung: str = "auto"
+    rung_error: float = 0.05
     spp: int = 64
     emitter_samples: int = 16
     max_depth: int = 2
@@ -367,10 +375,10 @@ def estimate(cfg: SceneConfig, *, images: int, spp: int, one_pass: bool,
     local rungs ≈ 1.6·10⁷ cap samples/s in one pass and ≈ 2·10⁷ camera samples × emitter
     samples per second per pattern; on the device and collimated rungs (camera side) ≈ 3·10⁶
     and ≈ 10⁶ (the demo on the device rung, 96², AMD EPYC: 4.3·10⁶ and 1.3·10⁶). ``rung``:
-    the rung rendered (default: the scene's). Memory: the images, float32, plus a block of
-    ≈ 1 GB."""
+    the rung rendered (default: the scene's; ``auto``, not yet resolved, is estimated as the
+    device, the dearer rung). Memory: the images, float32, plus a block of ≈ 1 GB."""
     n = cfg.camera.resolution ** 2
-    device = (rung or cfg.render.rung) in ("device", "collimated")
+    device = (rung or cfg.render.rung) in ("device", "collimated", "auto")
     if one_pass:
         seconds = n * spp * images / (3e6 if device else 1.6e7)
     else:

@@ -1,16 +1,13 @@
 """The command line's scene: the scene file with the flags' plain-value overrides
 (:func:`configure`; :func:`scene_config` is the commands' adapter of their parsed flags),
-the camera model it names, the size check of a request (:func:`catadioptric.config.estimate`,
-refused above :data:`catadioptric.config.LIMITS` unless ``--force``), and ``--rung auto``'s
-choice of rung from the shipped rung error table."""
+the camera model it names, and the size check of a request
+(:func:`catadioptric.config.estimate`, refused above :data:`catadioptric.config.LIMITS` unless
+``--force``). The rung ``auto`` is resolved by :mod:`catadioptric.rung`."""
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
-
-import numpy as np
 
 from catadioptric.simulator.errors import InputError
 
@@ -23,6 +20,7 @@ from .pattern_files import read_weights
 SCENE_OVERRIDES = {
     "res": ("camera", "resolution"), "spp": ("render", "spp"),
     "delta": ("basis", "delta_deg"), "rung": ("render", "rung"),
+    "rung_error": ("render", "rung_error"),
     "exposure": ("camera", "exposure"), "full_well": ("camera", "full_well"),
     "read_noise": ("camera", "read_noise"), "bit_depth": ("camera", "bit_depth"),
     "projector_gamma": ("projector", "gamma"), "projector_bits": ("projector", "bits"),
@@ -105,57 +103,4 @@ def check_request(cfg, *, images: int, spp: int, one_pass: bool, force: bool, qu
     return est
 
 
-def choose_rung(cfg, *, bound: float, table_path: str | None, quiet: bool) -> dict:
-    """``--rung auto``: the cheapest rung whose measured error for the scene's object size is
-    within ``bound`` — the distant rung where the stability map (c) found the distant series
-    within ``bound`` (relative RMS) of the device's over a disk as large as the object, else
-    the device. The object's radius is the largest distance from F of a labelled pixel."""
-    import importlib.resources
-
-    from .workflow import build_setup
-    if table_path is None:
-        ref = importlib.resources.files("catadioptric").joinpath("data/rung_errors.json")
-        table_path = str(ref)
-    if not os.path.isfile(table_path):
-        raise InputError(f"--rung auto needs the rung error table {table_path}; make it with "
-                         "`catadioptric stability --maps c` (DIR/rung_errors.json) and pass "
-                         "--rung-table")
-    try:
-        with open(table_path, encoding="utf-8") as f:
-            table = json.load(f)["table"]
-        table = {f: {a: c for a, c in by_a.items() if c} for f, by_a in table.items()}
-        table = {f: by_a for f, by_a in table.items() if by_a}
-    except (ValueError, KeyError, TypeError, AttributeError):
-        raise InputError(f"--rung-table {table_path}: not a rung error table (write one with "
-                         "`catadioptric stability --maps c`)") from None
-    if not table:
-        raise InputError(f"--rung-table {table_path}: the table holds no entries")
-    probe = cfg.replace(where="--rung auto", render={"rung": "distant"},
-                        camera={"resolution": min(cfg.camera.resolution, 64)})
-    setup = build_setup(probe)
-    pts = setup.scene.pixel_points(1)[:, :, 0, :].reshape(-1, 2)
-    lab = setup.labels.ravel()
-    if not np.any(lab >= 0):
-        raise InputError("--rung auto: the scene has no labelled pixels to size the object by")
-    radius = float(np.hypot(pts[lab >= 0, 0], pts[lab >= 0, 1]).max())
-    f0, a0 = cfg.device.focal_length_mm, cfg.optics.mirror_alpha
-    fk = min(table, key=lambda k: abs(float(k) - f0))
-    ak = min(table[fk], key=lambda k: abs(float(k) - a0))
-    curve = sorted((float(r), e) for r, e in table[fk][ak].items())
-    rs, es = zip(*curve)
-    err = float(np.interp(radius, rs, es))
-    extrapolated = radius > rs[-1]
-    rung = "distant" if err <= bound and not extrapolated else "device"
-    choice = {"rung": rung, "object_radius_mm": round(radius, 3), "distant_error": round(err, 4),
-              "bound": bound, "table": os.path.abspath(table_path),
-              "table_entry": {"focal_length_mm": float(fk), "alpha": float(ak)},
-              "extrapolated": extrapolated}
-    if not quiet:
-        print(f"--rung auto: object radius {radius:.1f} mm → distant-rung error {err:.3f} "
-              f"({'beyond the table, ' if extrapolated else ''}f {fk} mm, α {ak}); bound "
-              f"{bound:g} → {rung} rung", file=sys.stderr)
-    return choice
-
-
-__all__ = ["SCENE_OVERRIDES", "configure", "scene_config", "check_request",
-           "choose_rung"]
+__all__ = ["SCENE_OVERRIDES", "configure", "scene_config", "check_request"]

@@ -42,19 +42,26 @@ def _log(msg, quiet):
 
 
 def run_demo(out: str, cfg: SceneConfig, settings: DemoSettings = DemoSettings(), *,
-             rung: str | None = None, quiet: bool = False, sources: dict | None = None
-             ) -> dict:
+             rung: str | None = None, quiet: bool = False, sources: dict | None = None,
+             rung_choice: dict | None = None) -> dict:
     """Run the slice on the scene ``cfg`` (:func:`catadioptric.config.load_scene_config`);
     write ``out/summary.json``, ``out/demo_summary.json`` (the report's input),
-    ``out/series.npz`` and PNG figures. ``sources``: where each sample count came from
+    ``out/series.npz`` and PNG figures. ``rung``: instead of the scene's ``[render] rung``
+    (``auto`` is resolved here, saying what it chose, unless the caller has resolved it and
+    passes its ``rung_choice``). ``sources``: where each sample count came from
     (:meth:`DemoSettings.sources`; default: from ``cfg`` alone). Returns the summary."""
+    from .rung import resolve_rung
+    if rung is not None:
+        cfg = cfg.replace(where="demo", render={"rung": rung})
+    if cfg.render.rung == "auto":
+        cfg, rung_choice = resolve_rung(cfg, quiet=quiet)
     s = settings
     sources = sources or DemoSettings.sources(cfg)
     _log("samples per pixel: " + ", ".join(
         f"{k} {getattr(s, k)} ({sources[k]})" for k in sources), quiet)
     timings = Timings()
     with timings.stage("build_scene"):
-        setup = build_setup(cfg, rung=rung)
+        setup = build_setup(cfg)
         check_classes(setup)
         if setup.rung in ("local", "collimated"):
             raise InputError(f"the demo runs on the distant or device rung, not {setup.rung!r}")
@@ -109,6 +116,7 @@ def run_demo(out: str, cfg: SceneConfig, settings: DemoSettings = DemoSettings()
         "accuracy_protocol": outputs.ACCURACY_PROTOCOL.format(
             folds=s.n_splits, k=len(setup.classes)),
         "gap_to_distant": gap,
+        "rung_choice": rung_choice,
         "timings_s": dict(timings),
         "fda_eigenvalues": patterns.fda.eigenvalues_.tolist(),
         "pca_explained_variance_ratio": patterns.pca.explained_variance_ratio_.tolist(),

@@ -16,7 +16,8 @@ import numpy as np
 
 from catadioptric.simulator.errors import InputError
 
-from .configure import check_request, choose_rung, scene_config
+from .configure import check_request, scene_config
+from .rung import resolve_rung
 from .outputs import versions
 from .paths import check_output_dir, check_output_file
 from .pattern_files import parse_patterns
@@ -74,23 +75,16 @@ def cmd_render(args) -> int:
 
     out = check_output_file(args.out, suffix=".exr", what="--out")
     remove_stale_temps(out)  # what a killed earlier run of this output left
-    auto = getattr(args, "rung", None) == "auto"
-    if auto:
-        args.rung = None
     cfg = scene_config(args)
-    rung_choice = None
-    if auto:
-        rung_choice = choose_rung(cfg, bound=args.rung_error, table_path=args.rung_table,
-                                  quiet=args.quiet)
-        cfg = cfg.replace(where="--rung auto", render={"rung": rung_choice["rung"]})
     camera = cfg.camera.model().check()  # validated now: it is applied after rendering
     images_requested = (cfg.basis.m if args.patterns.startswith("basis:") else None)
     check_request(cfg, images=images_requested or 8, spp=cfg.render.spp,
                   one_pass=args.patterns.startswith("basis:"), force=args.force,
                   quiet=args.quiet)
     # the patterns are checked against the basis before the scene is built (a bad weights
-    # file is reported at once)
+    # file is reported at once), and before rung auto sizes the object
     patterns, pattern_info = parse_patterns(args.patterns, basis_of(cfg))
+    cfg, rung_choice = resolve_rung(cfg, table_path=args.rung_table, quiet=args.quiet)
     with collected_warnings(quiet=args.quiet):
         setup = build_setup(cfg)
         method = choose_method(args, setup, patterns)
@@ -171,7 +165,7 @@ def cmd_info(args) -> int:
         print("channels:", " ".join(names) + (" label" if labels is not None else ""))
     if args.scene is not None or args.file is None:
         from .workflow import build_setup
-        setup = build_setup(scene_config(args))
+        setup = build_setup(resolve_rung(scene_config(args))[0])
         print(describe_scene(setup, caps=getattr(args, "caps", False)))
     return 0
 
@@ -226,6 +220,11 @@ def cmd_export(args) -> int:
     from .workflow import build_setup
     out = check_output_dir(args.out, what="--out")
     cfg = scene_config(args)
+    if cfg.render.rung == "auto":  # the default: export has one rung to write
+        cfg = cfg.replace(where="export", render={"rung": "distant"})
+        if not args.quiet:
+            print("export: the distant rung (the one export writes: the device rung's "
+                  "integrators are this project's plugins)", file=sys.stderr)
     if cfg.render.rung != "distant":
         raise InputError("export writes the distant rung (an envmap holding the pattern)")
     setup = build_setup(cfg)

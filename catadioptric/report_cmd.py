@@ -26,11 +26,12 @@ def load_demo(out: str, scene: str | None, *, quiet: bool):
     or when ``scene`` (a scene file) differs from the one it was made from."""
     from .demo_cmd import run_demo
     from .configure import configure
+    from .rung import resolve_rung
     path_npz = os.path.join(out, "series.npz")
     path_json = os.path.join(out, "demo_summary.json")
     wanted = None
-    if scene is not None:
-        wanted = configure(scene)
+    if scene is not None:  # on the rung the demo would render it (rung auto resolved)
+        wanted = resolve_rung(configure(scene), quiet=True)[0]
     if os.path.isfile(path_npz) and os.path.isfile(path_json):
         with open(path_json, encoding="utf-8") as f:
             summary = json.load(f)

@@ -32,6 +32,9 @@ def add_arguments(p):
                    help="coarse grids and small images, for tests: ≈ 1 min on a 2-core "
                         "AMD EPYC without AVX-512 (53 s measured in the test suite)")
     p.add_argument("--maps", default=None, help="which maps, e.g. 'abg' (default: all of a–g)")
+    p.add_argument("--rung", default=None, choices=["distant", "device", "auto"],
+                   help="the rung of maps a, b, d–g (default: the scene file's [render] rung, "
+                        "auto: the device for the built-in board); map c compares the two")
     p.add_argument("--read-noise", type=_grid(), default=None,
                    help="read noise grid [e⁻ RMS], comma-separated")
     p.add_argument("--full-well", type=_grid(), default=None,
@@ -63,7 +66,8 @@ def cmd_stability(args) -> int:
           else StabilityConfig(**overrides)).check()
     out = check_output_dir(args.out, what="--out")
     from .configure import configure
-    cfg = configure(args.scene)
+    from .rung import resolve_rung
+    cfg, rung_choice = resolve_rung(configure(args.scene, rung=args.rung), quiet=args.quiet)
     from catadioptric.simulator.files.io import write_json
 
     from .stability.runner import run_stability
@@ -84,6 +88,7 @@ def cmd_stability(args) -> int:
                        "length f [mm] and mirror roughness α",
             "scene_file": cfg.scene_file, "quick": bool(args.quick)})
     result["scene_file"] = cfg.scene_file
+    result["rung"], result["rung_choice"] = cfg.render.rung, rung_choice
     write_json(os.path.join(out, "stability.json"), result)
     if not args.quiet:
         from .outputs import table
@@ -97,16 +102,17 @@ def cmd_stability(args) -> int:
 
 
 def merge_previous(out, result, cfg) -> dict:
-    """A run of some maps into a folder holding a previous run of the same scene keeps the
-    other maps (each map records its own configuration and time)."""
+    """A run of some maps into a folder holding a previous run of the same scene on the same
+    rung keeps the other maps (each map records its own configuration and time)."""
     import json
     path = os.path.join(out, "stability.json")
     if not os.path.isfile(path):
         return result
     with open(path, encoding="utf-8") as f:
         old = json.load(f)
-    if old.get("scene_file") != cfg.scene_file:
-        return result
+    if old.get("scene_file") != cfg.scene_file or old.get("rung", "distant") != cfg.render.rung:
+        return result  # another scene, or another rung (runs before the rung was recorded:
+        # the distant rung)
     maps = {**old.get("maps", {}), **result["maps"]}
     timings = {**old.get("timings_s", {}), **result["timings_s"]}
     timings["total"] = round(sum(v for k, v in timings.items() if k != "total"), 1)

@@ -90,12 +90,17 @@ def basis_of(cfg: SceneConfig, geometry: DeviceGeometry | None = None) -> BasisP
 
 def build_setup(cfg: SceneConfig, *, rung: str | None = None, obj=None) -> Setup:
     """The scene of a validated configuration on ``rung`` (default: the file's
-    ``[render] rung``). ``local`` is the distant scene rendered without shadow rays.
-    ``obj``: another instance of the object (e.g. a second board) instead of the file's."""
+    ``[render] rung``, resolved: ``auto`` is the commands' to resolve, with
+    :func:`catadioptric.rung.resolve_rung`). ``local`` is the distant scene rendered without
+    shadow rays. ``obj``: another instance of the object (e.g. a second
+    board) instead of the file's."""
     from catadioptric.scenes import build_object
     from catadioptric.simulator.rendering.scene import DeviceScene, DistantScene
 
     rung = rung or cfg.render.rung
+    if rung == "auto":
+        raise ConfigError("[render] rung = auto: resolve it first "
+                          "(catadioptric.rung.resolve_rung), or pass rung=")
     geometry = cfg.device
     basis = basis_of(cfg, geometry)
     obj = obj if obj is not None else build_object(cfg.object)

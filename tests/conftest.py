@@ -9,8 +9,9 @@ import pytest  # noqa: E402
 
 #: The small demo + report on the default scene that the end-to-end test and the browser
 #: test both read (one run for the session: the demo and the report are deterministic).
+#: (On the distant rung: the default, the device for this board, is test_demo_device_rung's.)
 SMALL_DEMO = ["demo", "--res", "32", "--spp", "16", "--optical-spp", "64", "--series-spp", "256", "--m", "30",
-              "--delta", "20", "--quiet"]
+              "--delta", "20", "--rung", "distant", "--quiet"]
 SMALL_REPORT = ["report", "--fs-max", "3", "--pca-max", "3", "--nmf-max", "2", "--quiet"]
 
 

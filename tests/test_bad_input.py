@@ -98,7 +98,7 @@ CASES = [
     (["render", "--projector-bits", "40", "--out", "{t}/s.exr"], "bits", None),
     (["render", "--projector-gamma", "0", "--out", "{t}/s.exr"], "--projector-gamma", None),
     (["render", "--rung", "telescope", "--out", "{t}/s.exr"], "--rung", None),
-    (["render", "--method", "light-tracer", "--out", "{t}/s.exr"], "light-tracer", None),
+    (["render", "--rung", "distant", "--method", "light-tracer", "--out", "{t}/s.exr"], "light-tracer", None),
     (["render", "--delta", "0", "--out", "{t}/s.exr"], "--delta", None),
     (["render", "--res", "8192", "--out", "{t}/s.exr", "--quiet"], "too large", None),
     (["render", "--patterns", "basis:100000", "--out", "{t}/s.exr"], "too large", None),

@@ -58,15 +58,17 @@ def test_demo_end_to_end(small_demo):
 
 
 def test_demo_device_rung(tmp_path):
-    """The slice on the device rung: series and optical images through projector, lens and
-    mirror (camera side), with the gap to a distant-rung series beside them."""
+    """The slice at the default rung, auto, which for the default board is the device:
+    series and optical images through projector, lens and mirror (camera side), with the
+    gap to a distant-rung series beside them."""
     out = tmp_path / "dev"
-    r = run("demo", "--rung", "device", "--out", str(out), "--res", "24", "--spp", "16",
+    r = run("demo", "--out", str(out), "--res", "24", "--spp", "16",
             "--optical-spp", "64",
             "--series-spp", "128", "--m", "12", "--delta", "25", "--quiet")
     assert r.returncode == 0, r.stderr
     s = json.loads((out / "summary.json").read_text())
     assert s["rung"] == "device" and s["scene"]["optics"]["mirror_alpha"] == 0.2
+    assert s["rung_choice"]["rung"] == "device" and "object radius" in s["rung_choice"]["why"]
     assert set(s["optical_vs_digital"]) >= {"fda_1", "fda_2", "pca_1"}
     for name, c in s["optical_vs_digital"].items():
         assert c["passed"], (name, c)

@@ -30,7 +30,7 @@ METHODS = {
     "per-pattern": (["--method", "per-pattern"], "00001.npy", 12, "patterns"),
 }
 BASE = ["render", "--patterns", "basis:12", "--delta", "25", "--res", "24", "--spp", "4",
-        "--seed", "3", "--quiet"]
+        "--seed", "3", "--rung", "distant", "--quiet"]
 EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143, signal.SIGKILL: -signal.SIGKILL}
 
 

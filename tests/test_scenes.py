@@ -76,7 +76,7 @@ def test_mesh_scene_labels_from_what_the_camera_sees(tmp_path):
     """Two plates split the field at x = 0: each class covers its half (up to the mixed
     column at the seam), the rest of the field (|x| or |y| > 8 mm) is background."""
     cfg = load_scene_config(str(_two_plates(tmp_path)))
-    setup = build_setup(cfg)
+    setup = build_setup(cfg, rung="distant")
     assert setup.classes == ("left", "right")
     lab = setup.labels
     n = setup.resolution
@@ -233,7 +233,8 @@ def test_the_readme_scene_file_works(tmp_path):
     assert "matte" in r.stdout and "metal" in r.stdout
     out = tmp_path / "d"
     r = cli("demo", "--scene", str(tmp_path / "my.toml"), "--out", str(out), "--res", "16",
-            "--spp", "8", "--series-spp", "64", "--m", "12", "--delta", "25", "--quiet")
+            "--spp", "8", "--series-spp", "64", "--m", "12", "--delta", "25", "--rung", "distant",
+            "--quiet")
     assert r.returncode == 0, r.stderr
     s = json.loads((out / "summary.json").read_text())
     assert s["classes"] == ["matte", "metal"] and s["pixels"]["per_class"]["metal"] > 0
@@ -264,7 +265,7 @@ def test_fit_and_score_round_trip(tmp_path):
     G·w of the series within noise (two renders of each), with the same account."""
     toml = _two_plates(tmp_path, res=16)
     series = tmp_path / "s.exr"
-    common = ["--scene", str(toml), "--res", "16", "--delta", "25", "--quiet"]
+    common = ["--scene", str(toml), "--res", "16", "--delta", "25", "--rung", "distant", "--quiet"]
     r = cli("render", "--patterns", "basis:12", "--spp", "64", "--seed", "1",
             "--out", str(series), *common)
     assert r.returncode == 0, r.stderr
@@ -323,7 +324,7 @@ def test_demo_and_report_on_two_classes(tmp_path):
     toml = _two_plates(tmp_path, res=16)
     out = tmp_path / "d"
     r = cli("demo", "--scene", str(toml), "--out", str(out), "--res", "16", "--spp", "8",
-            "--series-spp", "64", "--m", "12", "--delta", "25", "--quiet")
+            "--series-spp", "64", "--m", "12", "--delta", "25", "--rung", "distant", "--quiet")
     assert r.returncode == 0, r.stderr
     s = json.loads((out / "summary.json").read_text())
     assert s["classes"] == ["left", "right"] and list(s["optical_vs_digital"])[:1] == ["fda_1"]
@@ -344,5 +345,5 @@ def test_suite_scene_files_load():
     for n in names:
         cfg = load_scene_config(os.path.join(folder, n))
         assert "Tests:" in cfg.description, n
-        setup = build_setup(cfg)
+        setup = build_setup(cfg, rung="distant")
         check_classes(setup)

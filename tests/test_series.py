@@ -48,7 +48,8 @@ def test_corrupt_and_truncated_files(tmp_path):
 
 def test_render_info_and_load(tmp_path):
     out = tmp_path / "s.exr"
-    r = cli("render", "--patterns", "basis:12", "--delta", "25", "--out", str(out), *FAST)
+    r = cli("render", "--patterns", "basis:12", "--delta", "25", "--rung", "distant",
+            "--out", str(out), *FAST)
     assert r.returncode == 0, r.stderr
     G, y, meta = series_matrix(out)
     assert G.shape == (24 * 24, 12) and y.shape == (24 * 24,)
@@ -114,7 +115,7 @@ def test_camera_settings_are_not_part_of_the_resume_key(tmp_path):
     """The camera model is applied after rendering: a run killed with one camera setting
     resumes under a corrected one (not refused) and gives the corrected run's bytes."""
     args = ["render", "--patterns", "basis:30", "--delta", "20", "--rows-per-part", "4",
-            "--res", "32", "--spp", "16", "--seed", "5", "--quiet"]
+            "--res", "32", "--spp", "16", "--seed", "5", "--rung", "distant", "--quiet"]
     ref = tmp_path / "ref.exr"
     assert cli(*args, "--bit-depth", "10", "--out", str(ref)).returncode == 0
     out = tmp_path / "run.exr"
@@ -220,7 +221,7 @@ def test_export_opens_in_plain_mitsuba(tmp_path):
         "pcb_gold.ply", "pcb_silver.ply", "pcb_substrate.ply"]
     plain = mi.load_file(str(tmp_path / "x" / "scene.xml"))
     imgs = [np.array(mi.render(plain, spp=64, seed=s))[..., 0] for s in (1, 2)]
-    scene = build_setup(load_scene_config(str(toml))).scene
+    scene = build_setup(load_scene_config(str(toml)), rung="distant").scene  # export's
     ours = Renderer(scene, spp=64, seed=3).render_one(uniform_pattern())
     noise = np.sqrt(np.mean((imgs[0] - imgs[1]) ** 2) / 2)  # per-pixel noise of one render
     # same scene: per-pixel difference consistent with the noise of two renders (×1.25, see

@@ -64,7 +64,7 @@ def test_render_counts_in_the_file_reach_demo_report_stability_and_render(tmp_pa
     """End to end, read back from what each command's renderers recorded."""
     scene = tmp_path / "s.toml"
     scene.write_text("[camera]\nresolution = 24\n[basis]\nm = 12\ndelta_deg = 25.0\n"
-                     "[render]\nspp = 6\nseries_spp = 40\noptical_spp = 20\n"
+                     "[render]\nrung = \"distant\"\nspp = 6\nseries_spp = 40\noptical_spp = 20\n"
                      "optical_emitter_samples = 2\nemitter_samples = 3\n")
     out = tmp_path / "demo"
     r = cli("demo", "--scene", str(scene), "--out", str(out), "--series-spp", "48")

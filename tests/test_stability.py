@@ -46,7 +46,9 @@ def test_crossing_interpolates_in_log_x():
 def rendered():
     from catadioptric.config import load_scene_config
     sc = StabilityConfig.quick(resolution=32, series_spp=128)
-    return render_scene(load_scene_config(), sc), sc
+    # the maps' own logic, pinned on the distant rung (the command's default, the device
+    # rung, is test_stability_quick_command's)
+    return render_scene(load_scene_config().replace(render={"rung": "distant"}), sc), sc
 
 
 def test_read_noise_boundary_brackets(rendered):

@@ -45,7 +45,7 @@ def map_basis(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
     for m, delta in sc.basis_configs:
         cfg = cfg_scene.replace(where="stability map f", basis={"m": m, "delta_deg": delta},
                                 camera={"resolution": sc.basis_resolution})
-        st = build_setup(cfg, rung="distant")
+        st = build_setup(cfg)  # the scene's rung
         G = Renderers(st, s).series(sc.seed, sc.basis_spp).render_basis()
         X = G.reshape(m, -1).T[st.mask]
         y = st.y

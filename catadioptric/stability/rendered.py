@@ -36,7 +36,7 @@ def render_scene(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> Rend
     from ..renderers import Renderers
     from ..workflow import DemoSettings, build_setup
     cfg = cfg_scene.replace(where="stability", camera={"resolution": sc.resolution})
-    setup = build_setup(cfg, rung="distant")
+    setup = build_setup(cfg)  # the scene's rung (the command resolved auto)
     s = DemoSettings.from_scene(cfg_scene, series_spp=sc.series_spp,
                                 optical_spp=sc.optical_spp, seed=sc.seed,
                                 fda_shrinkage=sc.fda_shrinkage)

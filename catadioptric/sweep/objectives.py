@@ -106,13 +106,16 @@ def accuracy_config(cfg, s: ObjectiveSettings):
 
 def obj_accuracy(cfg, s):
     """Cross-validated accuracy (5 folds) of uniform light, FDA (all discriminants), PCA
-    (3), forward selection (4 images), with the series' time and worst-class noise."""
+    (3), forward selection (4 images), with the series' time and worst-class noise, on the
+    point's rung (``auto``, the default, resolved for the point's device and object; local
+    and collimated render the distant rung)."""
     from catadioptric.simulator.optics.patterns import uniform_pattern
 
     from ..outputs import se
     from ..renderers import Renderers
     from ..workflow import DemoSettings, build_setup, method_accuracies
-    c = accuracy_config(cfg, s)
+    from ..rung import resolve_rung
+    c = resolve_rung(accuracy_config(cfg, s), quiet=True)[0]  # auto: for this point's device
     rung = c.render.rung if c.render.rung in ("distant", "device") else "distant"
     setup = build_setup(c, rung=rung)
     settings = DemoSettings.from_scene(c, seed=1)
