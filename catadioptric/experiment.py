@@ -134,7 +134,9 @@ def second_object(setup, X, y, uniform1, settings, cfg: ReportConfig, *, log=lam
         return float(np.mean(clf.predict(test_scores) == y2))
 
     fda = FDA(shrinkage=s.fda_shrinkage).fit(X, y)
-    pca = PCA(n_components=min(10, X.shape[1])).fit(X)
+    # the PCA patterns the demo projects (pca_components): each ± part is one render per
+    # pattern of the second object, the report's slowest step on the device rung
+    pca = PCA(n_components=min(s.pca_components, X.shape[1])).fit(X)
     basis = setup.basis
     pairs_f = pattern_pairs(fda.loadings_, basis, prefix="f")
     pairs_p = pattern_pairs(pca.loadings_, basis, prefix="p")

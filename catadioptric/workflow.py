@@ -419,7 +419,10 @@ def gap_to_distant(setup: Setup, series: Series, patterns: Patterns, s: DemoSett
     from catadioptric.features import FDA
     from catadioptric.features.evaluation import cross_validated_accuracy
     dist = build_setup(setup.cfg, rung="distant", obj=setup.obj)
-    Gd = Renderers(dist, s).series(s.seed, s.series_spp).render_basis()
+    # a quarter of the series' samples: the distant rung's noise there (≈ 1–3 % per image)
+    # is small against the gap it measures (≈ 0.2–0.5 relative RMS)
+    spp = max(2, s.series_spp // 4)
+    Gd = Renderers(dist, s).series(s.seed, spp).render_basis()
     m = setup.mask
     a, b = series.G[m], Series.matrix(Gd)[m]
     y = setup.y
@@ -430,7 +433,8 @@ def gap_to_distant(setup: Setup, series: Series, patterns: Patterns, s: DemoSett
     # it into the camera: light that the distant rung never provides)
     rel = np.abs(a - b) / np.maximum(b, 1e-3 * b.mean())
     rings = np.unique(setup.basis.theta)
-    out = {"series_relative_rms": float(np.sqrt(np.mean((a - b) ** 2) / np.mean(b ** 2))),
+    out = {"distant_spp": spp,
+           "series_relative_rms": float(np.sqrt(np.mean((a - b) ** 2) / np.mean(b ** 2))),
            "per_basis_relative_rms": {"median": float(np.median(per)), "max": float(per.max())},
            "per_basis_mean_ratio": {"min": float(ratio.min()), "max": float(ratio.max()),
                                     "by_theta_deg": {f"{np.degrees(t):.1f}": float(

@@ -20,7 +20,7 @@ import sys
 import time
 
 import pytest
-from clirun import run_subprocess
+from clirun import run_cli, run_subprocess
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # per method: the command, the name of the second piece's file, the number of pieces
@@ -125,4 +125,29 @@ def test_interrupt_mid_render_and_during_the_final_write(tmp_path, references, m
     r = _cli(*_args(method), "--out", str(out))
     assert r.returncode == 0, r.stderr
     assert out.read_bytes() == references[method]
+    assert sorted(os.listdir(work)) == ["run.exr"]
+
+
+def test_device_rung_any_block_size_and_resume_after_sigkill(tmp_path):
+    """The default board's default rung (auto → the device: per block of rows, the beam's
+    pass and the walk's pass at spp/4, each seeded by the render's seed): the same bytes in
+    blocks of 8 rows as in one block, and after a SIGKILL with the first block on disk the
+    rerun writes the bytes of the uninterrupted run and leaves nothing else."""
+    args = ["render", "--patterns", "basis:12", "--delta", "25", "--res", "24", "--spp", "8",
+            "--seed", "3", "--method", "one-pass", "--quiet"]
+    whole, blocks = tmp_path / "whole.exr", tmp_path / "blocks.exr"
+    for path, rows in ((whole, "24"), (blocks, "8")):  # in this process: no signal here
+        r = run_cli(*args, "--rows-per-part", rows, "--out", path)
+        assert r.returncode == 0, r.stderr
+    assert whole.read_bytes() == blocks.read_bytes()
+    work = tmp_path / "work"
+    work.mkdir()
+    out = work / "run.exr"
+    rc, err = _stop_at(args + ["--rows-per-part", "8"], out, "rows_00008_00016.npy",
+                       signal.SIGKILL, str(tmp_path / "holding"))
+    assert rc == -signal.SIGKILL, err
+    assert not out.exists()
+    r = run_cli(*args, "--rows-per-part", "8", "--out", out)
+    assert r.returncode == 0, r.stderr
+    assert out.read_bytes() == whole.read_bytes()
     assert sorted(os.listdir(work)) == ["run.exr"]

@@ -131,9 +131,9 @@ def test_same_command_same_bytes(tmp_path):
     light tracer is the one exception, see catadioptric.simulator.rendering.render): one in this
     process, after whatever the suite rendered before (kernels cached in memory, other
     scenes loaded), one in a fresh interpreter."""
-    for extra in (["--patterns", "basis:12", "--delta", "25"],
-                  ["--patterns", "uniform", "--method", "per-pattern"],
-                  ["--patterns", "basis:12", "--delta", "25", "--rung", "device"]):
+    for extra in (["--patterns", "basis:12", "--delta", "25", "--rung", "distant"],
+                  ["--patterns", "uniform", "--method", "per-pattern", "--rung", "distant"],
+                  ["--patterns", "basis:12", "--delta", "25"]):  # auto: the device
         a, b = tmp_path / "a.exr", tmp_path / "b.exr"
         for f, run in ((a, cli), (b, run_subprocess)):
             r = run("render", *extra, "--out", str(f), *FAST)
