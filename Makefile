@@ -29,8 +29,10 @@ browser:
 	  else echo "no chromium and not root: the browser test will be skipped"; fi; \
 	fi
 
+# two workers, each test file on one (its module fixtures computed once): 28 % less time
+# than one process on a 2-core AMD EPYC, measured back to back (README)
 test: $(STAMP) browser
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --dist loadfile
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.run --out out/bench
