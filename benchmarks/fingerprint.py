@@ -21,14 +21,16 @@ import numpy as np
 import OpenEXR
 
 RUNS = {
-    "series_distant": ["render", "--res", "48", "--spp", "32", "--seed", "3", "--quiet"],
+    # the rungs named: the default (auto) is the device for this board since 9e278ff
+    "series_distant": ["render", "--rung", "distant", "--res", "48", "--spp", "32", "--seed",
+                       "3", "--quiet"],
     "series_device": ["render", "--rung", "device", "--res", "24", "--spp", "16",
                       "--patterns", "basis:12", "--delta", "25", "--seed", "3", "--quiet"],
-    "uniform_per_pattern": ["render", "--patterns", "uniform", "--res", "32", "--spp", "16",
-                            "--seed", "3", "--quiet"],
+    "uniform_per_pattern": ["render", "--rung", "distant", "--patterns", "uniform", "--res",
+                            "32", "--spp", "16", "--seed", "3", "--quiet"],
 }
 DEMO = ["demo", "--res", "32", "--spp", "16", "--optical-spp", "64", "--series-spp", "128",
-        "--m", "30", "--delta", "20", "--quiet"]
+        "--m", "30", "--delta", "20", "--rung", "distant", "--quiet"]
 
 
 def _cli(args):
