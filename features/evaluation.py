@@ -15,6 +15,7 @@ system that knows its classes would deploy on the captured features.
 """
 from __future__ import annotations
 
+import contextlib
 from typing import Callable
 
 import numpy as np
@@ -23,6 +24,22 @@ from sklearn.cluster import KMeans
 from sklearn.model_selection import StratifiedKFold
 
 from catadioptric.simulator.errors import InputError
+
+
+#: Below this many pixels, cross-validation runs its k-means (and the features' BLAS) on one
+#: thread: the problems are small, and the threads' overhead made the report's
+#: cross-validation 1.45× slower on 2 cores (7678 pixels: 79 s against 55 s, the same
+#: accuracies to every digit).
+ONE_THREAD_BELOW = 50_000
+
+
+def _threads_for(n_pixels: int):
+    """One thread for OpenMP/BLAS while a small cross-validation runs (scikit-learn's own
+    dependency threadpoolctl), else no change."""
+    if n_pixels >= ONE_THREAD_BELOW:
+        return contextlib.nullcontext()
+    from threadpoolctl import threadpool_limits
+    return threadpool_limits(1)
 
 
 def match_clusters(clusters: np.ndarray, labels: np.ndarray, k: int) -> np.ndarray:
@@ -87,12 +104,13 @@ def cross_validated_predictions(X: np.ndarray, y: np.ndarray,
     k = np.unique(y).size
     pred = np.empty_like(y)
     folds = StratifiedKFold(n_splits=n_splits, shuffle=True, random_state=seed)
-    for train, test in folds.split(X, y):
-        transform = features(X[train], y[train])
-        clf = (KMeansClassifier(k, seed=seed) if classifier == "kmeans"
-               else _linear_classifier(seed))
-        clf.fit(transform(X[train]), y[train])
-        pred[test] = clf.predict(transform(X[test]))
+    with _threads_for(X.shape[0]):
+        for train, test in folds.split(X, y):
+            transform = features(X[train], y[train])
+            clf = (KMeansClassifier(k, seed=seed) if classifier == "kmeans"
+                   else _linear_classifier(seed))
+            clf.fit(transform(X[train]), y[train])
+            pred[test] = clf.predict(transform(X[test]))
     return pred
 
 
@@ -132,11 +150,12 @@ def cross_validated_curve(X: np.ndarray, y: np.ndarray, features: Callable, leve
     levels = list(levels)
     correct = dict.fromkeys(levels, 0)
     folds = StratifiedKFold(n_splits=n_splits, shuffle=True, random_state=seed)
-    for train, test in folds.split(X, y):
-        transform = features(X[train], y[train])
-        for l in levels:
-            clf = KMeansClassifier(k, seed=seed).fit(transform(X[train], l), y[train])
-            correct[l] += int(np.sum(clf.predict(transform(X[test], l)) == y[test]))
+    with _threads_for(X.shape[0]):
+        for train, test in folds.split(X, y):
+            transform = features(X[train], y[train])
+            for l in levels:
+                clf = KMeansClassifier(k, seed=seed).fit(transform(X[train], l), y[train])
+                correct[l] += int(np.sum(clf.predict(transform(X[test], l)) == y[test]))
     return {l: correct[l] / y.shape[0] for l in levels}
 
 

@@ -194,3 +194,24 @@ def test_feature_report_against_the_bayes_rate():
         assert set(r["recall"][clf]) == {"a", "b"}
     assert r["sides"][0]["positive"] == "b" and r["sides"][0]["negative"] == "a"
     assert "10-fold" in r["protocol"]
+
+
+def test_small_cross_validations_on_one_thread_give_the_same_accuracies(monkeypatch):
+    """Below ``ONE_THREAD_BELOW`` pixels the CV runs k-means and BLAS on one thread (faster
+    on small problems); with the threshold at 0 it runs on the machine's threads: the pooled
+    accuracies of a noisy three-class problem (nested PCA levels and FDA) must not move."""
+    import catadioptric.features.evaluation as ev
+    rng = np.random.default_rng(4)
+    y = np.repeat([0, 1, 2], 400)
+    X = rng.standard_normal((1200, 12)) + 0.8 * np.eye(3)[y] @ rng.standard_normal((3, 12))
+    def run():
+        curve = ev.cross_validated_curve(
+            X, y, lambda A, b: (lambda Z, l, p=PCA(n_components=6).fit(A): p.transform(Z)[:, :l]),
+            range(1, 7), n_splits=5, seed=2)
+        acc = ev.cross_validated_accuracy(X, y, lambda A, b: FDA().fit(A, b).transform,
+                                          n_splits=5, seed=2)
+        return curve, acc
+    one = run()
+    monkeypatch.setattr(ev, "ONE_THREAD_BELOW", 0)
+    assert run() == one
+    assert 0.4 < one[1] < 1.0  # informative, not trivially separable
