@@ -127,7 +127,7 @@ class RenderSettings:
                                  auto (the default): the distant rung where the shipped rung
                                  error table (stability map c) puts its error for the
                                  object's radius within ``rung_error``, else the device
-                                 (:func:`catadioptric.configure.resolve_rung`)
+                                 (:func:`catadioptric.rung.resolve_rung`)
     rung_error                   ``auto``: the largest relative RMS error of the distant
                                  series against the device's accepted (0.05)
     spp, emitter_samples         per-pattern renders (``render``, the demo's uniform image):

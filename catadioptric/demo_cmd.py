@@ -42,17 +42,15 @@ def _log(msg, quiet):
 
 
 def run_demo(out: str, cfg: SceneConfig, settings: DemoSettings = DemoSettings(), *,
-             rung: str | None = None, quiet: bool = False, sources: dict | None = None,
+             quiet: bool = False, sources: dict | None = None,
              rung_choice: dict | None = None) -> dict:
     """Run the slice on the scene ``cfg`` (:func:`catadioptric.config.load_scene_config`);
     write ``out/summary.json``, ``out/demo_summary.json`` (the report's input),
-    ``out/series.npz`` and PNG figures. ``rung``: instead of the scene's ``[render] rung``
+    ``out/series.npz`` and PNG figures. The rung is the scene's ``[render] rung``
     (``auto`` is resolved here, saying what it chose, unless the caller has resolved it and
     passes its ``rung_choice``). ``sources``: where each sample count came from
     (:meth:`DemoSettings.sources`; default: from ``cfg`` alone). Returns the summary."""
     from .rung import resolve_rung
-    if rung is not None:
-        cfg = cfg.replace(where="demo", render={"rung": rung})
     if cfg.render.rung == "auto":
         cfg, rung_choice = resolve_rung(cfg, quiet=quiet)
     s = settings

@@ -95,23 +95,23 @@ def choose_rung(cfg, *, bound: float, table_path: str | None = None, quiet: bool
     rs, es = zip(*sorted(table[fk][ak].items()))
     err = float(np.interp(radius, rs, es))
     fs, als = sorted(table), sorted(table[fk])
+    beyond = radius > rs[-1]
     outside = []
     if not (0.9 * fs[0] <= f0 <= 1.1 * fs[-1]):
         outside.append(f"f {f0:g} mm outside the table's {fs[0]:g}–{fs[-1]:g} mm")
     if not (als[0] - 0.05 <= a0 <= als[-1] + 0.05):
         outside.append(f"α {a0:g} outside the table's {als[0]:g}–{als[-1]:g}")
-    if radius > rs[-1]:
+    if beyond:
         outside.append(f"radius beyond the table's {rs[-1]:g} mm")
     rung = "distant" if err <= bound and not outside else "device"
-    at = (f"≥ {err:.3f}, the table's value at its largest radius" if radius > rs[-1]
-          else f"{err:.3f}")
+    at = f"≥ {err:.3f}, the table's value at its largest radius" if beyond else f"{err:.3f}"
     why = (f"object radius {radius:.1f} mm → distant-rung error {at} (f {fk:g} mm, α {ak:g}"
            f"{'; ' + ', '.join(outside) if outside else ''}) "
            f"{'≤' if err <= bound else '>'} rung_error {bound:g}")
     choice = {"rung": rung, "why": why, "object_radius_mm": round(radius, 3),
               "distant_error": round(err, 4), "bound": bound, "table": path,
               "table_entry": {"focal_length_mm": fk, "alpha": ak},
-              "outside_table": outside, "extrapolated": radius > rs[-1]}
+              "outside_table": outside, "extrapolated": beyond}
     if not quiet:
         print(f"rung: {rung} (auto: {why})", file=sys.stderr)
     return choice
