@@ -97,14 +97,23 @@ class Renderer:
     object_interreflection:
         Device rung, camera side: the walk also through the object (default False: the
         object's light is direct, :mod:`.integrators.device_field`).
+    walk_rate:
+        Device rung, camera side, more than one scattering event: as
+        :class:`OnePassRenderer`'s — the light the walk's vertices bring (smooth, ≤ 1 % of a
+        class's mean on the default board) is rendered in a pass of its own at
+        spp / walk_rate camera samples (at least 1; seed :func:`pattern_seed` (seed,
+        name + "/walk")), the object point's own connection at spp. Default 4; 1 renders
+        both in one pass. Both are unbiased.
     """
 
     def __init__(self, scene, *, spp: int = 64, seed: int = 0, emitter_samples: int | None = None,
                  method: str | None = None, mirror_scatters: int | None = None,
-                 object_interreflection: bool | None = None):
+                 object_interreflection: bool | None = None, walk_rate: int | None = None):
         check_spp_seed(spp, seed)
         if emitter_samples is not None:
             _check_positive_int("emitter_samples", emitter_samples)
+        if walk_rate is not None:
+            _check_positive_int("walk_rate", walk_rate)
         self.scene, self.spp, self.seed = scene, spp, seed
         self.emitter_samples = emitter_samples
         self.stats = RenderStats()
@@ -139,15 +148,29 @@ class Renderer:
                     "type": "bitmap", "bitmap": mi.Bitmap(np.zeros((n, n, 1), np.float32)),
                     "raw": True, "filter_type": "nearest", "wrap_mode": "clamp"})
                 self._texture_params = mi.traverse(self._texture)
-                self.integrator = mi.load_dict({
-                    "type": "device_pattern", **props, "projector_image": self._texture,
-                    "projector_half_width_mm": float(scene.raster.half_width_mm),
-                    "samples": emitter_samples or 1})
+                kw = {"type": "device_pattern", **props, "projector_image": self._texture,
+                      "projector_half_width_mm": float(scene.raster.half_width_mm),
+                      "samples": emitter_samples or 1}
+                self.integrator = mi.load_dict(kw)
+                walk_rate = 4 if walk_rate is None else walk_rate
+                if walk_rate > 1 and self.integrator.mirror_scatters > 1:
+                    # the object point's own connection at spp, the walk's vertices at
+                    # spp / rate (both read the one texture)
+                    self.walk_spp = max(1, spp // walk_rate)
+                    self.walk_integrator = mi.load_dict({**kw, "direct": False})
+                    self.integrator = mi.load_dict({**kw, "mirror_scatters": 1})
             else:
                 raise InputError(f"method must be 'light_tracer' or 'camera_side', "
                                  f"got {method!r}")
+            if walk_rate is not None and self.method != "camera_side":
+                raise InputError("walk_rate applies to the device rung's camera side")
         else:
             raise TypeError(f"cannot render a {type(scene).__name__}: it has no known light")
+        if walk_rate is not None and not isinstance(light, DeviceLight):
+            raise InputError("walk_rate applies to the device rung's camera side")
+
+    walk_integrator = None  # the walk's own pass (device rung, camera side, walk_rate > 1)
+    walk_spp = None
 
     @property
     def deterministic(self) -> bool:
@@ -172,6 +195,10 @@ class Renderer:
         integrator = self.integrator or self.scene.scene.integrator()
         img = integrator.render(self.scene.scene, seed=seed, spp=self.spp)
         out = np.array(img, dtype=np.float32)[..., 0]
+        if self.walk_integrator is not None:
+            out += np.array(self.walk_integrator.render(
+                self.scene.scene, seed=pattern_seed(self.seed, pattern.name + "/walk"),
+                spp=self.walk_spp), dtype=np.float32)[..., 0]
         self.stats.images += 1
         self.stats.seconds += time.perf_counter() - t0
         return out
@@ -201,9 +228,12 @@ class Renderer:
             what = (f"ptracer (light tracing, max_depth={self.scene.light_path_depth}); atomic "
                     "splatting: not bit-reproducible")
         else:
+            scatters = (self.integrator.mirror_scatters if self.walk_integrator is None
+                        else self.walk_integrator.mirror_scatters)
             what = (f"device_pattern (camera side, {self.emitter_samples or 1} projector "
-                    f"samples per pixel sample, {self.integrator.mirror_scatters} scattering "
-                    "events)")
+                    f"samples per pixel sample, {scatters} scattering events"
+                    + ("" if self.walk_integrator is None else
+                       f"; the walk's vertices at spp {self.walk_spp}") + ")")
         return {"renderer": "per pattern", "integrator": what, "spp": self.spp,
                 "seed": self.seed, "deterministic": self.deterministic,
                 "sampler": getattr(self.scene, "sampler", "independent"), **versions()}
