@@ -42,6 +42,39 @@ def _threads_for(n_pixels: int):
     return threadpool_limits(1)
 
 
+#: From this many pixels on, the folds of a small cross-validation (below
+#: :data:`ONE_THREAD_BELOW`, one thread each) run in parallel processes, one per core
+#: (joblib's loky, scikit-learn's own dependency; ``LOKY_MAX_CPU_COUNT`` caps the cores).
+#: Below it a process's start costs more than a fold.
+PARALLEL_FROM = 2_000
+
+
+def _fold_jobs(n_pixels: int, n_folds: int) -> int:
+    if not PARALLEL_FROM <= n_pixels < ONE_THREAD_BELOW:
+        return 1
+    from joblib import cpu_count
+    return max(1, min(n_folds, cpu_count()))
+
+
+def _map_folds(fold, X, y, folds) -> list:
+    """``fold(X, y, train, test)`` for every (train, test) of ``folds``, in order: in one
+    process or in parallel ones (:data:`PARALLEL_FROM`); each fold is computed the same
+    way in both (its own fits, one BLAS thread), so the results are the same."""
+    splits = list(folds.split(X, y))
+    jobs = _fold_jobs(X.shape[0], len(splits))
+    if jobs == 1:
+        with _threads_for(X.shape[0]):
+            return [fold(X, y, train, test) for train, test in splits]
+    from joblib import Parallel, delayed
+    return Parallel(n_jobs=jobs, backend="loky")(
+        delayed(_one_thread_fold)(fold, X, y, train, test) for train, test in splits)
+
+
+def _one_thread_fold(fold, X, y, train, test):
+    with _threads_for(X.shape[0]):
+        return fold(X, y, train, test)
+
+
 def match_clusters(clusters: np.ndarray, labels: np.ndarray, k: int) -> np.ndarray:
     """Map cluster index → label maximising agreement (Hungarian); returns an array (k,)."""
     conf = np.zeros((k, max(k, int(labels.max()) + 1)), dtype=np.int64)
@@ -104,13 +137,15 @@ def cross_validated_predictions(X: np.ndarray, y: np.ndarray,
     k = np.unique(y).size
     pred = np.empty_like(y)
     folds = StratifiedKFold(n_splits=n_splits, shuffle=True, random_state=seed)
-    with _threads_for(X.shape[0]):
-        for train, test in folds.split(X, y):
-            transform = features(X[train], y[train])
-            clf = (KMeansClassifier(k, seed=seed) if classifier == "kmeans"
-                   else _linear_classifier(seed))
-            clf.fit(transform(X[train]), y[train])
-            pred[test] = clf.predict(transform(X[test]))
+
+    def fold(X, y, train, test):
+        transform = features(X[train], y[train])
+        clf = (KMeansClassifier(k, seed=seed) if classifier == "kmeans"
+               else _linear_classifier(seed))
+        clf.fit(transform(X[train]), y[train])
+        return clf.predict(transform(X[test]))
+    for (_, test), p in zip(folds.split(X, y), _map_folds(fold, X, y, folds)):
+        pred[test] = p
     return pred
 
 
@@ -148,15 +183,17 @@ def cross_validated_curve(X: np.ndarray, y: np.ndarray, features: Callable, leve
     y = np.asarray(y)
     k = np.unique(y).size
     levels = list(levels)
-    correct = dict.fromkeys(levels, 0)
     folds = StratifiedKFold(n_splits=n_splits, shuffle=True, random_state=seed)
-    with _threads_for(X.shape[0]):
-        for train, test in folds.split(X, y):
-            transform = features(X[train], y[train])
-            for l in levels:
-                clf = KMeansClassifier(k, seed=seed).fit(transform(X[train], l), y[train])
-                correct[l] += int(np.sum(clf.predict(transform(X[test], l)) == y[test]))
-    return {l: correct[l] / y.shape[0] for l in levels}
+
+    def fold(X, y, train, test):
+        transform = features(X[train], y[train])
+        out = {}
+        for l in levels:
+            clf = KMeansClassifier(k, seed=seed).fit(transform(X[train], l), y[train])
+            out[l] = int(np.sum(clf.predict(transform(X[test], l)) == y[test]))
+        return out
+    per_fold = _map_folds(fold, X, y, folds)
+    return {l: sum(c[l] for c in per_fold) / y.shape[0] for l in levels}
 
 
 def feature_report(X: np.ndarray, y: np.ndarray, estimator, *, classes=None,

@@ -196,7 +196,8 @@ def test_feature_report_against_the_bayes_rate():
     assert "10-fold" in r["protocol"]
 
 
-def test_small_cross_validations_on_one_thread_give_the_same_accuracies(monkeypatch):
+def test_small_cross_validations_on_one_thread_or_in_parallel_give_the_same_accuracies(
+        monkeypatch):
     """Below ``ONE_THREAD_BELOW`` pixels the CV runs k-means and BLAS on one thread (faster
     on small problems); with the threshold at 0 it runs on the machine's threads: the pooled
     accuracies of a noisy three-class problem (nested PCA levels and FDA) must not move."""
@@ -215,3 +216,15 @@ def test_small_cross_validations_on_one_thread_give_the_same_accuracies(monkeypa
     monkeypatch.setattr(ev, "ONE_THREAD_BELOW", 0)
     assert run() == one
     assert 0.4 < one[1] < 1.0  # informative, not trivially separable
+    # from PARALLEL_FROM pixels on the folds run in parallel processes (loky): the same
+    # accuracies again, and the predictions of every pixel
+    monkeypatch.setattr(ev, "ONE_THREAD_BELOW", 50_000)
+    assert X.shape[0] < ev.PARALLEL_FROM
+    serial_pred = ev.cross_validated_predictions(X, y, lambda A, b: FDA().fit(A, b).transform,
+                                                 n_splits=5, seed=2)
+    monkeypatch.setattr(ev, "PARALLEL_FROM", 100)
+    monkeypatch.setattr("joblib.cpu_count", lambda *a, **k: 2)  # also on a 1-core machine
+    assert ev._fold_jobs(X.shape[0], 5) == 2
+    assert run() == one
+    np.testing.assert_array_equal(ev.cross_validated_predictions(
+        X, y, lambda A, b: FDA().fit(A, b).transform, n_splits=5, seed=2), serial_pred)

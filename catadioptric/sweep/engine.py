@@ -69,9 +69,11 @@ def _worker_slot(root: str) -> str:
 
 
 def _task(spec, values, cache_dir, cpus, kernel_cache_root):
-    """A Ray task: Dr.Jit's thread count = the task's CPU share, its own kernel cache."""
+    """A Ray task: Dr.Jit's thread count and the cross-validations' processes (joblib's
+    ``LOKY_MAX_CPU_COUNT``) = the task's CPU share, its own kernel cache."""
     if "drjit" not in sys.modules:
         os.environ["DRJIT_CACHE_DIR"] = _worker_slot(kernel_cache_root)
+    os.environ["LOKY_MAX_CPU_COUNT"] = str(max(1, int(round(cpus))))
     from catadioptric.simulator.runtime import dr
     dr.set_thread_count(max(1, int(round(cpus))))
     return evaluate_point(spec, values, cache_dir)
