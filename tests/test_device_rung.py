@@ -236,6 +236,32 @@ def test_device_one_pass_equals_per_pattern(pcb_renders, i):
     assert abs(a1.mean() - b1.mean()) <= 4 * np.sqrt((var_a + var_b) / a1.size)
 
 
+def test_per_pattern_walk_in_a_pass_of_its_own(pcb_renders):
+    """walk_rate (default 4): the walk's vertices at spp/4 in a pass of their own, added to
+    the object point's connection at spp = both in one pass (walk_rate 1), in expectation:
+    per cap, means within 4 standard errors (two seeds each); on the outer ring, where the
+    mirror's own interreflection is largest (up to 20 % of a cap). Bad values refused."""
+    mask, one, per = pcb_renders
+    basis = BasisPatterns.regular(GEOM, m=12, delta_deg=25)
+    scene = DeviceScene(PCB(PCBParams(texture_res=128)).mitsuba_shapes(), basis,
+                        geometry=GEOM, resolution=32)
+    caps = [basis_series(basis)[j] for j in (0, 5, 11)]
+    one_pass = [Renderer(scene, spp=64, seed=s, emitter_samples=4, method="camera_side",
+                         walk_rate=1).render(caps) for s in (1, 2)]
+    for i in range(3):
+        a1, a2 = (x[i][mask] for x in one_pass)
+        b1, b2 = (x[i][mask] for x in per)  # the default: walk_rate 4
+        var = (np.mean((a1 - a2) ** 2) + np.mean((b1 - b2) ** 2)) / 2
+        assert abs(a1.mean() + a2.mean() - b1.mean() - b2.mean()) / 2 <= 4 * np.sqrt(
+            var / 2 / a1.size), i
+        assert not np.array_equal(a1, b1)  # two estimators, not one
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="walk_rate"):
+            Renderer(scene, spp=4, method="camera_side", walk_rate=bad)
+    with pytest.raises(ValueError, match="walk_rate applies"):
+        Renderer(scene, spp=4, walk_rate=4)  # the light tracer
+
+
 def test_device_field_plugin_from_a_dictionary():
     """``device_field`` is configured from its props alone: the geometry and basis as
     parameters, the mirror found by id, the calibration derived from the mirror's own BSDF
