@@ -32,7 +32,7 @@ browser:
 # two workers, each test file on one (its module fixtures computed once): 28 % less time
 # than one process on a 2-core AMD EPYC, measured back to back (README)
 test: $(STAMP) browser
-	$(PY) -m pytest -q -n 2 --dist loadfile
+	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.run --out out/bench

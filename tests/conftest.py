@@ -28,3 +28,21 @@ def small_demo(tmp_path_factory):
         assert r.returncode == 0, r.stderr
         logs[cmd[0]] = r.stderr
     return out
+
+
+#: The slowest files, slowest first (seconds per file on two workers, AMD EPYC 2 cores,
+#: ``pytest -n 2 --dist loadfile --durations=0``): test_sweep ≈ 160 (Ray's processes
+#: starting under the other worker's load; mostly waiting), test_device_rung 51,
+#: test_stability 42, test_series 28, test_interrupts 25, test_scenes 24, test_cli 23. With
+#: ``--dist loadfile`` a worker takes the next file when it is free, so running the long
+#: files first (longest-processing-time first) keeps one long file from starting last and
+#: running alone. The order changes no test's result: each file's tests keep their order.
+SLOW_FIRST = ("test_sweep.py", "test_device_rung.py",
+              "test_stability.py", "test_series.py", "test_interrupts.py", "test_scenes.py",
+              "test_cli.py")
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: k for k, name in enumerate(SLOW_FIRST)}
+    items.sort(key=lambda it: rank.get(it.path.name, len(SLOW_FIRST)))  # stable
+
