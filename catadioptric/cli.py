@@ -231,6 +231,38 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--out", required=True, help="output .json")
     _quiet(f)
 
+    dg = sub.add_parser("design", help="design k projector patterns for a basis series' "
+                                       "classes, the camera and a photon budget; write "
+                                       "weights that 'render --patterns' takes")
+    dg.add_argument("--series", required=True, help="a labelled basis series .exr (render "
+                                                    "--patterns basis:N)")
+    dg.add_argument("--captures", type=_positive_int, required=True,
+                    help="captured images k (a ± pair counts two)")
+    dg.add_argument("--out", required=True, help="output .json")
+    dg.add_argument("--signed", action="store_true",
+                    help="design ± pattern pairs (two captures each) instead of k "
+                         "non-negative patterns")
+    dg.add_argument("--class-weight", choices=["size", "balanced"], default="size",
+                    help="classes weighed by their pixels or equally (small classes such "
+                         "as defects)")
+    dg.add_argument("--full-well", type=_finite(1), default=1e4,
+                    help="camera full well [e⁻] (default 1e4)")
+    dg.add_argument("--read-noise", type=_finite(0), default=8.0,
+                    help="camera read noise [e⁻ RMS per frame] (default 8)")
+    dg.add_argument("--adc-bits", type=_int_at_least(0), default=12,
+                    help="camera ADC bits (0: none; default 12)")
+    dg.add_argument("--budget", type=_finite(0, open_lo=True), default=60.0,
+                    help="total exposure of the k captures [t_FW: the time in which the "
+                         "reference pixel fills the well] (default 60, as stability: the "
+                         "basis series' 60 frames)")
+    dg.add_argument("--folds", type=_int_at_least(2), default=10,
+                    help="cross-validation folds of the evaluation (default 10)")
+    dg.add_argument("--no-evaluation", action="store_true",
+                    help="write the patterns without comparing them with FDA")
+    dg.add_argument("--seed", type=_nonneg_int, default=0, help="the design's random starts "
+                                                               "and the evaluation's folds")
+    _quiet(dg)
+
     s = sub.add_parser("score", help="turn a rendered pattern file into score images "
                                      "(EXR + PNG)")
     s.add_argument("--series", required=True, help="an .exr rendered with --patterns w.json")
@@ -334,6 +366,9 @@ def _dispatch(args) -> int:
     elif args.command == "fit":
         from .fit_cmd import cmd_fit
         return cmd_fit(args)
+    elif args.command == "design":
+        from .design_cmd import cmd_design
+        return cmd_design(args)
     elif args.command == "score":
         from .fit_cmd import cmd_score
         return cmd_score(args)

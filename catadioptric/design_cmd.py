@@ -1,0 +1,120 @@
+"""``catadioptric design``: k projector patterns designed for a basis series' classes, the
+camera and the number of captures, at a fixed total exposure
+(:mod:`catadioptric.features.design`), written as the weights file ``render --patterns``
+takes; beside them, FDA, the noise-aware FDA and uniform light at the same captures and
+budget, by the paper's protocol (:func:`catadioptric.features.budget.budget_accuracy`)."""
+from __future__ import annotations
+
+import os
+import sys
+
+import numpy as np
+
+from catadioptric.simulator.errors import InputError
+
+from .outputs import table, versions
+from .paths import check_output_file
+
+
+def read_basis_series(path: str):
+    """(X, y, G, labels, meta) of a labelled basis series: X the scored pixels' rows of G
+    (n × m), y their labels."""
+    from catadioptric.simulator.files.exr import read_series
+    images, names, labels, meta = read_series(path)
+    if (meta.get("patterns") or {}).get("kind") != "basis" or not names:
+        raise InputError(f"--series {path}: not a basis series (render it with --patterns "
+                         "basis:N)")
+    if labels is None:
+        raise InputError(f"--series {path} has no label channel: a design needs classes")
+    G = images.reshape(len(names), -1).T.astype(np.float64)
+    lab = np.asarray(labels).ravel()
+    keep = lab >= 0
+    X, y = G[keep], lab[keep]
+    if np.unique(y).size < 2:
+        raise InputError(f"--series {path}: fewer than two labelled classes")
+    return X, y, meta
+
+
+def check_design_args(args, m: int | None = None):
+    """One-line errors for impossible requests (with ``m``: what the series makes
+    impossible), before any work."""
+    k = args.captures
+    if args.signed and k % 2:
+        raise InputError(f"--captures {k} with --signed: ± pairs take two captures each "
+                         "(an even number)")
+    if m is not None and not args.signed and k > m:
+        raise InputError(f"--captures {k}: at most the series' m = {m} basis images")
+
+
+def cmd_design(args) -> int:
+    from catadioptric.features.budget import budget_accuracy
+    from catadioptric.features.design import PatternDesign, reference_radiance
+    from catadioptric.simulator.capture.budget import Sensor
+    from catadioptric.simulator.files.io import write_json
+
+    out = check_output_file(args.out, suffix=".json", what="--out")
+    check_design_args(args)
+    sensor = Sensor(full_well=args.full_well, read_noise=args.read_noise,
+                    adc_bits=args.adc_bits)
+    X, y, meta = read_basis_series(args.series)
+    check_design_args(args, X.shape[1])
+    r_ref = reference_radiance(X)
+    if not r_ref > 0:
+        raise InputError(f"--series {args.series}: no light in the scored pixels")
+    from catadioptric.features.design import CaptureNoise
+    CaptureNoise.at_budget(sensor, budget=args.budget, captures=args.captures, r_ref=r_ref)
+    est = PatternDesign(captures=args.captures, signed=args.signed,
+                        class_weight=args.class_weight, full_well=args.full_well,
+                        read_noise=args.read_noise, adc_bits=args.adc_bits,
+                        budget=args.budget, r_ref=r_ref, seed=args.seed).fit(X, y)
+    W = est.loadings_.T  # l × m: non-negative rows, or p⁺ − p⁻ of each ± pair
+    prefix = "design_pm_" if args.signed else "design_"
+    names = [f"{prefix}{i + 1}" for i in range(W.shape[0])]
+    evaluation = None
+    if not args.no_evaluation:
+        kw = dict(captures=args.captures, sensor=sensor, budget=args.budget, r_ref=r_ref,
+                  n_splits=args.folds, seed=args.seed)
+        methods = ["design_signed" if args.signed else "design", "fda", "fda_noise"]
+        evaluation = {"protocol": (f"{args.folds}-fold stratified CV (seed {args.seed}); "
+                                   "patterns designed or fitted on the training folds only; "
+                                   "one noisy capture of every pattern at the budget"),
+                      "methods": {}}
+        for meth in methods:
+            if meth.startswith("fda") and args.captures % 2:
+                continue  # FDA projects ± pairs
+            evaluation["methods"][meth] = budget_accuracy(X, y, X.sum(1), meth, **kw)
+    classes = meta.get("classes")
+    write_json(out, {
+        "method": "design", "names": names, "weights": W.tolist(), "m": int(X.shape[1]),
+        "basis": (meta.get("patterns") or {}).get("basis"),
+        "series": os.path.abspath(args.series), "classes": classes,
+        "captures": args.captures, "signed": bool(args.signed),
+        "class_weight": args.class_weight,
+        "camera": {"full_well_e": args.full_well, "read_noise_e": args.read_noise,
+                   "adc_bits": args.adc_bits, "budget_t_fw": args.budget,
+                   "r_ref": r_ref, "r_ref_is": "99th percentile of the scored pixels under "
+                                               "every cap at full output",
+                   "noise_per_capture": {"shot": est.noise_.shot, "read": est.noise_.read}},
+        "patterns_per_capture": est.patterns_.T.tolist(),
+        "objective": est.objective_, "objective_per_start": est.starts_,
+        "evaluation": evaluation, "seed": args.seed, "versions": versions()})
+    if not args.quiet:
+        print(f"wrote {out}: {len(names)} designed pattern(s) over m = {X.shape[1]} for "
+              f"{args.captures} capture(s) (noise-aware Fisher criterion {est.objective_:.4g})",
+              file=sys.stderr)
+        if evaluation:
+            print(design_table(evaluation, classes), file=sys.stderr)
+    return 0
+
+
+def design_table(evaluation: dict, classes) -> str:
+    rows = []
+    for meth, r in evaluation["methods"].items():
+        rec = ", ".join(f"{classes[int(c)] if classes else c} {v:.3f}"
+                        for c, v in r["recall"].items())
+        rows.append([meth, str(r["captures"]), f"{r['kmeans']:.4f}", f"{r['linear']:.4f}", rec])
+    return table(["method", "captures", "k-means", "linear", "recall (k-means)"], rows,
+                 f"at the budget ({evaluation['protocol']})")
+
+
+__all__ = ["cmd_design"]

@@ -1,0 +1,308 @@
+"""Patterns designed for the part, the camera and the number of captures, at a photon budget.
+
+FDA (eq. 17) is the best linear projection for classes of equal covariance seen without
+capture noise. What a capture adds is noise that depends on the pattern: a pattern p over
+the m basis caps (weights in [0, 1], what the projector can show) captured for an
+exposure t gives the image c = G·p (eq. 9, the pixels' radiances under p, [W/(sr·m²)]) plus
+shot noise ∝ c/t and read noise ∝ 1/t² — the capture model of
+:mod:`catadioptric.simulator.capture.budget` (the one ``stability`` uses), with the budget
+B [t_FW] split equally over the k captures (t = B/k). A dim pattern is cheap in shot noise
+and drowned by read noise; a pattern that lights everything carries the shot noise of all
+of it. The criterion here sees both.
+
+**Criterion** (noise-aware Fisher). Captures C = G·P (P: m × k, the k patterns), features
+F = C·M (M: k × l; the identity for non-negative patterns, or ±1 pairs: a ± pattern is two
+captures, F = c⁺ − c⁻). With the within- and between-class scatter S_W, S_B of the basis
+images (per pixel: covariances, class-size weighted as in eq. 17, or every class weighing
+the same, ``class_weight="balanced"``) and the captures' noise — independent per capture,
+with the mean variance over the pixels D_jj = a·ḡᵀp_j + b (ḡ: the mean basis image over
+the pixels, weighted as S_W; a = R_ref/(FW·t), b = n·σ_r²·a² + quantisation: :class:`CaptureNoise`)::
+
+    J(P) = tr( A⁻¹ B ),   A = Mᵀ(PᵀS_W P + D(P))M,   B = MᵀPᵀS_B P M.
+
+J is the sum of the generalised eigenvalues: Fisher's criterion of the noisy features. Its
+gradient is analytic (:func:`objective`): with Q = PM and K = A⁻¹BA⁻¹,
+∂J/∂P = 2(S_B Q A⁻¹ − S_W Q K)Mᵀ − a·ḡ·diag(MKMᵀ)ᵀ. It is maximised over the box
+[0, 1]^{m×k} with SciPy's L-BFGS-B from several starts (uniform light, the FDA and PCA
+directions split into their ± parts, random patterns from ``seed``): deterministic for a
+seed. Without noise (a = b = 0) and with ± pairs, J's maximum is FDA's: the direction
+S_W⁻¹(μ₁ − μ₀) for two classes (the Bayes-optimal projection for two Gaussian classes of
+equal covariance), which the tests check.
+
+**Noise-aware FDA** (:class:`NoiseAwareFDA`, the closed-form baseline): FDA's eigenproblem
+with S_W + N instead of a fixed shrinkage γ, N the capture noise of a score at the budget.
+A loading w projected as a ± pair (scales s± = max w±) has the noise
+a·(s⁺ḡᵀw⁺ + s⁻ḡᵀw⁻) + b·(s⁺² + s⁻²); for a pattern spread over the caps (|w_j| ≈ s) that is
+(a·Σ_j ḡ_j + 2b)/m · ‖w‖², so N = ((a·Σ_j ḡ_j + 2b)/m)·I: a ridge set by the camera and
+the budget, exact for patterns of even magnitude and an approximation for the others.
+
+Units: G in radiance [W/(sr·m²)] (relative: calibrated unit radiance at F = 1); R_ref, the
+radiance that fills the full well in t_FW, is the 99th percentile over the pixels of the
+brightest pattern the basis can make (every cap at full output, G·1) unless given.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import scipy.linalg
+import scipy.optimize
+from sklearn.utils.validation import check_X_y
+
+from catadioptric.simulator.capture.budget import Sensor, frames_needed
+from catadioptric.simulator.errors import InputError
+
+from .linear import FDA, PCA, _fix_signs, _Linear
+
+CLASS_WEIGHTS = ("size", "balanced")
+#: The most frames one capture may be split into (a budget that fills the well more often
+#: is refused: every frame is a camera read, and simulating them takes their time).
+MAX_FRAMES = 10_000
+
+
+@dataclasses.dataclass(frozen=True)
+class CaptureNoise:
+    """The mean capture noise of one capture at exposure t: Var = shot·c + read per pixel of
+    radiance c (:func:`catadioptric.simulator.capture.budget.predicted_variance`).
+
+    ``shot`` [W/(sr·m²)]: R_ref/(FW·t); ``read`` [(W/(sr·m²))²]: (n·σ_r² + n·Δ²/12)·shot²
+    (n frames, Δ the ADC step in e⁻). Both 0: no noise."""
+
+    shot: float = 0.0
+    read: float = 0.0
+
+    @classmethod
+    def at_budget(cls, sensor: Sensor, *, budget: float, captures: int, r_ref: float
+                  ) -> "CaptureNoise":
+        """The noise of each of ``captures`` equal captures within ``budget`` [t_FW] of a
+        pattern whose brightest pixel is about R_ref (the frames it needs: budget.py)."""
+        if not (isinstance(captures, (int, np.integer)) and captures >= 1):
+            raise InputError(f"captures must be an integer >= 1, got {captures!r}")
+        if not (isinstance(budget, (int, float)) and math.isfinite(budget) and budget > 0):
+            raise InputError(f"budget must be a finite number > 0 [t_FW], got {budget!r}")
+        if not (math.isfinite(r_ref) and r_ref > 0):
+            raise InputError(f"the reference radiance must be > 0, got {r_ref!r} (a series "
+                             "without light?)")
+        t = budget / captures
+        n = frames_needed(r_ref, t, sensor, r_ref)
+        if n > MAX_FRAMES:
+            raise InputError(f"budget {budget:g} t_FW over {captures} capture(s) fills the "
+                             f"well {n} times per capture (each filling one frame of its "
+                             f"own): at most {MAX_FRAMES}; lower the budget")
+        shot = r_ref / (sensor.full_well * t)
+        var_e = n * sensor.read_noise ** 2
+        if sensor.adc_bits:
+            var_e += n * (sensor.full_well / (2 ** sensor.adc_bits - 1)) ** 2 / 12
+        return cls(shot=float(shot), read=float(var_e * shot ** 2))
+
+
+def reference_radiance(X) -> float:
+    """R_ref: the 99th percentile of the pixels under every cap at full output (G·1)."""
+    return float(np.percentile(np.asarray(X, float).sum(axis=1), 99))
+
+
+def scatter(X, y, class_weight: str = "size"):
+    """(S_W, S_B, ḡ): per-pixel within- and between-class scatter of the rows of X and the
+    mean row, weighted by class size (eq. 17 over n) or every class the same."""
+    if class_weight not in CLASS_WEIGHTS:
+        raise InputError(f"class_weight must be one of {CLASS_WEIGHTS}, got {class_weight!r}")
+    classes, yi = np.unique(y, return_inverse=True)
+    c = classes.size
+    if c < 2:
+        raise InputError("a design needs at least two classes")
+    means = np.stack([X[yi == k].mean(axis=0) for k in range(c)])
+    counts = np.bincount(yi).astype(float)
+    w = counts / counts.sum() if class_weight == "size" else np.full(c, 1.0 / c)
+    centred = X - means[yi]
+    sw = sum(w[k] * centred[yi == k].T @ centred[yi == k] / counts[k] for k in range(c))
+    g = w @ means
+    d = means - g
+    sb = (d * w[:, None]).T @ d
+    return sw, sb, g
+
+
+def combination(captures: int, signed: bool) -> np.ndarray:
+    """M (k × l): features from captures — the identity, or ± pairs (c₁ − c₂, c₃ − c₄, …)."""
+    if not signed:
+        return np.eye(captures)
+    if captures % 2:
+        raise InputError(f"signed patterns are ± pairs, two captures each: captures must be "
+                         f"even, got {captures}")
+    M = np.zeros((captures, captures // 2))
+    for i in range(captures // 2):
+        M[2 * i, i], M[2 * i + 1, i] = 1.0, -1.0
+    return M
+
+
+def objective(P, sw, sb, g, M, noise: CaptureNoise, *, ridge: float = 1e-12):
+    """(J, ∂J/∂P): the noise-aware Fisher criterion of patterns P (m × k) and its gradient
+    (module docstring). ``ridge`` (relative to tr A) keeps A invertible when the noise is
+    off and a feature vanishes."""
+    Q = P @ M
+    D = np.diag(noise.shot * (g @ P) + noise.read)
+    A = Q.T @ sw @ Q + M.T @ D @ M
+    A = A + ridge * max(np.trace(A), 1e-300) * np.eye(A.shape[0])
+    B = Q.T @ sb @ Q
+    Ai = np.linalg.inv(A)
+    J = float(np.trace(Ai @ B))
+    K = Ai @ B @ Ai
+    grad = 2.0 * (sb @ Q @ Ai - sw @ Q @ K) @ M.T
+    grad -= noise.shot * np.outer(g, np.diag(M @ K @ M.T))
+    return J, grad
+
+
+def _starts(X, y, captures, signed, rng, restarts):
+    """Starting patterns (m × k): uniform light, FDA's and PCA's directions split into ±
+    parts, and ``restarts`` random ones."""
+    m = X.shape[1]
+    c = np.unique(y).size
+    dirs = [FDA(shrinkage=0.3).fit(X, y).loadings_[:, i] for i in range(c - 1)]
+    dirs += [PCA(n_components=min(m, captures)).fit(X).loadings_[:, i]
+             for i in range(min(m, captures))]
+    starts = []
+    for offset in range(2):
+        cols = []
+        for i in range(captures):
+            if signed:
+                w = dirs[(i // 2 + offset) % len(dirs)]
+                part = np.maximum(w if i % 2 == 0 else -w, 0)
+            else:
+                w = dirs[(i + offset) % len(dirs)]
+                part = np.maximum(w, 0) if i % 2 == 0 else np.maximum(-w, 0)
+            cols.append(part / part.max() if part.max() > 0 else np.full(m, 0.5))
+        starts.append(np.stack(cols, 1))
+    starts.append(np.clip(np.full((m, captures), 0.5) + 0.05 * rng.standard_normal(
+        (m, captures)), 0, 1))
+    starts += [rng.random((m, captures)) for _ in range(restarts)]
+    return starts
+
+
+def design(X, y, *, captures: int, noise: CaptureNoise, signed: bool = False,
+           class_weight: str = "size", seed: int = 0, restarts: int = 4,
+           maxiter: int = 500) -> dict:
+    """Maximise J over P ∈ [0, 1]^{m×k} (module docstring). Returns ``patterns`` (m × k),
+    ``combination`` M (k × l), ``objective`` J, and ``starts``: J from every start."""
+    X, y = check_X_y(X, y, dtype=np.float64)
+    sw, sb, g = scatter(X, y, class_weight)
+    M = combination(captures, signed)
+    if captures > X.shape[1] and not signed:
+        raise InputError(f"captures ({captures}) must be at most the m = {X.shape[1]} basis "
+                         "images")
+    scale = np.trace(sw) / X.shape[1]  # the scatter's scale: J is invariant to it
+    if not scale > 0:
+        raise InputError("the series has no within-class variance to design against")
+    m, k = X.shape[1], captures
+    rng = np.random.default_rng(seed)
+
+    def f(v):
+        J, G = objective(v.reshape(m, k), sw, sb, g, M, noise)
+        return -J, -G.ravel()
+    best, results = None, []
+    for P0 in _starts(X, y, captures, signed, rng, restarts):
+        r = scipy.optimize.minimize(f, P0.ravel(), jac=True, method="L-BFGS-B",
+                                    bounds=[(0.0, 1.0)] * (m * k),
+                                    options={"maxiter": maxiter})
+        results.append(float(-r.fun))
+        if best is None or -r.fun > -best.fun:
+            best = r
+    P = best.x.reshape(m, k)
+    return {"patterns": P, "combination": M, "objective": float(-best.fun),
+            "starts": results}
+
+
+class PatternDesign(_Linear):
+    """Patterns designed at a photon budget (module docstring), scikit-learn's API.
+
+    Parameters: ``captures`` k; ``signed`` (± pairs, two captures each); ``class_weight``
+    (``"size"`` or ``"balanced"``); the camera: ``full_well`` [e⁻], ``read_noise`` [e⁻],
+    ``adc_bits``, ``budget`` [t_FW] (the total exposure, split over the k captures);
+    ``r_ref`` (None: :func:`reference_radiance` of the training rows); ``seed``,
+    ``restarts``.
+
+    Fitted: ``patterns_`` (m × k, in [0, 1]: what the projector shows, one column per
+    capture), ``combination_`` M (k × l), ``loadings_`` = patterns_·M (m × l: the features
+    over the basis, ``transform(X) = X·loadings_``), ``objective_``, ``noise_``.
+    """
+
+    def __init__(self, captures: int = 2, *, signed: bool = False, class_weight: str = "size",
+                 full_well: float = 1e4, read_noise: float = 8.0, adc_bits: int = 12,
+                 budget: float = 1.0, r_ref: float | None = None, seed: int = 0,
+                 restarts: int = 4):
+        self.captures = captures
+        self.signed = signed
+        self.class_weight = class_weight
+        self.full_well = full_well
+        self.read_noise = read_noise
+        self.adc_bits = adc_bits
+        self.budget = budget
+        self.r_ref = r_ref
+        self.seed = seed
+        self.restarts = restarts
+
+    def fit(self, X, y):
+        X, y = check_X_y(X, y, dtype=np.float64)
+        sensor = Sensor(full_well=self.full_well, read_noise=self.read_noise,
+                        adc_bits=self.adc_bits)
+        r_ref = reference_radiance(X) if self.r_ref is None else float(self.r_ref)
+        self.noise_ = CaptureNoise.at_budget(sensor, budget=self.budget,
+                                             captures=self.captures, r_ref=r_ref)
+        self.r_ref_ = r_ref
+        d = design(X, y, captures=self.captures, noise=self.noise_, signed=self.signed,
+                   class_weight=self.class_weight, seed=self.seed, restarts=self.restarts)
+        self.patterns_, self.combination_ = d["patterns"], d["combination"]
+        self.objective_, self.starts_ = d["objective"], d["starts"]
+        self.loadings_ = self.patterns_ @ self.combination_
+        self.n_features_in_ = X.shape[1]
+        return self
+
+
+class NoiseAwareFDA(_Linear):
+    """FDA with S_W + N, N the capture noise of a ± projected score at the budget (module
+    docstring), instead of a fixed shrinkage γ. Parameters: FDA's ``n_components`` and
+    ``class_weight``, and :class:`PatternDesign`'s camera (``full_well``, ``read_noise``,
+    ``adc_bits``, ``budget``, ``r_ref``); every discriminant is a ± pair, so the budget is
+    split over 2·l captures. Fitted: ``classes_``, ``loadings_`` (m × l, scaled so that the
+    within-class covariance of the noisy scores is the identity), ``eigenvalues_``,
+    ``noise_`` and ``ridge_`` (the N added, per pixel)."""
+
+    def __init__(self, n_components: int | None = None, *, class_weight: str = "size",
+                 full_well: float = 1e4, read_noise: float = 8.0, adc_bits: int = 12,
+                 budget: float = 1.0, r_ref: float | None = None):
+        self.n_components = n_components
+        self.class_weight = class_weight
+        self.full_well = full_well
+        self.read_noise = read_noise
+        self.adc_bits = adc_bits
+        self.budget = budget
+        self.r_ref = r_ref
+
+    def fit(self, X, y):
+        X, y = check_X_y(X, y, dtype=np.float64)
+        classes = np.unique(y)
+        l = classes.size - 1 if self.n_components is None else self.n_components
+        if not (isinstance(l, (int, np.integer)) and 1 <= l <= classes.size - 1):
+            raise InputError(f"n_components must be in [1, c - 1 = {classes.size - 1}], got "
+                             f"{l!r}")
+        sensor = Sensor(full_well=self.full_well, read_noise=self.read_noise,
+                        adc_bits=self.adc_bits)
+        r_ref = reference_radiance(X) if self.r_ref is None else float(self.r_ref)
+        noise = CaptureNoise.at_budget(sensor, budget=self.budget, captures=2 * int(l),
+                                       r_ref=r_ref)
+        sw, sb, g = scatter(X, y, self.class_weight)
+        m = X.shape[1]
+        ridge = (noise.shot * g.sum() + 2.0 * noise.read) / m
+        a = sw + ridge * np.eye(m)
+        a += 1e-12 * np.trace(a) / m * np.eye(m)  # no noise and a singular S_W
+        vals, vecs = scipy.linalg.eigh(sb, a)  # vᵀ(S_W + N)v = 1: unit noisy variance
+        order = np.argsort(vals)[::-1][:l]
+        self.classes_ = classes
+        self.eigenvalues_ = vals[order]
+        self.loadings_ = _fix_signs(vecs[:, order])
+        self.noise_, self.ridge_, self.r_ref_ = noise, float(ridge), r_ref
+        self.n_features_in_ = m
+        return self
+
+
+__all__ = ["CaptureNoise", "NoiseAwareFDA", "PatternDesign", "combination", "design",
+           "objective", "reference_radiance", "scatter"]
