@@ -67,9 +67,10 @@ def cmd_design(args) -> int:
                         class_weight=args.class_weight, full_well=args.full_well,
                         read_noise=args.read_noise, adc_bits=args.adc_bits,
                         budget=args.budget, r_ref=r_ref, seed=args.seed).fit(X, y)
-    W = est.loadings_.T  # l × m: non-negative rows, or p⁺ − p⁻ of each ± pair
-    prefix = "design_pm_" if args.signed else "design_"
-    names = [f"{prefix}{i + 1}" for i in range(W.shape[0])]
+    # one row per capture: the pattern the projector shows (non-negative, so render keeps
+    # it one capture); the features are the captures combined by ``combination``
+    W = est.patterns_.T  # k × m
+    names = [f"design_{i + 1}" for i in range(W.shape[0])]
     evaluation = None
     if not args.no_evaluation:
         kw = dict(captures=args.captures, sensor=sensor, budget=args.budget, r_ref=r_ref,
@@ -95,13 +96,17 @@ def cmd_design(args) -> int:
                    "r_ref": r_ref, "r_ref_is": "99th percentile of the scored pixels under "
                                                "every cap at full output",
                    "noise_per_capture": {"shot": est.noise_.shot, "read": est.noise_.read}},
-        "patterns_per_capture": est.patterns_.T.tolist(),
+        "combination": est.combination_.tolist(),
+        "combination_is": ("features = the k captures' images (the rows, in order; score "
+                           "images of a rendered file: 'score') times this k × l matrix: the "
+                           "± pairs (--signed) and the discriminant coordinates, whose "
+                           "within-class covariance (capture noise included) is the identity"),
         "objective": est.objective_, "objective_per_start": est.starts_,
         "evaluation": evaluation, "seed": args.seed, "versions": versions()})
     if not args.quiet:
-        print(f"wrote {out}: {len(names)} designed pattern(s) over m = {X.shape[1]} for "
-              f"{args.captures} capture(s) (noise-aware Fisher criterion {est.objective_:.4g})",
-              file=sys.stderr)
+        print(f"wrote {out}: {len(names)} designed capture pattern(s) over m = {X.shape[1]}"
+              + (" (± pairs)" if args.signed else "") + f", {est.combination_.shape[1]} "
+              f"feature(s) (noise-aware Fisher criterion {est.objective_:.4g})", file=sys.stderr)
         if evaluation:
             print(design_table(evaluation, classes), file=sys.stderr)
     return 0

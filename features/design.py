@@ -182,7 +182,8 @@ def design(X, y, *, captures: int, noise: CaptureNoise, signed: bool = False,
            class_weight: str = "size", seed: int = 0, restarts: int = 4,
            maxiter: int = 500) -> dict:
     """Maximise J over P ∈ [0, 1]^{m×k} (module docstring). Returns ``patterns`` (m × k),
-    ``combination`` M (k × l), ``objective`` J, and ``starts``: J from every start."""
+    ``combination`` (k × l': M times :func:`discriminants`, the captures' features),
+    ``objective`` J, and ``starts``: J from every start."""
     X, y = check_X_y(X, y, dtype=np.float64)
     sw, sb, g = scatter(X, y, class_weight)
     M = combination(captures, signed)
@@ -207,8 +208,24 @@ def design(X, y, *, captures: int, noise: CaptureNoise, signed: bool = False,
         if best is None or -r.fun > -best.fun:
             best = r
     P = best.x.reshape(m, k)
-    return {"patterns": P, "combination": M, "objective": float(-best.fun),
-            "starts": results}
+    return {"patterns": P, "combination": M @ discriminants(P, sw, sb, g, M, noise,
+                                                          np.unique(y).size),
+            "objective": float(-best.fun), "starts": results}
+
+
+def discriminants(P, sw, sb, g, M, noise: CaptureNoise, classes: int) -> np.ndarray:
+    """V (l × l'): the features C·M combined into the generalised eigenvectors of (B, A) at
+    P, the largest l' = min(l, c − 1) (the others carry no between-class scatter), scaled
+    so that the noisy features' within-class covariance is the identity — FDA's scaling of
+    its loadings, which k-means needs (it clusters in the features' own metric). J is
+    unchanged: it is the sum of these eigenvalues."""
+    Q = P @ M
+    A = Q.T @ sw @ Q + M.T @ np.diag(noise.shot * (g @ P) + noise.read) @ M
+    A = A + 1e-12 * max(np.trace(A), 1e-300) * np.eye(A.shape[0])
+    B = Q.T @ sb @ Q
+    vals, vecs = scipy.linalg.eigh(B, A)
+    order = np.argsort(vals)[::-1][:min(A.shape[0], classes - 1)]
+    return _fix_signs(vecs[:, order])
 
 
 class PatternDesign(_Linear):
@@ -221,7 +238,8 @@ class PatternDesign(_Linear):
     ``restarts``.
 
     Fitted: ``patterns_`` (m × k, in [0, 1]: what the projector shows, one column per
-    capture), ``combination_`` M (k × l), ``loadings_`` = patterns_·M (m × l: the features
+    capture), ``combination_`` (k × l': the features from the captures, M times
+    :func:`discriminants`), ``loadings_`` = patterns_·combination_ (m × l': the features
     over the basis, ``transform(X) = X·loadings_``), ``objective_``, ``noise_``.
     """
 
@@ -305,4 +323,5 @@ class NoiseAwareFDA(_Linear):
 
 
 __all__ = ["CaptureNoise", "NoiseAwareFDA", "PatternDesign", "combination", "design",
+           "discriminants",
            "objective", "reference_radiance", "scatter"]

@@ -168,7 +168,7 @@ def test_designs_are_deterministic_and_bad_input_is_refused():
     a = PatternDesign(captures=2, seed=3).fit(X, y)
     b = PatternDesign(captures=2, seed=3).fit(X, y)
     np.testing.assert_array_equal(a.patterns_, b.patterns_)
-    assert a.transform(X).shape == (2000, 2)
+    assert a.transform(X).shape == (2000, 1)  # two classes: one discriminant coordinate
     with pytest.raises(InputError, match="captures"):
         PatternDesign(captures=0).fit(X, y)
     with pytest.raises(InputError, match="at most"):
@@ -207,12 +207,12 @@ def test_design_command_writes_weights_that_render_takes(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "design_signed" in r.stderr and "fda_noise" in r.stderr
     d = json.loads(w.read_text())
-    assert d["names"] == ["design_pm_1"] and len(d["weights"][0]) == 12
+    assert d["names"] == ["design_1", "design_2"] and d["signed"] and d["captures"] == 2
     assert d["camera"]["full_well_e"] == 1e4 and d["camera"]["read_noise_e"] == 8
-    assert d["signed"] and d["captures"] == 2
-    P = np.array(d["patterns_per_capture"])
+    P = np.array(d["weights"])  # one row per capture: what the projector shows
     assert P.shape == (2, 12) and P.min() >= 0 and P.max() <= 1
-    np.testing.assert_allclose(P[0] - P[1], d["weights"][0], atol=1e-12)
+    C = np.array(d["combination"])  # a ± pair: the feature is c₁ − c₂, rescaled
+    assert C.shape == (2, 1) and C[0, 0] == pytest.approx(-C[1, 0])
     ev = d["evaluation"]["methods"]
     assert set(ev) == {"design_signed", "fda", "fda_noise"}
     # two paints that differ in colour: separable by a designed pair as by FDA's
@@ -220,6 +220,9 @@ def test_design_command_writes_weights_that_render_takes(tmp_path):
     out = tmp_path / "r.exr"
     r = run_cli("render", "--patterns", w, "--spp", "4", "--out", out, *common)
     assert r.returncode == 0, r.stderr
+    from catadioptric.simulator.files.exr import read_series
+    images, names, _, meta = read_series(out)
+    assert names == ["design_1", "design_2"]  # each row one capture (non-negative)
     # the same seed, the same file
     w2 = tmp_path / "w2.json"
     r = run_cli("design", "--series", series, "--captures", "2", "--signed", "--folds", "3",
