@@ -10,6 +10,9 @@
   board, or the same part with other within-class variation): patterns and k-means centres
   from all pixels of the first, the second captured optically under the FDA and PCA
   patterns;
+- :func:`budget_study` — patterns designed for the camera and the number of captures
+  (``catadioptric design``) against uniform light, FDA and the noise-aware FDA at equal
+  captures and equal total exposure (:mod:`catadioptric.features.budget`);
 - :func:`check_claims` — the paper's claims, each with standard errors.
 
 Inside the folds and on the second object the scores of FS and the basis are image-space
@@ -43,6 +46,55 @@ class ReportConfig:
     second_spp: int = 256
     fs_pixels: int = 1000
     nmf_pixels: int = 1500
+    # the budget study: one camera point (the README's table has three), stability's budget
+    budget_captures: tuple = (2, 4)
+    budget_full_well: float = 1e4  # [e⁻]
+    budget_read_noise: float = 8.0  # [e⁻]
+    budget_t_fw: float = 60.0  # total exposure [t_FW]
+    budget_methods: tuple = ("uniform", "fda", "fda_noise", "design", "design_signed")
+
+
+def budget_camera(cfg: ReportConfig):
+    from catadioptric.simulator.capture.budget import Sensor
+    return Sensor(full_well=cfg.budget_full_well, read_noise=cfg.budget_read_noise,
+                  adc_bits=12)
+
+
+def budget_study(X, y, uniform, settings, cfg: ReportConfig) -> dict:
+    """Every method of ``cfg.budget_methods`` at each number of captures, one camera point,
+    by the paper's protocol with capture noise (:func:`catadioptric.features.budget.
+    budget_accuracy`; R_ref the 99th percentile of the uniform image), the evaluations in
+    parallel processes; and the designs fitted on all pixels (for the figures)."""
+    from joblib import Parallel, delayed
+
+    from catadioptric.features.budget import budget_accuracy
+    from catadioptric.features.design import PatternDesign
+    sensor = budget_camera(cfg)
+    r_ref = float(np.percentile(uniform, 99))
+    tasks = [(k, m) for k in cfg.budget_captures for m in cfg.budget_methods]
+    rows = Parallel(n_jobs=-1, backend="loky")(delayed(budget_accuracy)(
+        X, y, uniform, m, captures=k, sensor=sensor, budget=cfg.budget_t_fw, r_ref=r_ref,
+        n_splits=settings.n_splits, seed=settings.seed) for k, m in tasks)
+    out = {}
+    for (k, m), r in zip(tasks, rows):
+        out.setdefault(str(k), {})[m] = {**r, "kmeans": round(r["kmeans"], 4),
+                                         "linear": round(r["linear"], 4)}
+    designs = {str(k): PatternDesign(captures=k, full_well=sensor.full_well,
+                                     read_noise=sensor.read_noise, adc_bits=sensor.adc_bits,
+                                     budget=cfg.budget_t_fw, r_ref=r_ref,
+                                     seed=settings.seed).fit(X, y)
+               for k in cfg.budget_captures}
+    return {"accuracy": out, "camera": {"full_well_e": sensor.full_well,
+                                        "read_noise_e": sensor.read_noise, "adc_bits": 12,
+                                        "budget_t_fw": cfg.budget_t_fw, "r_ref": r_ref},
+            "designs": {k: {"patterns": d.patterns_.T.tolist(),
+                            "combination": d.combination_.tolist(),
+                            "objective": d.objective_} for k, d in designs.items()},
+            "protocol": (f"{settings.n_splits}-fold stratified CV; every method's patterns "
+                         "fitted or designed on the training folds only; one noisy capture "
+                         "of every pattern at an equal total exposure (shot and read noise, "
+                         "frames, 12-bit ADC: the capture model of the stability maps); "
+                         "k-means, and a linear classifier beside it")}
 
 
 def levels(l_max):
@@ -156,6 +208,19 @@ def second_object(setup, X, y, uniform1, settings, cfg: ReportConfig, *, log=lam
                 for l, n in zip(lf, image_counts(pairs_f))},
         "pca": {str(n): inspect(X @ pca.loadings_[:, :l], X2 @ pca.loadings_[:, :l])
                 for l, n in zip(lp, image_counts(pairs_p))}}
+    # the design at 2 captures (fitted on the first object at the budget study's camera
+    # point): its two capture patterns projected onto the second, the features combined
+    # from the captures
+    from catadioptric.features.design import PatternDesign
+    from catadioptric.simulator.optics.patterns import Pattern
+    cam = budget_camera(cfg)
+    des = PatternDesign(captures=2, full_well=cam.full_well, read_noise=cam.read_noise,
+                        adc_bits=cam.adc_bits, budget=cfg.budget_t_fw,
+                        r_ref=float(np.percentile(uniform1, 99)), seed=s.seed).fit(X, y)
+    caps = [Pattern(f"design_{j + 1}", des.patterns_[:, j]) for j in range(2)]
+    C2 = rend2.render(caps).reshape(2, -1)[:, m2].T
+    out["design"] = {"2": inspect(X @ des.loadings_, C2 @ des.combination_)}
+    image_space["design"] = {"2": inspect(X @ des.loadings_, X2 @ des.loadings_)}
     # forward selection picks basis patterns: their captures are the second object's
     # basis images
     n_fs = min(10, X.shape[1])
@@ -170,7 +235,8 @@ def second_object(setup, X, y, uniform1, settings, cfg: ReportConfig, *, log=lam
             "pixels": int(m2.sum()), "object": other.describe(),
             "protocol": ("patterns, k-means centres and cluster labels from all scored pixels "
                          "of the first object; the second captured optically under the FDA "
-                         f"and PCA patterns ({s.emitter_samples} light samples, spp {s.spp}); "
+                         "and PCA patterns and the 2 designed capture patterns "
+                         f"({s.emitter_samples} light samples, spp {s.spp}); "
                          "FS and the full basis use the second object's basis images; NMF is "
                          "not inspected across objects (its patterns are fitted per level); "
                          "'image_space' gives G₂·W for comparison")}

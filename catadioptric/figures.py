@@ -195,3 +195,33 @@ def demo_figures(out: str, setup, series, patterns, optical, predicted) -> dict:
         field_mm=field, title=f"k-means on the FDA scores "
         f"({sum(p.n_images for p in patterns.fda_pairs)} images)")
     return names
+
+
+def designed_patterns(path, designs: dict, basis, raster, *, title: str):
+    """The designed capture patterns (``{k: m × k array}``), each on the hemisphere (polar:
+    radius θ [deg], angle φ; L(ω) of eq. 14 over the caps) and as the projector image
+    through Φ. One column per capture, two rows per design."""
+    from catadioptric.simulator.optics.patterns import Pattern
+    cols = max(P.shape[1] for P in designs.values())
+    rows = 2 * len(designs)
+    fig = plt.figure(figsize=(2.6 * cols, 2.6 * rows))
+    th, ph = np.meshgrid(np.radians(np.linspace(0.0, 90.0, 91)),
+                         np.radians(np.linspace(0.0, 360.0, 181)), indexing="ij")
+    for r, (k, P) in enumerate(designs.items()):
+        for j in range(P.shape[1]):
+            w = np.clip(P[:, j], 0.0, 1.0)
+            ax = fig.add_subplot(rows, cols, 2 * r * cols + j + 1, projection="polar")
+            ax.pcolormesh(ph, np.degrees(th), basis.evaluate(w, th, ph), cmap="magma",
+                          vmin=0.0, vmax=1.0, shading="auto")
+            ax.set_yticks([30, 60, 90])
+            ax.set_yticklabels([])
+            ax.set_xticklabels([])
+            ax.set_title(f"k = {k}: capture {j + 1}", fontsize=9)
+            ax = fig.add_subplot(rows, cols, (2 * r + 1) * cols + j + 1)
+            ax.imshow(raster.image(Pattern(f"d{k}_{j}", w))[::-1], cmap="magma", vmin=0.0,
+                      vmax=1.0)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            ax.set_title("through Φ (projector)", fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    return _save(fig, path)

@@ -68,6 +68,29 @@ def table(header: list[str], rows: list[list], title: str = "") -> str:
     return (title + "\n" if title else "") + "\n".join(lines)
 
 
+def budget_rows(study: dict, classes) -> list[list[str]]:
+    """Rows (captures, method, k-means, linear, recall per class) of a budget study
+    (:func:`catadioptric.experiment.budget_study`)."""
+    rows = []
+    for k, by_method in study["accuracy"].items():
+        for meth, r in by_method.items():
+            rec = ", ".join(f"{classes[int(c)]} {v:.3f}" for c, v in r["recall"].items())
+            rows.append([k, meth, str(r["captures"]), f"{r['kmeans']:.4f}",
+                         f"{r['linear']:.4f}", rec])
+    return rows
+
+
+BUDGET_HEADER = ["captures allowed", "method", "captured", "k-means", "linear",
+                 "recall (k-means)"]
+
+
+def budget_table(study: dict, classes) -> str:
+    cam = study["camera"]
+    return table(BUDGET_HEADER, budget_rows(study, classes),
+                 f"at a photon budget (full well {cam['full_well_e']:g} e⁻, read noise "
+                 f"{cam['read_noise_e']:g} e⁻, {cam['budget_t_fw']:g} t_FW in all)")
+
+
 def accuracy_table(acc: dict, *, n: int, title: str = "accuracy (k-means, cross-validated)"
                    ) -> str:
     rows = []

@@ -16,7 +16,7 @@ from catadioptric.simulator.files.io import write_json
 
 from . import figures, outputs
 from .config import SceneConfig
-from .experiment import ReportConfig, accuracy_curves, check_claims, second_object
+from .experiment import ReportConfig, accuracy_curves, budget_study, check_claims, second_object
 from .report_html import relight_data, write_report
 from .workflow import DemoSettings, Timings, build_setup
 
@@ -78,6 +78,11 @@ def run_report(out: str, *, scene: str | None = None, cfg: ReportConfig = Report
                               log=lambda *a: bar.update())
     log(outputs.accuracy_table(acc, n=n, title="accuracy (k-means, cross-validated; keys: "
                                                "captured images)"))
+    with timings.stage("budget_study"):
+        log(f"patterns designed at a photon budget (captures "
+            f"{', '.join(map(str, cfg.budget_captures))}) …")
+        budget = budget_study(X, y, uniform, settings, cfg)
+    log(outputs.budget_table(budget, setup.classes))
     with timings.stage("second_object"):
         log("a second object of the same design …")
         cross = second_object(setup, X, y, uniform, settings, cfg, log=log)
@@ -86,12 +91,20 @@ def run_report(out: str, *, scene: str | None = None, cfg: ReportConfig = Report
     claims = check_claims(acc, n, summary["optical_vs_digital"])
     with timings.stage("figures"):
         figs = report_figures(out, setup, acc, cross, settings, n=n)
+        figs["designed"] = figures.designed_patterns(
+            os.path.join(out, "designed_patterns.png"),
+            {k: np.array(d["patterns"]).T for k, d in budget["designs"].items()},
+            setup.basis, _raster(setup), title=(
+                "patterns designed at the budget (full well "
+                f"{budget['camera']['full_well_e']:g} e⁻, read noise "
+                f"{budget['camera']['read_noise_e']:g} e⁻, {budget['camera']['budget_t_fw']:g}"
+                " t_FW)"))
     result = dict(summary)
     result.update(
         accuracy=acc,
         accuracy_se={k: {i: round(outputs.se(a, n), 4) for i, a in v.items()}
                      for k, v in acc.items()},
-        cross_object=cross, claims=claims, report_config=cfg.__dict__,
+        cross_object=cross, claims=claims, report_config=cfg.__dict__, budget_study=budget,
         timings_s={**summary.get("timings_s", {}),
                    **{f"report_{k}": v for k, v in timings.items()}},
         accuracy_protocol=summary.get("accuracy_protocol", "") + (
@@ -148,10 +161,14 @@ def report_extras(out, setup, series, settings, stability, sweeps) -> dict:
             "device_png": device_png}
 
 
+def _raster(setup):
+    from catadioptric.simulator.optics.patterns import ProjectorRaster
+    return ProjectorRaster(setup.basis, setup.geometry, resolution=128, supersample=4)
+
+
 def report_figures(out, setup, acc, cross, settings, *, n) -> dict:
     from catadioptric.features import FDA, PCA
     from catadioptric.features.optical import pattern_pairs
-    from catadioptric.simulator.optics.patterns import ProjectorRaster
     paths = {}
     fig, axes = figures.plt.subplots(1, 2, figsize=(13, 4.4))
     figures.accuracy_chart(None, acc, n=n, title="cross-validated, one object", ax=axes[0])
@@ -162,7 +179,7 @@ def report_figures(out, setup, acc, cross, settings, *, n) -> dict:
     # pattern gallery: the projector images that would be shown (the demo's patterns)
     X, y = None, None
     del X, y
-    raster = ProjectorRaster(setup.basis, setup.geometry, resolution=128, supersample=4)
+    raster = _raster(setup)
     data = np.load(os.path.join(out, "series.npz"))
     G = data["series"].reshape(data["series"].shape[0], -1).T[setup.mask]
     fda = FDA(shrinkage=settings.fda_shrinkage).fit(G, setup.y)

@@ -210,6 +210,23 @@ def optical_section(r) -> str:
                  "noise (image space)", "within noise"], rows))
 
 
+def budget_section(r) -> str:
+    from .outputs import BUDGET_HEADER, budget_rows
+    st = r.get("budget_study")
+    if not st:
+        return ""
+    cam = st["camera"]
+    return ("<h2 id=\"budget\">Patterns designed at a photon budget</h2><p>Projector patterns "
+            "designed for this object's classes, the camera and the number of captures "
+            "(<code>catadioptric design</code>: a noise-aware Fisher criterion at a fixed "
+            "total exposure) against uniform light, FDA and the noise-aware FDA at equal "
+            f"captures: full well {cam['full_well_e']:g} e⁻, read noise "
+            f"{cam['read_noise_e']:g} e⁻, 12-bit ADC, {cam['budget_t_fw']:g} t_FW in all. "
+            f"{esc(st['protocol'])}.</p>"
+            + table(BUDGET_HEADER, [[esc(c) for c in row]
+                                    for row in budget_rows(st, r["classes"])]))
+
+
 def stability_section(st, folder) -> str:
     if not st:
         return ""
@@ -258,7 +275,9 @@ def write_report(path, r, out, *, relight=None, stability=None, stability_dir=No
         "accuracy": "Accuracy against the number of captured images, ± 1 SE (paper Fig. 4b): "
                     "cross-validated on the object, and a second object inspected with the "
                     "first one's patterns.",
-        "patterns": "The fitted patterns as projector images through Φ."}
+        "patterns": "The fitted patterns as projector images through Φ.",
+        "designed": "The patterns designed at the budget (catadioptric design): each "
+                    "capture on the hemisphere (radius θ, angle φ) and through Φ."}
     fig_html = "".join(f"<figure>{img(os.path.join(out, v))}<figcaption class=\"note\">"
                        f"{esc(captions.get(k, k))}</figcaption></figure>"
                        for k, v in figs.items() if os.path.isfile(os.path.join(out, v)))
@@ -283,6 +302,7 @@ and one subtraction of two captures gives the feature image.</p>
  if cross else ''}
 <p class="note">{esc(cross.get('protocol', ''))}</p>
 {optical_section(r)}
+{budget_section(r)}
 <h2>Figures</h2>{fig_html}
 {relight_section(relight) if relight else ''}
 {stability_section(stability, stability_dir)}

@@ -2,6 +2,7 @@
 import json
 import os
 
+import numpy as np
 import pytest
 from clirun import run_cli
 
@@ -51,9 +52,18 @@ def test_demo_end_to_end(small_demo):
     assert set(s["accuracy"]) == {"uniform", "fda", "pca", "nmf", "fs", "basis_all"}
     assert len(s["accuracy"]["fs"]) == 3 and len(s["accuracy"]["nmf"]) == 2  # l = 1..3, 1..2
     assert {c["claim"] for c in s["claims"]} >= {"optical and image-space scores agree"}
-    assert set(s["cross_object"]["accuracy"]) >= {"fda", "pca", "fs", "uniform"}
+    assert set(s["cross_object"]["accuracy"]) >= {"fda", "pca", "fs", "uniform", "design"}
     assert s["timings_s"]["report_demo_or_reuse"] < 5  # the demo's series was reused
+    # the budget study: every method at 2 and 4 captures, with no more captures than allowed
+    st = s["budget_study"]
+    assert set(st["accuracy"]) == {"2", "4"}
+    for k, by_method in st["accuracy"].items():
+        assert set(by_method) == {"uniform", "fda", "fda_noise", "design", "design_signed"}
+        assert all(r["captures"] <= int(k) and 0 < r["kmeans"] <= 1 for r in by_method.values())
+    assert np.array(st["designs"]["4"]["patterns"]).shape == (4, 30)
     page = (out / "report.html").read_text()
+    assert "Patterns designed at a photon budget" in page
+    assert "The patterns designed at the budget" in page  # the figure, embedded
     assert "data:image/png;base64," in page and "http://" not in page and "https://" not in page
 
 
