@@ -40,6 +40,7 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.sweep_bench --out out/bench
 	$(PY) -m benchmarks.variance --out out/bench
 	$(PY) -m benchmarks.device_sampler --out out/bench
+	$(PY) -m benchmarks.design_budget --out out/bench
 
 clean:
 	rm -rf $(VENV) out build *.egg-info
