@@ -228,6 +228,16 @@ def discriminants(P, sw, sb, g, M, noise: CaptureNoise, classes: int) -> np.ndar
     return _fix_signs(vecs[:, order])
 
 
+def _camera_noise(est, X, captures: int):
+    """(CaptureNoise, R_ref) of an estimator's camera parameters (``full_well``,
+    ``read_noise``, ``adc_bits``, ``budget``, ``r_ref``) for ``captures`` captures."""
+    sensor = Sensor(full_well=est.full_well, read_noise=est.read_noise,
+                    adc_bits=est.adc_bits)
+    r_ref = reference_radiance(X) if est.r_ref is None else float(est.r_ref)
+    return CaptureNoise.at_budget(sensor, budget=est.budget, captures=captures,
+                                  r_ref=r_ref), r_ref
+
+
 class PatternDesign(_Linear):
     """Patterns designed at a photon budget (module docstring), scikit-learn's API.
 
@@ -260,12 +270,7 @@ class PatternDesign(_Linear):
 
     def fit(self, X, y):
         X, y = check_X_y(X, y, dtype=np.float64)
-        sensor = Sensor(full_well=self.full_well, read_noise=self.read_noise,
-                        adc_bits=self.adc_bits)
-        r_ref = reference_radiance(X) if self.r_ref is None else float(self.r_ref)
-        self.noise_ = CaptureNoise.at_budget(sensor, budget=self.budget,
-                                             captures=self.captures, r_ref=r_ref)
-        self.r_ref_ = r_ref
+        self.noise_, self.r_ref_ = _camera_noise(self, X, self.captures)
         d = design(X, y, captures=self.captures, noise=self.noise_, signed=self.signed,
                    class_weight=self.class_weight, seed=self.seed, restarts=self.restarts)
         self.patterns_, self.combination_ = d["patterns"], d["combination"]
@@ -302,11 +307,7 @@ class NoiseAwareFDA(_Linear):
         if not (isinstance(l, (int, np.integer)) and 1 <= l <= classes.size - 1):
             raise InputError(f"n_components must be in [1, c - 1 = {classes.size - 1}], got "
                              f"{l!r}")
-        sensor = Sensor(full_well=self.full_well, read_noise=self.read_noise,
-                        adc_bits=self.adc_bits)
-        r_ref = reference_radiance(X) if self.r_ref is None else float(self.r_ref)
-        noise = CaptureNoise.at_budget(sensor, budget=self.budget, captures=2 * int(l),
-                                       r_ref=r_ref)
+        noise, r_ref = _camera_noise(self, X, 2 * int(l))
         sw, sb, g = scatter(X, y, self.class_weight)
         m = X.shape[1]
         ridge = (noise.shot * g.sum() + 2.0 * noise.read) / m
