@@ -1,4 +1,12 @@
-"""Maps (a) camera noise at a fixed photon budget and (e) ± cancellation."""
+"""Maps (a) camera noise at a fixed photon budget and (e) ± cancellation.
+
+Map (a) has the patterns designed at each camera point (``design``:
+:class:`catadioptric.features.design.PatternDesign`, 4 non-negative captures, as many as
+FDA's two ± pairs, designed on the k-means training half at that point's sensor and
+budget) beside FDA, PCA and uniform light; its captures are G·p of the rendered series
+(what its optical captures equal where the demo's optical check passes), with the same
+capture noise.
+"""
 from __future__ import annotations
 
 import math
@@ -41,13 +49,36 @@ def _scores_at(rd: Rendered, sensor: Sensor, budget: float, rng, draws: int):
             img = capture(rd.G[:, j], t=t, sensor=sensor, r_ref=rd.r_ref, rng=rng, draws=draws)
             dig += img[..., None] * W[j]
         out[f"{tag}_digital"] = dig
+    des = design_at(rd, sensor, budget)
+    k = des.patterns_.shape[1]
+    dsc = np.zeros((draws, rd.y.size, des.combination_.shape[1]))
+    for j in range(k):
+        img = capture(rd.G @ des.patterns_[:, j], t=exposures(k, budget), sensor=sensor,
+                      r_ref=rd.r_ref, rng=rng, draws=draws)
+        dsc += img[..., None] * des.combination_[j]
+    out["design"] = dsc
     # the noise-free value of each side: its own rendered captures combined (so that the
     # measured noise is the camera's alone, not the render noise of the part images)
-    clean = {"uniform": rd.U[:, None]}
+    clean = {"uniform": rd.U[:, None], "design": rd.G @ des.loadings_}
     for tag, pairs in (("fda", pairs_f), ("pca", pairs_p)):
         clean[f"{tag}_optical"] = np.stack([optical_clean(rd, p) for p in pairs], 1)
         clean[f"{tag}_digital"] = np.stack([rd.G @ p.weights for p in pairs], 1)
     return out, clean
+
+#: Captures of map (a)'s designed patterns: FDA's two ± pairs' worth.
+DESIGN_CAPTURES = 4
+
+
+def design_at(rd: Rendered, sensor: Sensor, budget: float):
+    """The patterns designed on the training half for ``sensor`` at ``budget``: a design
+    per grid point, from the FDA, PCA and flat starts only (no random ones: on the PCB's
+    distant series at 10³ and 10⁵ e⁻ the best of these three was the best of five, the two
+    random starts included, within 0.01 %)."""
+    from catadioptric.features.design import PatternDesign
+    return PatternDesign(captures=DESIGN_CAPTURES, full_well=sensor.full_well,
+                         read_noise=sensor.read_noise, adc_bits=sensor.adc_bits, budget=budget,
+                         r_ref=rd.r_ref, restarts=0).fit(rd.G[rd.train], rd.y[rd.train])
+
 
 def optical_clean(rd: Rendered, pair) -> np.ndarray:
     """s⁺·g(L⁺) − s⁻·g(L⁻) of the rendered part images (no camera noise)."""
@@ -117,7 +148,8 @@ def map_camera(rd: Rendered, sc: StabilityConfig, *, log=lambda *a: None) -> dic
             point["render_over_camera_noise"] = round(float(rn_opt / cam), 4)
             grid.append(point)
             log(f"  (a) FW {fw:g} e⁻, read noise {rn:g} e⁻: uniform "
-                f"{point['accuracy']['uniform'][0]:.3f}, FDA optical "
+                f"{point['accuracy']['uniform'][0]:.3f}, design "
+                f"{point['accuracy']['design'][0]:.3f}, FDA optical "
                 f"{point['accuracy']['fda_optical'][0]:.3f} / digital "
                 f"{point['accuracy']['fda_digital'][0]:.3f}, gain "
                 f"{point['fda_multiplexing_gain']}")
@@ -134,12 +166,18 @@ def map_camera(rd: Rendered, sc: StabilityConfig, *, log=lambda *a: None) -> dic
                              "fda_optical_beats_uniform_at": [x for x, v, s in zip(xs, d, e)
                                                               if v > s]}
         gains += [min(p["fda_multiplexing_gain"]) for p in pts]
+        dd = [p["accuracy"]["design"][0] - p["accuracy"]["uniform"][0] for p in pts]
+        de = [math.hypot(p["accuracy"]["design"][1], p["accuracy"]["uniform"][1]) for p in pts]
+        per_fw[f"{fw:g}"]["design_minus_uniform"] = dd
+        per_fw[f"{fw:g}"]["design_crossing_read_noise"] = crossing(xs, dd, de)
     crossings = [v["crossing_read_noise"] for v in per_fw.values() if v["crossing_read_noise"]]
     boundary = {"axis": "read noise [e⁻] (at the full wells of the grid)",
                 "method": "FDA optical vs uniform light",
                 "value": crossings[0]["value"] if crossings else None,
                 "uncertainty": crossings[0]["range"] if crossings else None,
                 "per_full_well": {k: v["crossing_read_noise"] for k, v in per_fw.items()},
+                "design_per_full_well": {k: v["design_crossing_read_noise"]
+                                         for k, v in per_fw.items()},
                 "multiplexing_gain_min": float(min(gains)),
                 "multiplexing_gain_vanishes": bool(min(gains) < 1.0),
                 "note": "the read noise where the optical FDA's accuracy falls to that of the "

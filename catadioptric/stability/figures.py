@@ -23,10 +23,13 @@ def chart_a(path, r):
         pts = [p for p in r["grid"] if p["full_well"] == fw]
         x = [max(p["read_noise"], 1e-2) for p in pts]
         for method, style in (("uniform", ":"), ("fda_optical", "-"), ("fda_digital", "--"),
-                              ("pca_optical", "-.")):
+                              ("pca_optical", "-."), ("design", "-")):
+            if method not in pts[0]["accuracy"]:
+                continue  # a run from before the designed row
+            style = ("s" if method == "design" else "o") + style
             m = [p["accuracy"][method][0] for p in pts]
             e = [p["accuracy"][method][1] for p in pts]
-            axes[0].errorbar(x, m, yerr=e, fmt="o" + style, ms=3, color=f"C{i}",
+            axes[0].errorbar(x, m, yerr=e, fmt=style, ms=3, color=f"C{i}",
                              label=f"{method}, FW {fw:g} e⁻", capsize=2)
         g = [p["fda_multiplexing_gain"][0] for p in pts]
         gp = [p["snr_predicted"]["fda_1"]["optical"] / p["snr_predicted"]["fda_1"]["digital"]
