@@ -245,12 +245,17 @@ def build_parser() -> argparse.ArgumentParser:
     dg.add_argument("--class-weight", choices=["size", "balanced"], default="size",
                     help="classes weighed by their pixels or equally (small classes such "
                          "as defects)")
-    dg.add_argument("--full-well", type=_finite(1), default=1e4,
-                    help="camera full well [e⁻] (default 1e4)")
-    dg.add_argument("--read-noise", type=_finite(0), default=8.0,
-                    help="camera read noise [e⁻ RMS per frame] (default 8)")
-    dg.add_argument("--adc-bits", type=_int_at_least(0), default=12,
-                    help="camera ADC bits (0: none; default 12)")
+    dg.add_argument("--scene", default=None,
+                    help="take the camera from this scene file's [camera] (full_well, "
+                         "read_noise × full_well in e⁻, bit_depth), where it has a full well; "
+                         "the flags below override it")
+    dg.add_argument("--full-well", type=_finite(1), default=None,
+                    help="camera full well [e⁻] (default: the scene's, else 1e4)")
+    dg.add_argument("--read-noise", type=_finite(0), default=None,
+                    help="camera read noise [e⁻ RMS per frame, as stability; render's "
+                         "--read-noise is in full-scale units] (default: the scene's, else 8)")
+    dg.add_argument("--adc-bits", type=_int_at_least(0), default=None,
+                    help="camera ADC bits (0: none; default: the scene's bit_depth, else 12)")
     dg.add_argument("--budget", type=_finite(0, open_lo=True), default=60.0,
                     help="total exposure of the k captures [t_FW: the time in which the "
                          "reference pixel fills the well] (default 60, as stability: the "

@@ -46,6 +46,34 @@ def check_design_args(args, m: int | None = None):
         raise InputError(f"--captures {k}: at most the series' m = {m} basis images")
 
 
+#: The camera a design assumes where neither a flag nor the scene file gives one.
+DEFAULT_CAMERA = {"full_well": 1e4, "read_noise": 8.0, "adc_bits": 12}
+
+
+def design_camera(args) -> tuple[dict, str]:
+    """(full_well [e⁻], read_noise [e⁻], adc_bits) from the flags, else the scene file's
+    [camera] (where it models a sensor: full_well > 0; its read_noise is in full-scale
+    units, so × full_well), else :data:`DEFAULT_CAMERA`; and where they came from."""
+    cam, source = dict(DEFAULT_CAMERA), "defaults"
+    if args.scene is not None:
+        from .config import load_scene_config
+        c = load_scene_config(args.scene).camera
+        if c.full_well > 0:
+            cam = {"full_well": float(c.full_well),
+                   "read_noise": float(c.read_noise * c.full_well),
+                   "adc_bits": int(c.bit_depth)}
+            source = f"the [camera] of {args.scene}"
+        elif all(getattr(args, k) is None for k in cam):
+            raise InputError(f"--scene {args.scene}: its [camera] is ideal (full_well = 0); "
+                             "give the camera with --full-well, --read-noise and --adc-bits")
+    given = {k: getattr(args, k) for k in cam if getattr(args, k) is not None}
+    if given:
+        cam.update(given)
+        source = ("the flags" if len(given) == 3 else
+                  f"the flags ({', '.join(sorted(given))}) and {source}")
+    return cam, source
+
+
 def cmd_design(args) -> int:
     from catadioptric.features.budget import budget_accuracy
     from catadioptric.features.design import PatternDesign, reference_radiance
@@ -54,18 +82,18 @@ def cmd_design(args) -> int:
 
     out = check_output_file(args.out, suffix=".json", what="--out")
     check_design_args(args)
-    sensor = Sensor(full_well=args.full_well, read_noise=args.read_noise,
-                    adc_bits=args.adc_bits)
+    cam, cam_source = design_camera(args)
+    sensor = Sensor(**cam)
+    from catadioptric.features.design import CaptureNoise
+    # the frames a capture needs depend on the budget alone (R_ref cancels): checked now
+    CaptureNoise.at_budget(sensor, budget=args.budget, captures=args.captures, r_ref=1.0)
     X, y, meta = read_basis_series(args.series)
     check_design_args(args, X.shape[1])
     r_ref = reference_radiance(X)
     if not r_ref > 0:
         raise InputError(f"--series {args.series}: no light in the scored pixels")
-    from catadioptric.features.design import CaptureNoise
-    CaptureNoise.at_budget(sensor, budget=args.budget, captures=args.captures, r_ref=r_ref)
     est = PatternDesign(captures=args.captures, signed=args.signed,
-                        class_weight=args.class_weight, full_well=args.full_well,
-                        read_noise=args.read_noise, adc_bits=args.adc_bits,
+                        class_weight=args.class_weight, **cam,
                         budget=args.budget, r_ref=r_ref, seed=args.seed).fit(X, y)
     # one row per capture: the pattern the projector shows (non-negative, so render keeps
     # it one capture); the features are the captures combined by ``combination``
@@ -91,8 +119,9 @@ def cmd_design(args) -> int:
         "series": os.path.abspath(args.series), "classes": classes,
         "captures": args.captures, "signed": bool(args.signed),
         "class_weight": args.class_weight,
-        "camera": {"full_well_e": args.full_well, "read_noise_e": args.read_noise,
-                   "adc_bits": args.adc_bits, "budget_t_fw": args.budget,
+        "camera": {"full_well_e": cam["full_well"], "read_noise_e": cam["read_noise"],
+                   "adc_bits": cam["adc_bits"], "budget_t_fw": args.budget,
+                   "source": cam_source,
                    "r_ref": r_ref, "r_ref_is": "99th percentile of the scored pixels under "
                                                "every cap at full output",
                    "noise_per_capture": {"shot": est.noise_.shot, "read": est.noise_.read}},

@@ -223,6 +223,17 @@ def test_design_command_writes_weights_that_render_takes(tmp_path):
     from catadioptric.simulator.files.exr import read_series
     images, names, _, meta = read_series(out)
     assert names == ["design_1", "design_2"]  # each row one capture (non-negative)
+    # the camera from a scene file's [camera] (read noise in full-scale units there)
+    cam_toml = tmp_path / "cam.toml"
+    cam_toml.write_text(toml.read_text().replace(
+        "[camera]", "[camera]\nfull_well = 2000.0\nread_noise = 0.004\nbit_depth = 10"))
+    w3 = tmp_path / "w3.json"
+    r = run_cli("design", "--series", series, "--captures", "2", "--scene", cam_toml,
+                "--no-evaluation", "--out", w3, "--quiet")
+    assert r.returncode == 0, r.stderr
+    cam = json.loads(w3.read_text())["camera"]
+    assert (cam["full_well_e"], cam["adc_bits"]) == (2000.0, 10) and "cam.toml" in cam["source"]
+    assert cam["read_noise_e"] == pytest.approx(8.0)
     # the same seed, the same file
     w2 = tmp_path / "w2.json"
     r = run_cli("design", "--series", series, "--captures", "2", "--signed", "--folds", "3",
