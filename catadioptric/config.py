@@ -96,8 +96,9 @@ class BasisSettings:
 @dataclasses.dataclass(frozen=True)
 class CameraSettings:
     """``[camera]``: the image (resolution [px], square field [mm] around F) and the sensor
-    (:class:`catadioptric.simulator.capture.camera.CameraModel`: exposure, full well [e⁻], read
-    noise [e⁻], ADC bits, HDR exposures; zeros = an ideal camera)."""
+    (:class:`catadioptric.simulator.capture.camera.CameraModel`: exposure, full well [e⁻ at
+    signal 1], read noise [std in units of signal 1, not e⁻], ADC bits, HDR exposures;
+    zeros = an ideal camera)."""
 
     resolution: int = 96
     field_mm: float = 18.0
