@@ -30,6 +30,10 @@ def read_basis_series(path: str):
     lab = np.asarray(labels).ravel()
     keep = lab >= 0
     X, y = G[keep], lab[keep]
+    bad = int(np.sum(~np.isfinite(X)))
+    if bad:
+        raise InputError(f"--series {path}: {bad} non-finite pixel value(s) in the scored "
+                         "pixels")
     if np.unique(y).size < 2:
         raise InputError(f"--series {path}: fewer than two labelled classes")
     return X, y, meta
@@ -74,6 +78,15 @@ def design_camera(args) -> tuple[dict, str]:
     return cam, source
 
 
+def check_no_dark(est) -> None:
+    """A capture the design leaves dark (every weight 0: the criterion gains nothing from
+    it) cannot be projected (``render`` refuses an all-zero row): one line naming it."""
+    dark = [j + 1 for j in range(est.patterns_.shape[1]) if not est.patterns_[:, j].max() > 0]
+    if dark:
+        raise InputError(f"the design leaves capture(s) {dark} of {est.patterns_.shape[1]} "
+                         "dark at this camera and budget: design fewer captures")
+
+
 def cmd_design(args) -> int:
     from catadioptric.features.budget import budget_accuracy
     from catadioptric.features.design import PatternDesign, reference_radiance
@@ -97,6 +110,7 @@ def cmd_design(args) -> int:
                         budget=args.budget, r_ref=r_ref, seed=args.seed).fit(X, y)
     # one row per capture: the pattern the projector shows (non-negative, so render keeps
     # it one capture); the features are the captures combined by ``combination``
+    check_no_dark(est)
     W = est.patterns_.T  # k × m
     names = [f"design_{i + 1}" for i in range(W.shape[0])]
     evaluation = None

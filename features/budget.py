@@ -105,7 +105,10 @@ def budget_accuracy(X, y, u, method: str, *, captures: int, sensor: Sensor, budg
     X = np.asarray(X, float)
     y = np.asarray(y)
     u = np.asarray(u, float)
-    classes = np.unique(y)
+    classes, counts = np.unique(y, return_counts=True)
+    if counts.min() < n_splits:
+        raise InputError(f"{n_splits}-fold cross-validation needs at least {n_splits} pixels "
+                         f"in every class; the smallest has {counts.min()}")
     rng = np.random.default_rng(seed)
     pred = {"kmeans": np.empty_like(y), "linear": np.empty_like(y)}
     used = 1

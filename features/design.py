@@ -184,15 +184,14 @@ def design(X, y, *, captures: int, noise: CaptureNoise, signed: bool = False,
     """Maximise J over P ∈ [0, 1]^{m×k} (module docstring). Returns ``patterns`` (m × k),
     ``combination`` (k × l': M times :func:`discriminants`, the captures' features),
     ``objective`` J, and ``starts``: J from every start."""
+    if not np.all(np.isfinite(np.asarray(X, dtype=np.float64))):
+        raise InputError("the series holds non-finite values")
     X, y = check_X_y(X, y, dtype=np.float64)
     sw, sb, g = scatter(X, y, class_weight)
     M = combination(captures, signed)
     if captures > X.shape[1] and not signed:
         raise InputError(f"captures ({captures}) must be at most the m = {X.shape[1]} basis "
                          "images")
-    scale = np.trace(sw) / X.shape[1]  # the scatter's scale: J is invariant to it
-    if not scale > 0:
-        raise InputError("the series has no within-class variance to design against")
     m, k = X.shape[1], captures
     rng = np.random.default_rng(seed)
 
@@ -205,8 +204,11 @@ def design(X, y, *, captures: int, noise: CaptureNoise, signed: bool = False,
                                     bounds=[(0.0, 1.0)] * (m * k),
                                     options={"maxiter": maxiter})
         results.append(float(-r.fun))
-        if best is None or -r.fun > -best.fun:
+        if np.isfinite(r.fun) and (best is None or -r.fun > -best.fun):
             best = r
+    if best is None:
+        raise InputError("the design's criterion is not finite from any start (no light, "
+                         "or no noise and no within-class variance)")
     P = best.x.reshape(m, k)
     return {"patterns": P, "combination": M @ discriminants(P, sw, sb, g, M, noise,
                                                           np.unique(y).size),

@@ -239,3 +239,29 @@ def test_design_command_writes_weights_that_render_takes(tmp_path):
     r = run_cli("design", "--series", series, "--captures", "2", "--signed", "--folds", "3",
                 "--full-well", "1e4", "--read-noise", "8", "--out", w2, "--quiet")
     assert r.returncode == 0 and json.loads(w2.read_text())["weights"] == d["weights"]
+
+
+def test_a_dark_capture_a_small_class_and_non_finite_values_are_refused():
+    """Classes that differ in brightness only: the ± design leaves its − capture dark (the
+    criterion gains nothing from it), which no projector can show — the command says so in
+    one line. A class with fewer pixels than folds, and non-finite values, are refused."""
+    from catadioptric.design_cmd import check_no_dark
+    rng = np.random.default_rng(0)
+    n = 2000
+    y = np.arange(n) % 2
+    X = (np.outer(0.2 + 0.05 * y + 0.01 * rng.standard_normal(n), np.ones(6))
+         + 0.001 * rng.standard_normal((n, 6)))
+    d = PatternDesign(captures=2, signed=True, budget=1.0).fit(X, y)
+    assert d.patterns_.max(axis=0).min() == 0  # one capture dark
+    with pytest.raises(InputError, match=r"capture\(s\) \[2\] of 2 dark"):
+        check_no_dark(d)
+    y_small = y.copy()
+    y_small[:-3] = 0  # the second class: 3 pixels
+    y_small[-3:] = 1
+    with pytest.raises(InputError, match="at least 10 pixels in every class"):
+        budget_accuracy(X, y_small, X.sum(1), "uniform", captures=2, sensor=Sensor(),
+                        budget=1.0, r_ref=1.0)
+    Xn = X.copy()
+    Xn[5, 2] = np.nan
+    with pytest.raises(InputError, match="non-finite"):
+        design(Xn, y, captures=2, noise=CaptureNoise())
