@@ -19,9 +19,11 @@ from .config import StabilityConfig
 from .rendered import Rendered, crossing, holdout_accuracy, mean_se
 
 
-def _scores_at(rd: Rendered, sensor: Sensor, budget: float, rng, draws: int):
+def _scores_at(rd: Rendered, sensor: Sensor, budget: float, rng, draws: int, *,
+               design: bool = True):
     """Noisy captures at the budget → per method the scores (draws, n, l), and the clean
-    scores."""
+    scores; ``design``: with the patterns designed for this sensor (map (a); map (e) has
+    no use for them)."""
     pairs_f = [p for p in rd.pairs if p.name.startswith("fda_")]
     pairs_p = [p for p in rd.pairs if p.name.startswith("pca_")]
     out = {}
@@ -49,17 +51,18 @@ def _scores_at(rd: Rendered, sensor: Sensor, budget: float, rng, draws: int):
             img = capture(rd.G[:, j], t=t, sensor=sensor, r_ref=rd.r_ref, rng=rng, draws=draws)
             dig += img[..., None] * W[j]
         out[f"{tag}_digital"] = dig
-    des = design_at(rd, sensor, budget)
-    k = des.patterns_.shape[1]
-    dsc = np.zeros((draws, rd.y.size, des.combination_.shape[1]))
-    for j in range(k):
-        img = capture(rd.G @ des.patterns_[:, j], t=exposures(k, budget), sensor=sensor,
-                      r_ref=rd.r_ref, rng=rng, draws=draws)
-        dsc += img[..., None] * des.combination_[j]
-    out["design"] = dsc
     # the noise-free value of each side: its own rendered captures combined (so that the
     # measured noise is the camera's alone, not the render noise of the part images)
-    clean = {"uniform": rd.U[:, None], "design": rd.G @ des.loadings_}
+    clean = {"uniform": rd.U[:, None]}
+    if design:
+        des = design_at(rd, sensor, budget)
+        k = des.patterns_.shape[1]
+        dsc = np.zeros((draws, rd.y.size, des.combination_.shape[1]))
+        for j in range(k):
+            img = capture(rd.G @ des.patterns_[:, j], t=exposures(k, budget), sensor=sensor,
+                          r_ref=rd.r_ref, rng=rng, draws=draws)
+            dsc += img[..., None] * des.combination_[j]
+        out["design"], clean["design"] = dsc, rd.G @ des.loadings_
     for tag, pairs in (("fda", pairs_f), ("pca", pairs_p)):
         clean[f"{tag}_optical"] = np.stack([optical_clean(rd, p) for p in pairs], 1)
         clean[f"{tag}_digital"] = np.stack([rd.G @ p.weights for p in pairs], 1)
@@ -192,7 +195,7 @@ def map_cancellation(rd: Rendered, sc: StabilityConfig, *, log=lambda *a: None) 
     rows = []
     for label, sensor in (("read-noise-limited", Sensor(full_well=1e3, read_noise=32.0)),
                           ("shot-noise-limited", Sensor(full_well=1e5, read_noise=1.0))):
-        noisy, clean = _scores_at(rd, sensor, sc.budget, rng, sc.draws)
+        noisy, clean = _scores_at(rd, sensor, sc.budget, rng, sc.draws, design=False)
         pred = _predicted_snr(rd, sensor, sc.budget)
         for tag in ("fda", "pca"):
             pairs = [p for p in rd.pairs if p.name.startswith(tag + "_")]
