@@ -167,9 +167,11 @@ def accuracy_curves(X, y, uniform, basis, settings, cfg: ReportConfig, *,
     return {k: {i: round(a, 4) for i, a in v.items()} for k, v in acc.items()}
 
 
-def second_object(setup, X, y, uniform1, settings, cfg: ReportConfig, *, log=lambda *a: None
-                  ) -> dict:
-    """Train on the first object, inspect a second of the same design (module docstring)."""
+def second_object(setup, X, y, uniform1, settings, cfg: ReportConfig, *, design: dict,
+                  log=lambda *a: None) -> dict:
+    """Train on the first object, inspect a second of the same design (module docstring).
+    ``design``: the budget study's 2-capture design of the first object
+    (:func:`budget_study`'s ``designs["2"]``: ``patterns``, k × m, and ``combination``)."""
     s = settings
     other = setup.obj.another(1)
     setup2 = build_setup(setup.cfg, rung=setup.rung, obj=other)
@@ -208,19 +210,14 @@ def second_object(setup, X, y, uniform1, settings, cfg: ReportConfig, *, log=lam
                 for l, n in zip(lf, image_counts(pairs_f))},
         "pca": {str(n): inspect(X @ pca.loadings_[:, :l], X2 @ pca.loadings_[:, :l])
                 for l, n in zip(lp, image_counts(pairs_p))}}
-    # the design at 2 captures (fitted on the first object at the budget study's camera
-    # point): its two capture patterns projected onto the second, the features combined
-    # from the captures
-    from catadioptric.features.design import PatternDesign
+    # the design at 2 captures (the budget study's, of the first object): its two capture
+    # patterns projected onto the second, the features combined from the captures
     from catadioptric.simulator.optics.patterns import Pattern
-    cam = budget_camera(cfg)
-    des = PatternDesign(captures=2, full_well=cam.full_well, read_noise=cam.read_noise,
-                        adc_bits=cam.adc_bits, budget=cfg.budget_t_fw,
-                        r_ref=float(np.percentile(uniform1, 99)), seed=s.seed).fit(X, y)
-    caps = [Pattern(f"design_{j + 1}", des.patterns_[:, j]) for j in range(2)]
-    C2 = rend2.render(caps).reshape(2, -1)[:, m2].T
-    out["design"] = {"2": inspect(X @ des.loadings_, C2 @ des.combination_)}
-    image_space["design"] = {"2": inspect(X @ des.loadings_, X2 @ des.loadings_)}
+    P, comb = np.array(design["patterns"]).T, np.array(design["combination"])
+    caps = [Pattern(f"design_{j + 1}", P[:, j]) for j in range(P.shape[1])]
+    C2 = rend2.render(caps).reshape(len(caps), -1)[:, m2].T
+    out["design"] = {"2": inspect(X @ P @ comb, C2 @ comb)}
+    image_space["design"] = {"2": inspect(X @ P @ comb, X2 @ P @ comb)}
     # forward selection picks basis patterns: their captures are the second object's
     # basis images
     n_fs = min(10, X.shape[1])

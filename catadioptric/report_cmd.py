@@ -85,7 +85,8 @@ def run_report(out: str, *, scene: str | None = None, cfg: ReportConfig = Report
     log(outputs.budget_table(budget, setup.classes))
     with timings.stage("second_object"):
         log("a second object of the same design …")
-        cross = second_object(setup, X, y, uniform, settings, cfg, log=log)
+        cross = second_object(setup, X, y, uniform, settings, cfg,
+                              design=budget["designs"]["2"], log=log)
     log(outputs.accuracy_table(cross["accuracy"], n=cross["pixels"],
                                title="second object, inspected with the first one's patterns"))
     claims = check_claims(acc, n, summary["optical_vs_digital"])
