@@ -89,7 +89,7 @@ def check_no_dark(est) -> None:
 
 def cmd_design(args) -> int:
     from catadioptric.features.budget import budget_accuracy
-    from catadioptric.features.design import PatternDesign, reference_radiance
+    from catadioptric.features.design import CaptureNoise, PatternDesign, reference_radiance
     from catadioptric.simulator.capture.budget import Sensor
     from catadioptric.simulator.files.io import write_json
 
@@ -97,7 +97,6 @@ def cmd_design(args) -> int:
     check_design_args(args)
     cam, cam_source = design_camera(args)
     sensor = Sensor(**cam)
-    from catadioptric.features.design import CaptureNoise
     # the frames a capture needs depend on the budget alone (R_ref cancels): checked now
     CaptureNoise.at_budget(sensor, budget=args.budget, captures=args.captures, r_ref=1.0)
     X, y, meta = read_basis_series(args.series)
@@ -151,17 +150,14 @@ def cmd_design(args) -> int:
               + (" (± pairs)" if args.signed else "") + f", {est.combination_.shape[1]} "
               f"feature(s) (noise-aware Fisher criterion {est.objective_:.4g})", file=sys.stderr)
         if evaluation:
-            print(design_table(evaluation, classes), file=sys.stderr)
+            print(design_table(evaluation, classes, args.captures), file=sys.stderr)
     return 0
 
 
-def design_table(evaluation: dict, classes) -> str:
-    rows = []
-    for meth, r in evaluation["methods"].items():
-        rec = ", ".join(f"{classes[int(c)] if classes else c} {v:.3f}"
-                        for c, v in r["recall"].items())
-        rows.append([meth, str(r["captures"]), f"{r['kmeans']:.4f}", f"{r['linear']:.4f}", rec])
-    return table(["method", "captures", "k-means", "linear", "recall (k-means)"], rows,
+def design_table(evaluation: dict, classes, captures: int) -> str:
+    from .outputs import BUDGET_HEADER, budget_rows
+    return table(BUDGET_HEADER, budget_rows({"accuracy": {str(captures): evaluation["methods"]}},
+                                            classes),
                  f"at the budget ({evaluation['protocol']})")
 
 

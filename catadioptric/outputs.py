@@ -69,12 +69,14 @@ def table(header: list[str], rows: list[list], title: str = "") -> str:
 
 
 def budget_rows(study: dict, classes) -> list[list[str]]:
-    """Rows (captures, method, k-means, linear, recall per class) of a budget study
-    (:func:`catadioptric.experiment.budget_study`)."""
+    """Rows (captures allowed, method, captured, k-means, linear, recall per class) of a
+    budget study (:func:`catadioptric.experiment.budget_study`; ``{"accuracy": {k: {method:
+    budget_accuracy's result}}}``); ``classes`` None: the labels' numbers."""
     rows = []
     for k, by_method in study["accuracy"].items():
         for meth, r in by_method.items():
-            rec = ", ".join(f"{classes[int(c)]} {v:.3f}" for c, v in r["recall"].items())
+            rec = ", ".join(f"{classes[int(c)] if classes else c} {v:.3f}"
+                            for c, v in r["recall"].items())
             rows.append([k, meth, str(r["captures"]), f"{r['kmeans']:.4f}",
                          f"{r['linear']:.4f}", rec])
     return rows
