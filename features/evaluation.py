@@ -63,8 +63,7 @@ def _map_folds(fold, X, y, folds) -> list:
     splits = list(folds.split(X, y))
     jobs = _fold_jobs(X.shape[0], len(splits))
     if jobs == 1:
-        with _threads_for(X.shape[0]):
-            return [fold(X, y, train, test) for train, test in splits]
+        return [_one_thread_fold(fold, X, y, train, test) for train, test in splits]
     from joblib import Parallel, delayed
     return Parallel(n_jobs=jobs, backend="loky")(
         delayed(_one_thread_fold)(fold, X, y, train, test) for train, test in splits)
