@@ -5,7 +5,8 @@ For each scene (``--scenes``, default the five of ``scenes/suite/``): the basis 
 pass, the scene file's series_spp) and the uniform image (per pattern) on the rung ``auto``
 picks, rendered once and kept in ``OUT/series_<scene>.npz``; then for k ∈ ``--captures``
 (2, 4) and full well ∈ ``--full-well`` (10³, 10⁴, 10⁵ e⁻) at ``--read-noise`` (8 e⁻),
-12-bit ADC and ``--budget`` (60 t_FW, as ``stability``: the basis series' 60 frames), every
+12-bit ADC and ``--budget`` (60 t_FW, as ``stability``: the basis series' 60 frames), the
+patterns shown by :data:`catadioptric.features.budget.PROJECTOR` (8 bits, γ 2.2), every
 method of :data:`catadioptric.features.budget.METHODS` by the paper's protocol (10-fold CV,
 patterns fitted or designed on the training folds only, one noisy capture of every pattern
 per fold; R_ref the 99th percentile of the uniform image, as ``stability``), k-means and a
@@ -72,13 +73,14 @@ def main(argv=None):
     os.makedirs(a.out, exist_ok=True)
     from joblib import Parallel, delayed
 
-    from catadioptric.features.budget import METHODS, budget_accuracy
+    from catadioptric.features.budget import METHODS, PROJECTOR, budget_accuracy
     from catadioptric.features.evaluation import cross_validated_predictions
     from catadioptric.simulator.capture.budget import Sensor
     from catadioptric.simulator.files.io import write_json
     ks = [int(v) for v in a.captures.split(",")]
     fws = [float(v) for v in a.full_well.split(",")]
     result = {"settings": {**vars(a), "methods": list(METHODS), "adc_bits": 12,
+                           "projector_bits": PROJECTOR.bits, "projector_gamma": PROJECTOR.gamma,
                            "r_ref": "99th percentile of the uniform image"}, "scenes": {}}
     for name in a.scenes.split(","):
         d = render_scene(name, a.out, delta=a.delta, log=log)
@@ -90,6 +92,7 @@ def main(argv=None):
         t0 = time.perf_counter()
         rows = Parallel(n_jobs=a.jobs, backend="loky")(delayed(budget_accuracy)(
             X, y, u, meth, captures=k, budget=a.budget, r_ref=r_ref, n_splits=a.folds,
+            projector=PROJECTOR,
             sensor=Sensor(full_well=fw, read_noise=a.read_noise, adc_bits=12))
             for k, fw, meth in tasks)
         log(f"{name}: {len(tasks)} evaluations in {time.perf_counter() - t0:.0f} s")

@@ -78,6 +78,22 @@ def design_camera(args) -> tuple[dict, str]:
     return cam, source
 
 
+def design_projector(args):
+    """(ProjectorModel, source): the flags', else the scene file's [projector], else
+    :data:`catadioptric.features.budget.PROJECTOR` (8 bits, γ 2.2)."""
+    from catadioptric.features.budget import PROJECTOR
+    from catadioptric.simulator.capture.camera import ProjectorModel
+    proj, source = PROJECTOR, "defaults"
+    if args.scene is not None:
+        from .config import load_scene_config
+        proj, source = load_scene_config(args.scene).projector, f"the [projector] of {args.scene}"
+    bits = proj.bits if args.projector_bits is None else args.projector_bits
+    gamma = proj.gamma if args.projector_gamma is None else args.projector_gamma
+    if (bits, gamma) != (proj.bits, proj.gamma):
+        source = f"the flags and {source}"
+    return ProjectorModel(gamma=gamma, bits=bits), source
+
+
 def check_no_dark(est) -> None:
     """A capture the design leaves dark (every weight 0: the criterion gains nothing from
     it) cannot be projected (``render`` refuses an all-zero row): one line naming it."""
@@ -96,6 +112,7 @@ def cmd_design(args) -> int:
     out = check_output_file(args.out, suffix=".json", what="--out")
     check_design_args(args)
     cam, cam_source = design_camera(args)
+    projector, projector_source = design_projector(args)
     sensor = Sensor(**cam)
     # the frames a capture needs depend on the budget alone (R_ref cancels): checked now
     CaptureNoise.at_budget(sensor, budget=args.budget, captures=args.captures, r_ref=1.0)
@@ -106,7 +123,8 @@ def cmd_design(args) -> int:
         raise InputError(f"--series {args.series}: no light in the scored pixels")
     est = PatternDesign(captures=args.captures, signed=args.signed,
                         class_weight=args.class_weight, **cam,
-                        budget=args.budget, r_ref=r_ref, seed=args.seed).fit(X, y)
+                        budget=args.budget, r_ref=r_ref, projector=projector,
+                        seed=args.seed).fit(X, y)
     # one row per capture: the pattern the projector shows (non-negative, so render keeps
     # it one capture); the features are the captures combined by ``combination``
     check_no_dark(est)
@@ -115,11 +133,12 @@ def cmd_design(args) -> int:
     evaluation = None
     if not args.no_evaluation:
         kw = dict(captures=args.captures, sensor=sensor, budget=args.budget, r_ref=r_ref,
-                  n_splits=args.folds, seed=args.seed)
+                  projector=projector, n_splits=args.folds, seed=args.seed)
         methods = ["design_signed" if args.signed else "design", "fda", "fda_noise"]
         evaluation = {"protocol": (f"{args.folds}-fold stratified CV (seed {args.seed}); "
                                    "patterns designed or fitted on the training folds only; "
-                                   "one noisy capture of every pattern at the budget"),
+                                   "one noisy capture of every pattern at the budget, as "
+                                   "the projector shows it"),
                       "methods": {}}
         for meth in methods:
             if meth.startswith("fda") and args.captures % 2:
@@ -137,7 +156,15 @@ def cmd_design(args) -> int:
                    "source": cam_source,
                    "r_ref": r_ref, "r_ref_is": "99th percentile of the scored pixels under "
                                                "every cap at full output",
-                   "noise_per_capture": {"shot": est.noise_.shot, "read": est.noise_.read}},
+                   "noise_per_capture": {
+                       "shot": est.noise_.shot, "read_per_frame": est.noise_.read,
+                       "frames": [int(n) for n in est.noise_.frames((X @ est.patterns_).max(0))],
+                       "is": "Var = shot·c + frames·read_per_frame per pixel of radiance c "
+                             "(frames: the capture's brightest scored pixel's)"}},
+        "projector": {"bits": projector.bits, "gamma": projector.gamma,
+                      "source": projector_source,
+                      "weights_are": "its levels (each weight (i/(2^bits − 1))^γ): what it "
+                                     "shows, unchanged through it again"},
         "combination": est.combination_.tolist(),
         "combination_is": ("features = the k captures' images (the rows, in order; score "
                            "images of a rendered file: 'score') times this k × l matrix: the "
@@ -146,6 +173,8 @@ def cmd_design(args) -> int:
         "objective": est.objective_, "objective_per_start": est.starts_,
         "evaluation": evaluation, "seed": args.seed, "versions": versions()})
     if not args.quiet:
+        print(f"designed for a camera from {cam_source} and a {projector.bits}-bit projector "
+              f"(γ {projector.gamma:g}) from {projector_source}", file=sys.stderr)
         print(f"wrote {out}: {len(names)} designed capture pattern(s) over m = {X.shape[1]}"
               + (" (± pairs)" if args.signed else "") + f", {est.combination_.shape[1]} "
               f"feature(s) (noise-aware Fisher criterion {est.objective_:.4g})", file=sys.stderr)

@@ -67,14 +67,15 @@ def budget_study(X, y, uniform, settings, cfg: ReportConfig) -> dict:
     parallel processes; and the designs fitted on all pixels (for the figures)."""
     from joblib import Parallel, delayed
 
-    from catadioptric.features.budget import budget_accuracy
+    from catadioptric.features.budget import PROJECTOR, budget_accuracy
     from catadioptric.features.design import PatternDesign
     sensor = budget_camera(cfg)
     r_ref = float(np.percentile(uniform, 99))
     tasks = [(k, m) for k in cfg.budget_captures for m in cfg.budget_methods]
     rows = Parallel(n_jobs=-1, backend="loky")(delayed(budget_accuracy)(
         X, y, uniform, m, captures=k, sensor=sensor, budget=cfg.budget_t_fw, r_ref=r_ref,
-        n_splits=settings.n_splits, seed=settings.seed) for k, m in tasks)
+        projector=PROJECTOR, n_splits=settings.n_splits, seed=settings.seed)
+        for k, m in tasks)
     out = {}
     for (k, m), r in zip(tasks, rows):
         out.setdefault(str(k), {})[m] = {**r, "kmeans": round(r["kmeans"], 4),
@@ -82,18 +83,22 @@ def budget_study(X, y, uniform, settings, cfg: ReportConfig) -> dict:
     designs = {str(k): PatternDesign(captures=k, full_well=sensor.full_well,
                                      read_noise=sensor.read_noise, adc_bits=sensor.adc_bits,
                                      budget=cfg.budget_t_fw, r_ref=r_ref,
-                                     seed=settings.seed).fit(X, y)
+                                     projector=PROJECTOR, seed=settings.seed).fit(X, y)
                for k in cfg.budget_captures}
     return {"accuracy": out, "camera": {"full_well_e": sensor.full_well,
                                         "read_noise_e": sensor.read_noise, "adc_bits": 12,
-                                        "budget_t_fw": cfg.budget_t_fw, "r_ref": r_ref},
+                                        "budget_t_fw": cfg.budget_t_fw, "r_ref": r_ref,
+                                        "projector_bits": PROJECTOR.bits,
+                                        "projector_gamma": PROJECTOR.gamma},
             "designs": {k: {"patterns": d.patterns_.T.tolist(),
                             "combination": d.combination_.tolist(),
                             "objective": d.objective_} for k, d in designs.items()},
             "protocol": (f"{settings.n_splits}-fold stratified CV; every method's patterns "
                          "fitted or designed on the training folds only; one noisy capture "
                          "of every pattern at an equal total exposure (shot and read noise, "
-                         "frames, 12-bit ADC: the capture model of the stability maps); "
+                         "frames, 12-bit ADC: the capture model of the stability maps; the "
+                         f"patterns shown by a {PROJECTOR.bits}-bit projector linearised for "
+                         f"γ {PROJECTOR.gamma:g}); "
                          "k-means, and a linear classifier beside it")}
 
 

@@ -221,7 +221,9 @@ def budget_section(r) -> str:
             "(<code>catadioptric design</code>: a noise-aware Fisher criterion at a fixed "
             "total exposure) against uniform light, FDA and the noise-aware FDA at equal "
             f"captures: full well {cam['full_well_e']:g} e⁻, read noise "
-            f"{cam['read_noise_e']:g} e⁻, 12-bit ADC, {cam['budget_t_fw']:g} t_FW in all. "
+            f"{cam['read_noise_e']:g} e⁻, 12-bit ADC, {cam['budget_t_fw']:g} t_FW in all"
+            + (f", a {cam['projector_bits']}-bit projector (γ {cam['projector_gamma']:g})"
+               if "projector_bits" in cam else "") + ". "
             f"{esc(st['protocol'])}.</p>"
             + table(BUDGET_HEADER, [[esc(c) for c in row]
                                     for row in budget_rows(st, r["classes"])]))

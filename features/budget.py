@@ -6,7 +6,8 @@ equal total exposure, then classified by the paper's protocol.
 Protocol (:func:`budget_accuracy`): stratified k-fold cross-validation; in each fold the
 method's plan is fitted on the training pixels only (designs included); every pixel's
 captures are drawn once with the capture model (each capture t = budget/k, the frames its
-brightest pixel needs); k-means (k = classes) on the training pixels' features, matched to
+brightest pixel needs) of the patterns as the projector shows them (its bits, cap-level);
+k-means (k = classes) on the training pixels' features, matched to
 the labels on the training pixels (:class:`~.evaluation.KMeansClassifier`), and beside it a
 linear classifier (what an inspection system would deploy); accuracy and per-class recall
 pooled over the test folds.
@@ -25,12 +26,17 @@ import numpy as np
 from sklearn.model_selection import StratifiedKFold
 
 from catadioptric.simulator.capture.budget import Sensor, capture
+from catadioptric.simulator.capture.camera import ProjectorModel
 from catadioptric.simulator.errors import InputError
 
-from .design import NoiseAwareFDA, PatternDesign
+from .design import NoiseAwareFDA, PatternDesign, shown
 from .evaluation import KMeansClassifier, _linear_classifier
 from .linear import FDA, PCA
 from .selection import ForwardSelection
+
+#: The projector of the budget studies (report, benchmark) and of ``design`` where no scene
+#: gives one: 8 bits per pixel, linearised for an assumed γ 2.2 (stability's map (b)).
+PROJECTOR = ProjectorModel(gamma=2.2, bits=8)
 
 METHODS = ("uniform", "fda", "fda_balanced", "fda_noise", "pca", "fs", "design",
            "design_signed")
@@ -53,9 +59,11 @@ def pm_plan(W: np.ndarray):
 
 
 def plan(method: str, X, y, *, captures: int, sensor: Sensor, budget: float, r_ref: float,
-         seed: int = 0):
+         projector=None, seed: int = 0):
     """(P, M) of ``method`` fitted on (X, y) for ``captures`` captures (module docstring);
-    ``uniform`` returns None (its one capture is the ``u`` column)."""
+    ``uniform`` returns None (its one capture is the ``u`` column). The designs see the
+    ``projector`` (their patterns are its levels); the other methods' patterns are what
+    they ask for, which :func:`captured_features` shows through it."""
     k = captures
     c = np.unique(y).size
     cam = dict(full_well=sensor.full_well, read_noise=sensor.read_noise,
@@ -81,16 +89,20 @@ def plan(method: str, X, y, *, captures: int, sensor: Sensor, budget: float, r_r
         return np.eye(X.shape[1])[:, sel], np.eye(k)
     if method in ("design", "design_signed"):
         d = PatternDesign(captures=k, signed=method == "design_signed", seed=seed,
-                          **cam).fit(X, y)
+                          projector=projector, **cam).fit(X, y)
         return d.patterns_, d.combination_
     raise InputError(f"unknown method {method!r}: one of {', '.join(METHODS)}")
 
 
-def captured_features(X, u, P, M, *, sensor: Sensor, budget: float, r_ref: float, rng):
-    """The features of every row from one noisy capture of each pattern: (n, l). ``P`` None:
-    one capture of ``u`` (uniform light) with the whole budget."""
+def captured_features(X, u, P, M, *, sensor: Sensor, budget: float, r_ref: float, rng,
+                      projector=None):
+    """The features of every row from one noisy capture of each pattern as the projector
+    shows it (:func:`shown`), combined by M: (n, l). ``P`` None: one capture of ``u``
+    (uniform light, every cap at full output: a level of any projector) with the whole
+    budget."""
     if P is None:
         return capture(u, t=budget, sensor=sensor, r_ref=r_ref, rng=rng)[0][:, None]
+    P = shown(P, projector)
     k = P.shape[1]
     C = np.stack([capture(X @ P[:, j], t=budget / k, sensor=sensor, r_ref=r_ref, rng=rng)[0]
                   if np.any(P[:, j]) else np.zeros(X.shape[0]) for j in range(k)], 1)
@@ -98,9 +110,9 @@ def captured_features(X, u, P, M, *, sensor: Sensor, budget: float, r_ref: float
 
 
 def budget_accuracy(X, y, u, method: str, *, captures: int, sensor: Sensor, budget: float,
-                    r_ref: float, n_splits: int = 10, seed: int = 0) -> dict:
+                    r_ref: float, projector=None, n_splits: int = 10, seed: int = 0) -> dict:
     """Cross-validated accuracy and per-class recall of ``method`` at the budget (module
-    docstring): ``{"kmeans": acc, "linear": acc, "recall": {class: recall (k-means)},
+    docstring), the patterns shown through ``projector`` (None: ideal): ``{"kmeans": acc, "linear": acc, "recall": {class: recall (k-means)},
     "captures": images captured}``."""
     X = np.asarray(X, float)
     y = np.asarray(y)
@@ -115,10 +127,11 @@ def budget_accuracy(X, y, u, method: str, *, captures: int, sensor: Sensor, budg
     folds = StratifiedKFold(n_splits=n_splits, shuffle=True, random_state=seed)
     for train, test in folds.split(X, y):
         pl = plan(method, X[train], y[train], captures=captures, sensor=sensor,
-                  budget=budget, r_ref=r_ref, seed=seed)
+                  budget=budget, r_ref=r_ref, projector=projector, seed=seed)
         P, M = pl if pl is not None else (None, None)
         used = 1 if P is None else P.shape[1]
-        F = captured_features(X, u, P, M, sensor=sensor, budget=budget, r_ref=r_ref, rng=rng)
+        F = captured_features(X, u, P, M, sensor=sensor, budget=budget, r_ref=r_ref, rng=rng,
+                              projector=projector)
         km = KMeansClassifier(classes.size, seed=seed).fit(F[train], y[train])
         pred["kmeans"][test] = km.predict(F[test])
         lin = _linear_classifier(seed).fit(F[train], y[train])
@@ -129,4 +142,4 @@ def budget_accuracy(X, y, u, method: str, *, captures: int, sensor: Sensor, budg
             "captures": int(used)}
 
 
-__all__ = ["METHODS", "budget_accuracy", "captured_features", "plan", "pm_plan"]
+__all__ = ["METHODS", "PROJECTOR", "budget_accuracy", "captured_features", "plan", "pm_plan"]

@@ -15,14 +15,18 @@ F = C·M (M: k × l; the identity for non-negative patterns, or ±1 pairs: a ± 
 captures, F = c⁺ − c⁻). With the within- and between-class scatter S_W, S_B of the basis
 images (per pixel: covariances, class-size weighted as in eq. 17, or every class weighing
 the same, ``class_weight="balanced"``) and the captures' noise — independent per capture,
-with the mean variance over the pixels D_jj = a·ḡᵀp_j + b (ḡ: the mean basis image over
-the pixels, weighted as S_W; a = R_ref/(FW·t), b = n·σ_r²·a² + quantisation: :class:`CaptureNoise`)::
+with the mean variance over the pixels D_jj = a·ḡᵀp_j + n_j·b (ḡ: the mean basis image
+over the pixels, weighted as S_W; a = R_ref/(FW·t), b = (σ_r² + Δ²/12)·a² per frame; n_j the
+frames that capture j needs, set by its own brightest pixel, max_x (G·p_j)(x), as the
+capture model splits it: :class:`CaptureNoise`)::
 
     J(P) = tr( A⁻¹ B ),   A = Mᵀ(PᵀS_W P + D(P))M,   B = MᵀPᵀS_B P M.
 
 J is the sum of the generalised eigenvalues: Fisher's criterion of the noisy features. Its
 gradient is analytic (:func:`objective`): with Q = PM and K = A⁻¹BA⁻¹,
-∂J/∂P = 2(S_B Q A⁻¹ − S_W Q K)Mᵀ − a·ḡ·diag(MKMᵀ)ᵀ. It is maximised over the box
+∂J/∂P = 2(S_B Q A⁻¹ − S_W Q K)Mᵀ − a·ḡ·diag(MKMᵀ)ᵀ − b·(∂n_j/∂p_j)·(MKMᵀ)_jj, the last
+term with n_j relaxed to max(1, peak_j·t/(0.95·R_ref)) (the ceiling's steps have no
+gradient; J is reported with them). It is maximised over the box
 [0, 1]^{m×k} with SciPy's L-BFGS-B from several starts (uniform light, the FDA and PCA
 directions split into their ± parts, random patterns from ``seed``): deterministic for a
 seed. Without noise (a = b = 0) and with ± pairs, J's maximum is FDA's: the direction
@@ -33,8 +37,14 @@ equal covariance), which the tests check.
 with S_W + N instead of a fixed shrinkage γ, N the capture noise of a score at the budget.
 A loading w projected as a ± pair (scales s± = max w±) has the noise
 a·(s⁺ḡᵀw⁺ + s⁻ḡᵀw⁻) + b·(s⁺² + s⁻²); for a pattern spread over the caps (|w_j| ≈ s) that is
-(a·Σ_j ḡ_j + 2b)/m · ‖w‖², so N = ((a·Σ_j ḡ_j + 2b)/m)·I: a ridge set by the camera and
-the budget, exact for patterns of even magnitude and an approximation for the others.
+(a·Σ_j ḡ_j + 2n̄b)/m · ‖w‖², so N = ((a·Σ_j ḡ_j + 2n̄b)/m)·I: a ridge set by the camera and
+the budget, exact for patterns of even magnitude and an approximation for the others (n̄:
+the parts' mean frames, a fixed point of the solve).
+
+**Projector**: what the projector shows of a weight is its level (``bits``, linearised for
+an assumed γ: :class:`~catadioptric.simulator.capture.camera.ProjectorModel`, cap-level as
+in stability's map (b)); the design's optimum is snapped to those levels and its
+combination fitted to what is shown.
 
 Units: G in radiance [W/(sr·m²)] (relative: calibrated unit radiance at F = 1); R_ref, the
 radiance that fills the full well in t_FW, is the 99th percentile over the pixels of the
@@ -59,24 +69,33 @@ CLASS_WEIGHTS = ("size", "balanced")
 #: The most frames one capture may be split into (a budget that fills the well more often
 #: is refused: every frame is a camera read, and simulating them takes their time).
 MAX_FRAMES = 10_000
+#: The most solves of :class:`NoiseAwareFDA`'s fixed point over its parts' frames.
+FRAME_ITERATIONS = 5
 
 
 @dataclasses.dataclass(frozen=True)
 class CaptureNoise:
-    """The mean capture noise of one capture at exposure t: Var = shot·c + read per pixel of
-    radiance c (:func:`catadioptric.simulator.capture.budget.predicted_variance`).
+    """The capture noise of one capture at exposure t, per pixel of radiance c in a capture
+    whose brightest pixel is ``peak``: Var = shot·c + n(peak)·read
+    (:func:`catadioptric.simulator.capture.budget.predicted_variance`), n(peak) the frames
+    that keep that pixel below the full well (:func:`~catadioptric.simulator.capture.budget.
+    frames_needed`): a dim pattern needs fewer frames, hence less read noise, than R_ref's.
 
-    ``shot`` [W/(sr·m²)]: R_ref/(FW·t); ``read`` [(W/(sr·m²))²]: (n·σ_r² + n·Δ²/12)·shot²
-    (n frames, Δ the ADC step in e⁻). Both 0: no noise."""
+    ``shot`` [W/(sr·m²)]: R_ref/(FW·t); ``read`` [(W/(sr·m²))²]: per frame,
+    (σ_r² + Δ²/12)·shot² (Δ the ADC step in e⁻); ``frames_per_radiance``
+    [1/(W/(sr·m²))]: t/(0.95·R_ref), so that n(peak) = max(1, ⌈peak·frames_per_radiance⌉)
+    (0: one frame whatever the peak). All 0: no noise."""
 
     shot: float = 0.0
     read: float = 0.0
+    frames_per_radiance: float = 0.0
 
     @classmethod
     def at_budget(cls, sensor: Sensor, *, budget: float, captures: int, r_ref: float
                   ) -> "CaptureNoise":
-        """The noise of each of ``captures`` equal captures within ``budget`` [t_FW] of a
-        pattern whose brightest pixel is about R_ref (the frames it needs: budget.py)."""
+        """The noise of each of ``captures`` equal captures within ``budget`` [t_FW], R_ref
+        the radiance that fills the well in t_FW (budget.py). Refused: a budget at which a
+        capture whose brightest pixel is R_ref needs more than :data:`MAX_FRAMES` frames."""
         if not (isinstance(captures, (int, np.integer)) and captures >= 1):
             raise InputError(f"captures must be an integer >= 1, got {captures!r}")
         if not (isinstance(budget, (int, float)) and math.isfinite(budget) and budget > 0):
@@ -91,10 +110,27 @@ class CaptureNoise:
                              f"well {n} times per capture (each filling one frame of its "
                              f"own): at most {MAX_FRAMES}; lower the budget")
         shot = r_ref / (sensor.full_well * t)
-        var_e = n * sensor.read_noise ** 2
+        var_e = sensor.read_noise ** 2
         if sensor.adc_bits:
-            var_e += n * (sensor.full_well / (2 ** sensor.adc_bits - 1)) ** 2 / 12
-        return cls(shot=float(shot), read=float(var_e * shot ** 2))
+            var_e += (sensor.full_well / (2 ** sensor.adc_bits - 1)) ** 2 / 12
+        return cls(shot=float(shot), read=float(var_e * shot ** 2),
+                   frames_per_radiance=float(t / (0.95 * r_ref)))
+
+    def frames(self, peak, *, relaxed: bool = False):
+        """n(peak): the frames of a capture whose brightest pixel is ``peak``; ``relaxed``:
+        without the ceiling (max(1, peak·frames_per_radiance), continuous in the pattern:
+        what the optimiser sees)."""
+        x = np.maximum(np.asarray(peak, dtype=np.float64), 0.0) * self.frames_per_radiance
+        return np.maximum(1.0, x if relaxed else np.ceil(x))
+
+
+def shown(P, projector=None) -> np.ndarray:
+    """What the projector shows of patterns P (m × k, weights in [0, 1]): every weight
+    through the :class:`~catadioptric.simulator.capture.camera.ProjectorModel` (its levels,
+    cap-level as stability's map (b)); None or an ideal projector: P itself."""
+    if projector is None or projector.is_ideal:
+        return P
+    return np.asarray(projector.emitted(P), dtype=np.float64)
 
 
 def reference_radiance(X) -> float:
@@ -135,20 +171,43 @@ def combination(captures: int, signed: bool) -> np.ndarray:
     return M
 
 
-def objective(P, sw, sb, g, M, noise: CaptureNoise, *, ridge: float = 1e-12):
+def capture_variance(P, g, noise: CaptureNoise, X=None, *, relaxed: bool = False):
+    """(D, peak, active): the mean noise variance over the pixels of each capture of P
+    (m × k), D_j = shot·ḡᵀp_j + n_j·read, n_j the frames of its brightest pixel among the
+    rows of X (n × m; None: one frame each), and what the gradient needs: the index of that
+    pixel per capture and whether its frames grow with it (relaxed n_j > 1)."""
+    k = P.shape[1]
+    n, idx, active = np.ones(k), None, np.zeros(k, bool)
+    if X is not None and noise.frames_per_radiance > 0:
+        C = X @ P
+        idx = np.argmax(C, axis=0)
+        peak = C[idx, np.arange(k)]
+        n = noise.frames(peak, relaxed=relaxed)
+        active = peak * noise.frames_per_radiance > 1.0
+    return noise.shot * (g @ P) + noise.read * n, idx, active
+
+
+def objective(P, sw, sb, g, M, noise: CaptureNoise, X=None, *, relaxed: bool = True,
+              ridge: float = 1e-12):
     """(J, ∂J/∂P): the noise-aware Fisher criterion of patterns P (m × k) and its gradient
-    (module docstring). ``ridge`` (relative to tr A) keeps A invertible when the noise is
-    off and a feature vanishes."""
+    (module docstring). X (n × m, or None): the pixels whose brightest one sets each
+    capture's frames; ``relaxed``: their count without the ceiling (continuous in P, what
+    the optimiser maximises; the ceiling's steps have no gradient). ``ridge`` (relative to
+    tr A) keeps A invertible when the noise is off and a feature vanishes."""
     Q = P @ M
-    D = np.diag(noise.shot * (g @ P) + noise.read)
-    A = Q.T @ sw @ Q + M.T @ D @ M
+    d, idx, active = capture_variance(P, g, noise, X, relaxed=relaxed)
+    A = Q.T @ sw @ Q + M.T @ np.diag(d) @ M
     A = A + ridge * max(np.trace(A), 1e-300) * np.eye(A.shape[0])
     B = Q.T @ sb @ Q
     Ai = np.linalg.inv(A)
     J = float(np.trace(Ai @ B))
     K = Ai @ B @ Ai
+    dD = np.diag(M @ K @ M.T)  # −∂J/∂D_jj
     grad = 2.0 * (sb @ Q @ Ai - sw @ Q @ K) @ M.T
-    grad -= noise.shot * np.outer(g, np.diag(M @ K @ M.T))
+    grad -= noise.shot * np.outer(g, dD)
+    if relaxed:
+        for j in np.flatnonzero(active):  # n_j = peak_j·rate: ∂n_j/∂p_j = rate·x_peak
+            grad[:, j] -= noise.read * dD[j] * noise.frames_per_radiance * X[idx[j]]
     return J, grad
 
 
@@ -179,11 +238,17 @@ def _starts(X, y, captures, signed, rng, restarts):
 
 
 def design(X, y, *, captures: int, noise: CaptureNoise, signed: bool = False,
-           class_weight: str = "size", seed: int = 0, restarts: int = 4,
+           class_weight: str = "size", projector=None, seed: int = 0, restarts: int = 4,
            maxiter: int = 500) -> dict:
-    """Maximise J over P ∈ [0, 1]^{m×k} (module docstring). Returns ``patterns`` (m × k),
-    ``combination`` (k × l': M times :func:`discriminants`, the captures' features),
-    ``objective`` J, and ``starts``: J from every start."""
+    """Maximise J over P ∈ [0, 1]^{m×k} (module docstring), each capture's frames from its
+    brightest pixel among the rows of X (relaxed, without the ceiling, while optimising).
+    ``projector`` (a :class:`~catadioptric.simulator.capture.camera.ProjectorModel`, None:
+    ideal): the optimum is shown through it (cap-level, as stability's map (b): every
+    projector pixel of a cap shows the cap's weight through the model), and the
+    combination and J are those of what it shows. Returns ``patterns`` (m × k: what the
+    projector shows, each weight one of its levels), ``combination`` (k × l': M times
+    :func:`discriminants`, the captures' features), ``objective`` J (exact frames) and
+    ``starts``: J (relaxed) from every start."""
     if not np.all(np.isfinite(np.asarray(X, dtype=np.float64))):
         raise InputError("the series holds non-finite values")
     X, y = check_X_y(X, y, dtype=np.float64)
@@ -195,34 +260,70 @@ def design(X, y, *, captures: int, noise: CaptureNoise, signed: bool = False,
     m, k = X.shape[1], captures
     rng = np.random.default_rng(seed)
 
+    # the brightest pixel of a capture is among a few rows: those brightest under some cap
+    # or under all of them; the optimiser sees these, and each run ends with the check over
+    # every row, adding the brightest where it is not among them and going on from there,
+    # so that the optimum's frames are those of all the pixels
+    rows = [_peak_candidates(X)]
+
     def f(v):
-        J, G = objective(v.reshape(m, k), sw, sb, g, M, noise)
+        J, G = objective(v.reshape(m, k), sw, sb, g, M, noise, X[rows[0]])
         return -J, -G.ravel()
+
+    def run(P0):
+        for _ in range(PEAK_ROUNDS):
+            r = scipy.optimize.minimize(f, P0, jac=True, method="L-BFGS-B",
+                                        bounds=[(0.0, 1.0)] * (m * k),
+                                        options={"maxiter": maxiter})
+            P = r.x.reshape(m, k)
+            brightest = np.unique(np.argmax(X @ P, axis=0))
+            missing = np.setdiff1d(brightest, rows[0])
+            if noise.frames_per_radiance == 0 or missing.size == 0:
+                break
+            rows[0] = np.union1d(rows[0], missing)
+            P0 = r.x
+        return r
     best, results = None, []
     for P0 in _starts(X, y, captures, signed, rng, restarts):
-        r = scipy.optimize.minimize(f, P0.ravel(), jac=True, method="L-BFGS-B",
-                                    bounds=[(0.0, 1.0)] * (m * k),
-                                    options={"maxiter": maxiter})
+        r = run(P0.ravel())
         results.append(float(-r.fun))
         if np.isfinite(r.fun) and (best is None or -r.fun > -best.fun):
             best = r
     if best is None:
         raise InputError("the design's criterion is not finite from any start (no light, "
                          "or no noise and no within-class variance)")
-    P = best.x.reshape(m, k)
+    P = shown(best.x.reshape(m, k), projector)
+    J = objective(P, sw, sb, g, M, noise, X, relaxed=False)[0]
     return {"patterns": P, "combination": M @ discriminants(P, sw, sb, g, M, noise,
-                                                          np.unique(y).size),
-            "objective": float(-best.fun), "starts": results}
+                                                          np.unique(y).size, X),
+            "objective": J, "starts": results}
 
 
-def discriminants(P, sw, sb, g, M, noise: CaptureNoise, classes: int) -> np.ndarray:
+#: Rows under each cap, and under all of them, among which the optimiser looks for each
+#: capture's brightest pixel (:func:`_peak_candidates`), and the most rounds of adding the
+#: brightest of all the rows where it was not among them.
+PEAK_CANDIDATES = 16
+PEAK_ROUNDS = 4
+
+
+def _peak_candidates(X) -> np.ndarray:
+    """Indices of the rows brightest under each single cap and under all of them (the
+    :data:`PEAK_CANDIDATES` largest of each column and of the row sums)."""
+    t = min(PEAK_CANDIDATES, X.shape[0])
+    cols = np.argpartition(-X, t - 1, axis=0)[:t].ravel()
+    tot = np.argpartition(-X.sum(axis=1), t - 1)[:t]
+    return np.union1d(cols, tot)
+
+
+def discriminants(P, sw, sb, g, M, noise: CaptureNoise, classes: int, X=None) -> np.ndarray:
     """V (l × l'): the features C·M combined into the generalised eigenvectors of (B, A) at
-    P, the largest l' = min(l, c − 1) (the others carry no between-class scatter), scaled
+    P (the frames exact, from the brightest of the rows of X), the largest
+    l' = min(l, c − 1) (the others carry no between-class scatter), scaled
     so that the noisy features' within-class covariance is the identity — FDA's scaling of
     its loadings, which k-means needs (it clusters in the features' own metric). J is
     unchanged: it is the sum of these eigenvalues."""
     Q = P @ M
-    A = Q.T @ sw @ Q + M.T @ np.diag(noise.shot * (g @ P) + noise.read) @ M
+    A = Q.T @ sw @ Q + M.T @ np.diag(capture_variance(P, g, noise, X)[0]) @ M
     A = A + 1e-12 * max(np.trace(A), 1e-300) * np.eye(A.shape[0])
     B = Q.T @ sb @ Q
     vals, vecs = scipy.linalg.eigh(B, A)
@@ -246,19 +347,20 @@ class PatternDesign(_Linear):
     Parameters: ``captures`` k; ``signed`` (± pairs, two captures each); ``class_weight``
     (``"size"`` or ``"balanced"``); the camera: ``full_well`` [e⁻], ``read_noise`` [e⁻],
     ``adc_bits``, ``budget`` [t_FW] (the total exposure, split over the k captures);
-    ``r_ref`` (None: :func:`reference_radiance` of the training rows); ``seed``,
+    ``r_ref`` (None: :func:`reference_radiance` of the training rows); ``projector`` (a
+    :class:`~catadioptric.simulator.capture.camera.ProjectorModel`; None: ideal); ``seed``,
     ``restarts``.
 
     Fitted: ``patterns_`` (m × k, in [0, 1]: what the projector shows, one column per
-    capture), ``combination_`` (k × l': the features from the captures, M times
+    capture, each weight one of its levels), ``combination_`` (k × l': the features from the captures, M times
     :func:`discriminants`), ``loadings_`` = patterns_·combination_ (m × l': the features
     over the basis, ``transform(X) = X·loadings_``), ``objective_``, ``noise_``.
     """
 
     def __init__(self, captures: int = 2, *, signed: bool = False, class_weight: str = "size",
                  full_well: float = 1e4, read_noise: float = 8.0, adc_bits: int = 12,
-                 budget: float = 1.0, r_ref: float | None = None, seed: int = 0,
-                 restarts: int = 4):
+                 budget: float = 1.0, r_ref: float | None = None, projector=None,
+                 seed: int = 0, restarts: int = 4):
         self.captures = captures
         self.signed = signed
         self.class_weight = class_weight
@@ -267,6 +369,7 @@ class PatternDesign(_Linear):
         self.adc_bits = adc_bits
         self.budget = budget
         self.r_ref = r_ref
+        self.projector = projector
         self.seed = seed
         self.restarts = restarts
 
@@ -274,7 +377,8 @@ class PatternDesign(_Linear):
         X, y = check_X_y(X, y, dtype=np.float64)
         self.noise_, self.r_ref_ = _camera_noise(self, X, self.captures)
         d = design(X, y, captures=self.captures, noise=self.noise_, signed=self.signed,
-                   class_weight=self.class_weight, seed=self.seed, restarts=self.restarts)
+                   class_weight=self.class_weight, projector=self.projector, seed=self.seed,
+                   restarts=self.restarts)
         self.patterns_, self.combination_ = d["patterns"], d["combination"]
         self.objective_, self.starts_ = d["objective"], d["starts"]
         self.loadings_ = self.patterns_ @ self.combination_
@@ -289,7 +393,9 @@ class NoiseAwareFDA(_Linear):
     ``adc_bits``, ``budget``, ``r_ref``); every discriminant is a ± pair, so the budget is
     split over 2·l captures. Fitted: ``classes_``, ``loadings_`` (m × l, scaled so that the
     within-class covariance of the noisy scores is the identity), ``eigenvalues_``,
-    ``noise_`` and ``ridge_`` (the N added, per pixel)."""
+    ``noise_``, ``ridge_`` (the N added, per pixel) and ``frames_`` (the mean frames of the
+    ± parts that N assumes: the read noise of a part is that of the frames its brightest
+    pixel needs, so N is a fixed point, found in at most :data:`FRAME_ITERATIONS` solves)."""
 
     def __init__(self, n_components: int | None = None, *, class_weight: str = "size",
                  full_well: float = 1e4, read_noise: float = 8.0, adc_bits: int = 12,
@@ -312,19 +418,32 @@ class NoiseAwareFDA(_Linear):
         noise, r_ref = _camera_noise(self, X, 2 * int(l))
         sw, sb, g = scatter(X, y, self.class_weight)
         m = X.shape[1]
-        ridge = (noise.shot * g.sum() + 2.0 * noise.read) / m
-        a = sw + ridge * np.eye(m)
-        a += 1e-12 * np.trace(a) / m * np.eye(m)  # no noise and a singular S_W
-        vals, vecs = scipy.linalg.eigh(sb, a)  # vᵀ(S_W + N)v = 1: unit noisy variance
-        order = np.argsort(vals)[::-1][:l]
+        # the read noise of a part is that of the frames its brightest pixel needs, known
+        # once the loadings are: from one frame, the loadings and their parts' mean frames
+        # in turn until the frames repeat (at most FRAME_ITERATIONS solves)
+        frames = 1.0
+        for _ in range(FRAME_ITERATIONS):
+            assumed = frames
+            ridge = (noise.shot * g.sum() + 2.0 * frames * noise.read) / m
+            a = sw + ridge * np.eye(m)
+            a += 1e-12 * np.trace(a) / m * np.eye(m)  # no noise and a singular S_W
+            vals, vecs = scipy.linalg.eigh(sb, a)  # vᵀ(S_W + N)v = 1: unit noisy variance
+            order = np.argsort(vals)[::-1][:l]
+            W = _fix_signs(vecs[:, order])
+            parts = [p / p.max() for w in W.T for p in (np.maximum(w, 0), np.maximum(-w, 0))
+                     if p.max() > 0]
+            new = float(np.mean(noise.frames([np.max(X @ p) for p in parts])))
+            if new == frames:
+                break
+            frames = new
         self.classes_ = classes
         self.eigenvalues_ = vals[order]
-        self.loadings_ = _fix_signs(vecs[:, order])
+        self.loadings_ = W
         self.noise_, self.ridge_, self.r_ref_ = noise, float(ridge), r_ref
+        self.frames_ = assumed
         self.n_features_in_ = m
         return self
 
 
-__all__ = ["CaptureNoise", "NoiseAwareFDA", "PatternDesign", "combination", "design",
-           "discriminants",
-           "objective", "reference_radiance", "scatter"]
+__all__ = ["CaptureNoise", "NoiseAwareFDA", "PatternDesign", "capture_variance", "combination",
+           "design", "discriminants", "objective", "reference_radiance", "scatter", "shown"]

@@ -19,7 +19,12 @@ from catadioptric.features.design import (
     objective,
     scatter,
 )
-from catadioptric.simulator.capture.budget import Sensor, capture, predicted_variance
+from catadioptric.simulator.capture.budget import (
+    Sensor,
+    capture,
+    frames_needed,
+    predicted_variance,
+)
 from catadioptric.simulator.errors import InputError
 
 
@@ -54,8 +59,12 @@ def test_noiseless_signed_design_is_the_bayes_direction():
     assert max(d["starts"]) - min(d["starts"]) < 1e-6 * max(d["starts"])
 
 
-@pytest.mark.parametrize("signed, k", [(False, 3), (True, 4)])
-def test_gradient_agrees_with_finite_differences(signed, k):
+@pytest.mark.parametrize("signed, k, frames", [(False, 3, False), (True, 4, False),
+                                              (False, 3, True), (True, 4, True)])
+def test_gradient_agrees_with_finite_differences(signed, k, frames):
+    """With ``frames`` each capture's frames grow with its brightest pixel (relaxed: no
+    ceiling), so the read noise's term depends on P too; the rate puts every capture of
+    these patterns beyond one frame (checked)."""
     rng = np.random.default_rng(2)
     n, m = 3000, 6
     y = rng.integers(0, 3, n)
@@ -63,16 +72,18 @@ def test_gradient_agrees_with_finite_differences(signed, k):
     sw, sb, g = scatter(X, y, "balanced")
     M = combination(k, signed)
     P = rng.random((m, k))
-    noise = CaptureNoise(shot=0.01, read=0.002)
-    J, grad = objective(P, sw, sb, g, M, noise)
+    noise = CaptureNoise(shot=0.01, read=0.002, frames_per_radiance=2.0 if frames else 0.0)
+    if frames:
+        assert np.all((X @ P).max(axis=0) * noise.frames_per_radiance > 1)
+    J, grad = objective(P, sw, sb, g, M, noise, X)
     h = 1e-6
     num = np.zeros_like(P)
     for i in range(m):
         for j in range(k):
             E = np.zeros_like(P)
             E[i, j] = h
-            num[i, j] = (objective(P + E, sw, sb, g, M, noise)[0]
-                         - objective(P - E, sw, sb, g, M, noise)[0]) / (2 * h)
+            num[i, j] = (objective(P + E, sw, sb, g, M, noise, X)[0]
+                         - objective(P - E, sw, sb, g, M, noise, X)[0]) / (2 * h)
     # central differences: error O(h²·J''') ≪ 1e-6 of the gradient's scale
     assert np.abs(num - grad).max() <= 1e-6 * np.abs(grad).max()
     assert J > 0
@@ -93,15 +104,19 @@ def test_more_captures_never_do_worse_without_noise():
 
 
 def test_capture_noise_is_the_capture_models():
-    """CaptureNoise at a budget = the mean of budget.predicted_variance over the pixels for a
-    capture of radiance c (shot ∝ c, read per frame), and both = the variance of simulated
-    captures (4 standard errors of a variance estimate over 200 000 draws)."""
+    """CaptureNoise at a budget = budget.predicted_variance for a capture of radiance c
+    (shot ∝ c, read per frame, the frames that the capture's own brightest pixel needs —
+    budget.frames_needed), and both = the variance of simulated captures (4 standard
+    errors of a variance estimate over 200 000 draws)."""
     sensor = Sensor(full_well=1e3, read_noise=8.0, adc_bits=12)
-    r_ref, budget, k = 0.2, 2.0, 4
+    r_ref, budget, k = 0.2, 8.0, 4
     nz = CaptureNoise.at_budget(sensor, budget=budget, captures=k, r_ref=r_ref)
-    c = np.array([0.02, 0.1, 0.18])
+    for peak in np.geomspace(1e-3, 3.0, 97):
+        assert nz.frames(peak) == frames_needed(peak, budget / k, sensor, r_ref), peak
+    c = np.array([0.02, 0.1, 0.18])  # 2 t_FW: its brightest pixel needs 2 frames, R_ref's 3
+    assert (nz.frames(c.max()), nz.frames(r_ref)) == (2, 3)
     pv = predicted_variance(c, t=budget / k, sensor=sensor, r_ref=r_ref)
-    np.testing.assert_allclose(nz.shot * c + nz.read, pv, rtol=1e-12)
+    np.testing.assert_allclose(nz.shot * c + nz.frames(c.max()) * nz.read, pv, rtol=1e-12)
     draws = capture(c, t=budget / k, sensor=sensor, r_ref=r_ref,
                     rng=np.random.default_rng(0), draws=200_000)
     v = draws.var(axis=0)
@@ -123,10 +138,40 @@ def test_noise_aware_fda_is_fda_with_the_noise_as_ridge():
     loud = NoiseAwareFDA(full_well=10.0, read_noise=50.0, adc_bits=0, budget=0.01).fit(X, y)
     nz = loud.noise_
     sw, sb, g = scatter(X, y)
-    assert loud.ridge_ == pytest.approx((nz.shot * g.sum() + 2 * nz.read) / m, rel=1e-12)
+    assert loud.ridge_ == pytest.approx((nz.shot * g.sum() + 2 * loud.frames_ * nz.read) / m,
+                                        rel=1e-12)
     d = X[y == 1].mean(0) - X[y == 0].mean(0)
     assert _angle_deg(loud.loadings_[:, 0], d) < _angle_deg(quiet.loadings_[:, 0], d)
     assert _angle_deg(loud.loadings_[:, 0], d) < 1.0
+
+
+def test_designs_are_shown_as_the_projector_levels_and_their_criterion_is_exact():
+    """Through a 4-bit projector linearised for γ 2.2, every designed weight is one of its
+    16 levels ((i/15)^2.2), the patterns pass unchanged through it again (what render
+    shows is what was designed), and the reported J is the criterion of those patterns
+    with the exact (ceiled) frames — recomputed here from the capture model's
+    frames_needed of each capture's brightest pixel, an independent count."""
+    from catadioptric.simulator.capture.camera import ProjectorModel
+    X, y, _, _ = _two_gaussians(n=3000)
+    X = X - X.min()
+    proj = ProjectorModel(gamma=2.2, bits=4)
+    sensor = Sensor(full_well=1e4, read_noise=8.0, adc_bits=12)
+    d = PatternDesign(captures=2, signed=True, budget=60.0, projector=proj, restarts=1,
+                      full_well=1e4, read_noise=8.0).fit(X, y)
+    levels = (np.arange(16) / 15) ** 2.2
+    assert np.abs(d.patterns_[..., None] - levels).min(axis=-1).max() < 1e-6
+    np.testing.assert_allclose(proj.emitted(d.patterns_), d.patterns_, atol=1e-6)
+    sw, sb, g = scatter(X, y)
+    r_ref, t = d.r_ref_, 60.0 / 2
+    peaks = (X @ d.patterns_).max(axis=0)
+    n = [frames_needed(p, t, sensor, r_ref) for p in peaks]
+    assert max(n) < frames_needed(r_ref, t, sensor, r_ref)  # fewer frames than R_ref's
+    Q = d.patterns_ @ combination(2, True)
+    nz = d.noise_
+    D = np.diag(nz.shot * (g @ d.patterns_) + nz.read * np.array(n, float))
+    M = combination(2, True)
+    J = np.trace(np.linalg.solve(Q.T @ sw @ Q + M.T @ D @ M, Q.T @ sb @ Q))
+    assert d.objective_ == pytest.approx(J, rel=1e-9)
 
 
 def test_pm_plan_reproduces_the_loadings():
