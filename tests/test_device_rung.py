@@ -295,6 +295,30 @@ def test_device_field_plugin_from_a_dictionary():
     assert isinstance(given, DeviceFieldIntegrator)
 
 
+@pytest.mark.parametrize("sampler, extra", [
+    ("multijitter", {}),
+    ("independent", {"cap_samples": 2, "cap_group": 7}),
+    ("multijitter", {"mirror_scatters": 3, "object_interreflection": True, "cap_group": 5,
+                     "block_samples": 300}),
+    ("multijitter", {"direct": False, "mirror_scatters": 2, "cap_samples": 2})])
+def test_wide_caps_are_the_list_of_caps_bit_for_bit(sampler, extra):
+    """``wide`` (the default: each group of caps one kernel of a lane per camera sample and
+    cap, traced once) against the list path (``wide = false``: the connection traced once
+    per cap), an independent implementation of the same estimator: every lane draws what
+    the list path draws for its cap, so the images are the same bits — for both samplers,
+    walks over the mirror and the objects, the walk alone, several points per cap, groups
+    that do not divide m and blocks that end inside a pixel row."""
+    from catadioptric.simulator.rendering.integrators.props import basis_props
+    scene = DeviceScene(probe_shapes(4.0), BASIS, geometry=GEOM, resolution=8, field_mm=4.0,
+                        sampler=sampler)
+    kw = {**basis_props(BASIS), **scene.light.integrator_props(), "mirror_scatters": 2,
+          **extra}
+    img = {w: np.array(mi.render(scene.scene, integrator=mi.load_dict(
+        {"type": "device_field", **kw, "wide": w}), spp=6, seed=3)) for w in (False, True)}
+    assert img[True].sum() > 0 and np.count_nonzero(img[True]) > img[True].size // 4
+    np.testing.assert_array_equal(img[True], img[False])
+
+
 def test_analytic_mirror_connection_equals_the_traced_one():
     """``mirror_connection = "analytic"`` (the default: R and its normal from eq. 3, the
     shadow ray x → R and the beam's ray tested against every shape but the mirror) against

@@ -70,8 +70,30 @@ class CameraSamples:
     si: object  # first surface interaction
     valid: object
     stream: SampleStream
-    spp: int
+    spp: object  # samples per pixel (opaque mi.UInt32; the integer: stream.spp)
     n: int  # samples in the block
+
+    def lanes(self, count: int):
+        """(i, j): for ``count`` channels evaluated in one wide kernel (:class:`Wide`), the
+        camera sample i and the channel j of each lane ℓ = (q·count + j)·spp + s (q the
+        block's pixel, s its sample): a pixel's lanes of one channel are consecutive, so
+        that one reduction over spp gives pixel q's channel j at q·count + j."""
+        spp, cnt = dr.opaque(mi.UInt32, self.stream.spp), dr.opaque(mi.UInt32, count)
+        ell = dr.arange(mi.UInt32, self.n * count)
+        s = ell % spp
+        t = ell // spp
+        return (t // cnt) * spp + s, t % cnt
+
+
+@dataclasses.dataclass
+class Wide:
+    """``count`` consecutive channels as one wide array ``value``, one lane per camera
+    sample and channel in the order of :meth:`CameraSamples.lanes`: traced once for all of
+    them (the channels' own work is the same code on other data), where a list of channels
+    traces each. Yielded by :meth:`CameraPassIntegrator.channels` like a list."""
+
+    value: object
+    count: int
 
 
 def camera_samples(scene, p: Pass, r0: int, r1: int) -> CameraSamples:
@@ -177,6 +199,9 @@ class CameraPassIntegrator(mi.SamplingIntegrator):
             pix = dr.arange(mi.UInt32, (r1 - r0) * p.width) + first
             count = 0
             for item in self.channels(scene, cs):
+                if isinstance(item, Wide):
+                    count = self._reduce_wide(item, cs, p, out, first, count, c)
+                    continue
                 group = list(item) if isinstance(item, (list, tuple)) else [item]
                 if count + len(group) > c:
                     raise RuntimeError(f"{type(self).__name__} yielded more channels than "
@@ -195,6 +220,27 @@ class CameraPassIntegrator(mi.SamplingIntegrator):
                 raise RuntimeError(f"{type(self).__name__} yielded {count} channels, "
                                    f"expected {c}")
         return mi.TensorXf(out, (hi - lo, p.width, c))
+
+    def _reduce_wide(self, item: Wide, cs: CameraSamples, p: Pass, out, first: int,
+                     count: int, c: int) -> int:
+        """Store a :class:`Wide` item's channels (the sensor weight applied, each pixel's
+        spp lanes summed in order: the same ordered reduction as a list's); returns the
+        channels stored so far."""
+        g = item.count
+        if count + g > c:
+            raise RuntimeError(f"{type(self).__name__} yielded more channels than its {c} "
+                               "names")
+        i, _ = cs.lanes(g)
+        v = item.value * dr.gather(mi.Float, cs.weight, i)
+        dr.eval(v)
+        inv_spp = dr.opaque(mi.Float, 1.0 / p.spp)
+        px = dr.block_sum(v, p.spp, mode="evaluated") * inv_spp
+        t = dr.arange(mi.UInt32, dr.width(px))
+        cnt = dr.opaque(mi.UInt32, g)
+        base = dr.opaque(mi.UInt32, first * c + count)
+        dr.scatter(out, px, base + (t // cnt) * c + t % cnt)
+        dr.eval(out)
+        return count + g
 
     def to_string(self):
         return f"{type(self).__name__}[channels={len(self.channel_names())}]"

@@ -92,7 +92,13 @@ distant rung (calibrated unit radiance arrives at F as 1).
  * - cap_group
    - |int|
    - ``device_field`` only: caps evaluated in one kernel (shared first-hit and walk work is
-     done once). (Default: 10)
+     done once); 0: 10 in the list path, and in a wide kernel as many as keep it within
+     ``WIDE_LANES`` lanes (all 60 caps of a 128² block at spp ≤ 64). (Default: 0)
+ * - wide
+   - |bool|
+   - ``device_field`` only: each group of caps is one wide kernel of a lane per (camera
+     sample, cap), traced once, instead of a list of channels traced one cap at a time
+     (``false``): the same estimator and samples. (Default: true)
  * - projector_image
    - |texture|
    - ``device_pattern`` only: the projector image T (its values times E⊥ are the beam's
@@ -129,6 +135,10 @@ def _strict_bool(v) -> bool:
         raise TypeError(v)
     return v
 
+
+#: The most lanes (camera samples × caps) of one wide kernel where ``cap_group`` is 0: its
+#: output is one float per lane (64 MiB).
+WIDE_LANES = 1 << 24
 
 #: The plugins' defaults are the simulator's own: the default paraboloid and optics.
 _GEOMETRY, _OPTICS = DeviceGeometry(), DeviceOptics()
@@ -312,8 +322,10 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
         self.basis = P.read_basis(props, plugin=self.plugin)
         self.cap_samples = P.get(props, "cap_samples", 1, int, plugin=self.plugin,
                                  what="an integer >= 1", check=lambda v: v >= 1)
-        self.cap_group = P.get(props, "cap_group", 10, int, plugin=self.plugin,
-                               what="an integer >= 1", check=lambda v: v >= 1)
+        self.cap_group = P.get(props, "cap_group", 0, int, plugin=self.plugin,
+                               what="an integer >= 0", check=lambda v: v >= 0)
+        self.wide = P.get(props, "wide", True, _strict_bool, plugin=self.plugin,
+                          what="true or false")
         P.reject_unknown(props, plugin=self.plugin)
 
     def channel_names(self):
@@ -322,9 +334,20 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
     def to_string(self):
         return (f"DeviceFieldIntegrator[m={self.basis.m}, f={self.f} mm, "
                 f"mirror_scatters={self.mirror_scatters}, cap_samples={self.cap_samples}, "
-                f"direct={self.direct}, object_interreflection={self.object_interreflection}]")
+                f"direct={self.direct}, object_interreflection={self.object_interreflection}"
+                f"{', wide' if self.wide else ''}]")
+
+    def _caps(self):
+        """Per cap: its disk's centre, radius [mm] and area [mm²] in the projector plane."""
+        b = self.basis
+        d = np.array([cap_disk(float(b.theta[j]), float(b.phi[j]), b.delta, self.f)
+                      for j in range(b.m)], np.float64)
+        return d[:, 0], d[:, 1], d[:, 2], math.pi * d[:, 2] ** 2
 
     def channels(self, scene, cs):
+        if self.wide:
+            yield from self._wide_channels(scene, cs)
+            return
         b, f, st = self.basis, self.f, cs.stream
         si, valid = cs.si, cs.valid
         ctx = mi.BSDFContext()
@@ -338,6 +361,7 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
         chain = scatter_chain(scene, si, bsdf, ctx, valid, st, self.mirror_scatters,
                               None if self.object_interreflection else kw["mirror_ptr"])
         K = self.cap_samples
+        size = self.cap_group or 10
         group = []
         for j in range(b.m):
             x0, y0, rad = cap_disk(float(b.theta[j]), float(b.phi[j]), b.delta, f)
@@ -357,9 +381,61 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
                 val = transport(scene, si, bsdf, ctx, ok, chain, px, py, self.direct, **kw)
                 ch = ch + val * (c * e * area / K)
             group.append(ch)
-            if len(group) == self.cap_group or j == b.m - 1:
+            if len(group) == size or j == b.m - 1:
                 yield group
                 group = []
+
+    def _wide_channels(self, scene, cs):
+        """The caps ``cap_group`` at a time, each group one wide kernel of a lane per
+        (camera sample, cap) (:class:`~.base.Wide`): the connection is traced once per
+        group instead of once per cap. The first hit, its BSDF and the walk are the camera
+        sample's, gathered, and each lane draws the numbers the list path (``wide = false``) draws
+        for its cap (:meth:`~.sampling.SampleStream.gathered`): the same estimator, the
+        same samples; the images equal up to the order of floating-point operations."""
+        from .base import Wide
+        b, f, st = self.basis, self.f, cs.stream
+        si, valid = cs.si, cs.valid
+        ctx = mi.BSDFContext()
+        bsdf = si.bsdf(cs.ray)
+        theta_c, factor, e = self.calibration_of(scene)
+        cal_c = mi.Float(np.asarray(factor, np.float32))
+        t0, dt, nc = float(theta_c[0]), float(theta_c[1] - theta_c[0]), len(theta_c)
+        r_lo, r_hi = self.hole, min(self.rim, 2 * f * math.tan(b.theta_max / 2))
+        kw = self._connection(scene)
+        chain = scatter_chain(scene, si, bsdf, ctx, valid, st, self.mirror_scatters,
+                              None if self.object_interreflection else kw["mirror_ptr"])
+        dr.eval(bsdf)
+        caps = [mi.Float(np.asarray(v, np.float32)) for v in self._caps()]
+        K = self.cap_samples
+        size = self.cap_group or max(1, min(b.m, WIDE_LANES // max(1, cs.n)))
+        for j0 in range(0, b.m, size):
+            g = min(size, b.m - j0)
+            i, jl = cs.lanes(g)
+            j = jl + dr.opaque(mi.UInt32, j0)
+            si_w = dr.gather(mi.SurfaceInteraction3f, si, i)
+            bsdf_w = dr.gather(mi.BSDFPtr, bsdf, i)
+            valid_w = dr.gather(mi.Bool, valid, i)
+            chain_w = [(dr.gather(mi.SurfaceInteraction3f, x, i), dr.gather(mi.BSDFPtr, bx, i),
+                        dr.gather(mi.Float, w, i), dr.gather(mi.Bool, ok, i))
+                       for x, bx, w, ok in chain]
+            lst = st.gathered(i, j * K)  # cap j's numbers in the list path
+            cx, cy, radius, area = (dr.gather(mi.Float, v, j) for v in caps)
+            ch = mi.Float(0.0)
+            for _ in range(K):
+                px, py = disk_sample(lst.next_2d(), cx, cy, radius)
+                rho = dr.sqrt(px * px + py * py)
+                ok = valid_w & (rho >= r_lo) & (rho <= r_hi)
+                theta = 2.0 * dr.atan(rho / (2.0 * f))
+                x = dr.clip((theta - t0) / dt, 0.0, nc - 1.000001)
+                i0 = mi.UInt32(dr.floor(x))
+                fr = x - mi.Float(i0)
+                c = (dr.gather(mi.Float, cal_c, i0) * (1 - fr)
+                     + dr.gather(mi.Float, cal_c, dr.minimum(i0 + 1, nc - 1)) * fr)
+                val = transport(scene, si_w, bsdf_w, ctx, ok, chain_w, px, py, self.direct,
+                                **kw)
+                ch = ch + val * (c * e * area / K)
+            yield Wide(ch, g)
+        st.dim += b.m * K  # as the list path leaves it
 
 
 class DevicePatternIntegrator(_DeviceIntegrator):

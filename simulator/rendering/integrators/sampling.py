@@ -132,6 +132,22 @@ class SampleStream:
         return mi.Point2f((mi.Float(x) + (mi.Float(sy) + jx) / my) / mx,
                           (mi.Float(y) + (mi.Float(sx) + jy) / mx) / my)
 
+    def gathered(self, i, skip):
+        """The streams of lanes that go on with camera sample ``i``'s stream (per lane) as
+        if it had drawn ``skip`` (per lane, ``mi.UInt32``) 2-D dimensions more first: its
+        PCG32 advanced by 2·skip numbers and its dimensions' permutations by skip — the
+        numbers the sample itself would draw there. A wide kernel's lane (camera sample,
+        cap j) thus draws what the one-cap-at-a-time loop draws for cap j."""
+        v = object.__new__(SampleStream)
+        v.spp, v.seed, v.stratified, v.dim = self.spp, self.seed, self.stratified, self.dim
+        v.pixel = dr.gather(mi.UInt32, self.pixel, i)
+        v.s = dr.gather(mi.UInt32, self.s, i)
+        v.rng = dr.gather(mi.PCG32, self.rng, i) + mi.Int64(2 * skip)
+        if self.stratified:
+            v.perm_seed = dr.gather(mi.UInt32, self.perm_seed, i) + skip
+            v.grid = self.grid
+        return v
+
     def pixel_offset(self):
         """The position in the pixel [0, 1)² of every sample (a 2-D dimension)."""
         return self.next_2d()
