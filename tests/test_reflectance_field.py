@@ -118,3 +118,26 @@ def test_filter_other_than_box_is_refused():
     with pytest.raises(ValueError, match="reconstruction filter"):
         mi.load_dict({"type": "reflectance_field", "m": 4}).render(scene, spp=1)
     del basis
+
+
+@pytest.mark.parametrize("sampler, kw", [
+    ("multijitter", {}),
+    ("multijitter", {"bsdf_sampling": True, "cap_samples": 2, "cap_group": 7}),
+    ("independent", {"bsdf_sampling": True, "block_samples": 300}),
+    ("multijitter", {"shadow_rays": False, "cap_group": 4})])
+def test_wide_caps_are_the_list_of_caps_bit_for_bit(sampler, kw):
+    """``wide`` (the default: each group of caps one kernel of a lane per camera sample and
+    cap, traced once) against the list path (``wide = false``, the connection traced once
+    per cap), an independent implementation of the same estimator: each lane draws the
+    list path's numbers for its cap, so the PCB's images (its textures and several BSDFs,
+    the glossy metals with MIS) are the same bits — for both samplers, several samples per
+    cap, groups that do not divide m and blocks that end inside a pixel row."""
+    from catadioptric.simulator.rendering.integrators.props import basis_props
+    basis = BasisPatterns.regular(DeviceGeometry(), m=24, delta_deg=25)
+    scene = DistantScene(PCB(PCBParams(texture_res=64)).mitsuba_shapes(), basis, resolution=12,
+                         max_depth=2, sampler=sampler)
+    img = {w: np.array(mi.render(scene.scene, integrator=mi.load_dict(
+        {"type": "reflectance_field", **basis_props(basis), **kw, "wide": w}), spp=6, seed=2))
+        for w in (False, True)}
+    assert np.count_nonzero(img[True]) > img[True].size // 4
+    np.testing.assert_array_equal(img[True], img[False])

@@ -39,6 +39,9 @@ from .sampling import SampleStream, sampler_kind
 
 #: Default camera samples per block.
 BLOCK_SAMPLES = 1 << 20
+#: The most lanes (camera samples × channels) of one wide kernel (:class:`Wide`) that an
+#: integrator sizes its groups of channels for: its output is one float per lane (64 MiB).
+WIDE_LANES = 1 << 24
 
 
 @dataclasses.dataclass

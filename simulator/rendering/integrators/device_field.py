@@ -93,7 +93,7 @@ distant rung (calibrated unit radiance arrives at F as 1).
    - |int|
    - ``device_field`` only: caps evaluated in one kernel (shared first-hit and walk work is
      done once); 0: 10 in the list path, and in a wide kernel as many as keep it within
-     ``WIDE_LANES`` lanes (all 60 caps of a 128² block at spp ≤ 64). (Default: 0)
+     :data:`~.base.WIDE_LANES` lanes (all 60 caps of a 128² block at spp ≤ 16). (Default: 0)
  * - wide
    - |bool|
    - ``device_field`` only: each group of caps is one wide kernel of a lane per (camera
@@ -126,19 +126,9 @@ from ...errors import InputError
 from ...optics.geometry import DeviceGeometry, cap_disk
 from ...runtime import dr, mi
 from . import props as P
-from .base import CameraPassIntegrator, register
+from .base import WIDE_LANES, CameraPassIntegrator, Wide, register
 from .sampling import disk_sample
 
-
-def _strict_bool(v) -> bool:
-    if not isinstance(v, bool):  # bool("false") would be True
-        raise TypeError(v)
-    return v
-
-
-#: The most lanes (camera samples × caps) of one wide kernel where ``cap_group`` is 0: its
-#: output is one float per lane (64 MiB).
-WIDE_LANES = 1 << 24
 
 #: The plugins' defaults are the simulator's own: the default paraboloid and optics.
 _GEOMETRY, _OPTICS = DeviceGeometry(), DeviceOptics()
@@ -253,9 +243,9 @@ class _DeviceIntegrator(CameraPassIntegrator):
         self.calibration = None if th is None else (np.radians(th), fac, P.get(
             props, "beam_irradiance", 1.0, float, **dict(pos, what="a positive number")))
         self.object_interreflection = P.get(
-            props, "object_interreflection", False, _strict_bool, plugin=pl,
+            props, "object_interreflection", False, P.strict_bool, plugin=pl,
             what="true or false")
-        self.direct = P.get(props, "direct", True, _strict_bool, plugin=pl,
+        self.direct = P.get(props, "direct", True, P.strict_bool, plugin=pl,
                             what="true or false")
         if not self.direct and self.mirror_scatters < 2:
             raise InputError(f"{pl}: direct = false needs mirror_scatters >= 2 (the walk is "
@@ -324,7 +314,7 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
                                  what="an integer >= 1", check=lambda v: v >= 1)
         self.cap_group = P.get(props, "cap_group", 0, int, plugin=self.plugin,
                                what="an integer >= 0", check=lambda v: v >= 0)
-        self.wide = P.get(props, "wide", True, _strict_bool, plugin=self.plugin,
+        self.wide = P.get(props, "wide", True, P.strict_bool, plugin=self.plugin,
                           what="true or false")
         P.reject_unknown(props, plugin=self.plugin)
 
@@ -392,7 +382,6 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
         sample's, gathered, and each lane draws the numbers the list path (``wide = false``) draws
         for its cap (:meth:`~.sampling.SampleStream.gathered`): the same estimator, the
         same samples; the images equal up to the order of floating-point operations."""
-        from .base import Wide
         b, f, st = self.basis, self.f, cs.stream
         si, valid = cs.si, cs.valid
         ctx = mi.BSDFContext()

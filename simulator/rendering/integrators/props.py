@@ -30,6 +30,13 @@ def get(props, key, default, kind, *, plugin: str, check=None, what: str = ""):
     return v
 
 
+def strict_bool(v) -> bool:
+    """A parameter that must be a boolean (``bool("false")`` would be True): for :func:`get`."""
+    if not isinstance(v, bool):
+        raise TypeError(v)
+    return v
+
+
 def array(props, key, *, plugin: str) -> np.ndarray | None:
     """A float array parameter (``mi.Float``, or a comma-separated string), or None."""
     if key not in props:
