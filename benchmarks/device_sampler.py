@@ -8,8 +8,11 @@ configurations at several spp, two seeds per point (three with ``--seeds 3``):
 sensor samples, the ray to the mirror traced through its mesh, the walk over every
 surface), ``multijitter, traced, …`` (stratified sensor samples), ``multijitter, analytic,
 …`` (the mirror point from eq. 3), all in one pass, and ``multijitter, analytic, walk on
-the mirror at spp/4`` (the defaults now: ``object_interreflection = false``, the walk's
-vertices in a pass of their own at a quarter of the camera samples, ``walk_rate = 4``).
+the mirror at spp/4`` (``object_interreflection = false``, the walk's vertices in a pass
+of their own at a quarter of the camera samples, ``walk_rate = 4``), traced one cap at a
+time (``wide = false``) as every curve before it, and the same with the defaults now
+(``wide = "auto"``: blocks of at most 2¹⁷ camera samples rendered with each group of caps
+one wide kernel, traced once; the same bits).
 What the default leaves out — the object's own interreflection — is measured from the
 same samples: the full walk and the walk on the mirror, both in one pass at the largest
 spp of the two analytic curves, differ by that light alone; per class and for the worst
@@ -47,33 +50,37 @@ def main(argv=None):
     a = ap.parse_args(argv)
     log = lambda *m: print(*m, file=sys.stderr, flush=True)  # noqa: E731
     res = 24 if a.quick else a.res
-    # (sampler, connection, walk through the objects) → spp of the curve
-    spps = {("independent", "traced", True): (8, 16) if a.quick else (16, 32, 64),
-            ("multijitter", "traced", True): (4, 8) if a.quick else (4, 8, 16, 32),
-            ("multijitter", "analytic", True): (4, 8) if a.quick else (8, 32, 128, 256),
-            ("multijitter", "analytic", False): (4, 8) if a.quick else (
-                2, 4, 8, 16, 32, 64, 128, 256, 512)}
-    base, new = ("independent", "traced", True), ("multijitter", "analytic", False)
+    # (sampler, connection, walk through the objects, wide kernels) → spp of the curve
+    spps = {("independent", "traced", True, False): (8, 16) if a.quick else (16, 32, 64),
+            ("multijitter", "traced", True, False): (4, 8) if a.quick else (4, 8, 16, 32),
+            ("multijitter", "analytic", True, False): (4, 8) if a.quick else (8, 32, 128, 256),
+            ("multijitter", "analytic", False, False): (4, 8) if a.quick else (
+                2, 4, 8, 16, 32, 64, 128, 256, 512),
+            ("multijitter", "analytic", False, "auto"): (4, 8) if a.quick else (
+                1, 2, 4, 8, 16, 32, 64, 128, 256, 512)}
+    base, new = (("independent", "traced", True, False),
+                 ("multijitter", "analytic", False, "auto"))
     keys = {k: f"{k[0]}, {k[1]}" + (", walk through the objects" if k[2] else
                                      ", walk on the mirror at spp/4")
+            + (", wide kernels for small blocks" if k[3] else "")
             for k in spps}  # the curves' names
     g = DeviceGeometry()
     basis = BasisPatterns.regular(g)
     pcb = PCB()
     seeds = tuple(range(1, a.seeds + 1))
     curves, images = {}, {}
-    for (sampler, connection, objects), counts in spps.items():
+    for (sampler, connection, objects, wide), counts in spps.items():
         scene = DeviceScene(pcb.mitsuba_shapes(), basis, geometry=g, resolution=res,
                             sampler=sampler)
         labels = scene.pixel_labels(pcb.shape_labels())
-        key = keys[sampler, connection, objects]
+        key = keys[sampler, connection, objects, wide]
         curves[key] = []
         for spp in counts:
             p = curve_point(f"{key} spp {spp}", lambda seed, spp=spp, sc=scene, c=connection,
-                            o=objects: (
+                            o=objects, w=wide: (
                 lambda: OnePassRenderer(sc, spp=spp, seed=seed, mirror_scatters=2,
                                         mirror_connection=c, object_interreflection=o,
-                                        walk_rate=1 if o else None).render_basis()),
+                                        walk_rate=1 if o else None, wide=w).render_basis()),
                 labels, seeds=seeds, keep=True)
             images[key, spp] = p.pop("images")
             p["spp"] = spp
@@ -97,11 +104,14 @@ def main(argv=None):
             out[cls] = rows
         return out
 
-    objects = ("multijitter", "analytic", True)
+    objects = ("multijitter", "analytic", True, False)
+    listed = ("multijitter", "analytic", False, False)
     matched = matched_noise(keys[base], keys[new])
-    matched_sampler = matched_noise(keys[base], keys[("multijitter", "traced", True)])
-    matched_connection = matched_noise(keys[("multijitter", "traced", True)], keys[objects])
-    matched_walk = matched_noise(keys[objects], keys[new])
+    matched_sampler = matched_noise(keys[base], keys[("multijitter", "traced", True, False)])
+    matched_connection = matched_noise(keys[("multijitter", "traced", True, False)],
+                                       keys[objects])
+    matched_walk = matched_noise(keys[objects], keys[listed])
+    matched_wide = matched_noise(keys[listed], keys[new])
     # what keeping the walk on the mirror leaves out: with the same seeds both curves draw
     # the same samples, so their difference is the object's own interreflection itself
     spp_c = max(set(spps[objects]) & set(spps[new]))
@@ -149,6 +159,7 @@ def main(argv=None):
               "matched_sampler_only": matched_sampler,
               "matched_connection_only": matched_connection,
               "matched_walk_on_the_mirror_only": matched_walk,
+              "matched_wide_kernels_only": matched_wide,
               # the object's own interreflection (left out by the default), relative to the
               # class's mean: over all caps, and the largest cap (± its SE), at spp_c
               "object_interreflection_left_out": {"spp": spp_c, "by_class": left_out,

@@ -297,17 +297,19 @@ def test_device_field_plugin_from_a_dictionary():
 
 @pytest.mark.parametrize("sampler, extra", [
     ("multijitter", {}),
-    ("independent", {"cap_samples": 2, "cap_group": 7}),
+    ("independent", {"cap_samples": 2, "cap_group": 7, "lane_caps": 3}),
     ("multijitter", {"mirror_scatters": 3, "object_interreflection": True, "cap_group": 5,
-                     "block_samples": 300}),
-    ("multijitter", {"direct": False, "mirror_scatters": 2, "cap_samples": 2})])
+                     "block_samples": 300, "lane_caps": 1}),
+    ("multijitter", {"direct": False, "mirror_scatters": 2, "cap_samples": 2,
+                     "lane_caps": 4})])
 def test_wide_caps_are_the_list_of_caps_bit_for_bit(sampler, extra):
-    """``wide`` (the default: each group of caps one kernel of a lane per camera sample and
-    cap, traced once) against the list path (``wide = false``: the connection traced once
-    per cap), an independent implementation of the same estimator: every lane draws what
-    the list path draws for its cap, so the images are the same bits — for both samplers,
-    walks over the mirror and the objects, the walk alone, several points per cap, groups
-    that do not divide m and blocks that end inside a pixel row."""
+    """``wide = true`` (each group of caps one kernel of a lane per camera sample and
+    ``lane_caps`` caps, traced once) against the list path (``wide = false``: the
+    connection traced once per cap), an independent implementation of the same estimator:
+    every lane draws what the list path draws for its caps, so the images are the same
+    bits — for both samplers, walks over the mirror and the objects, the walk alone,
+    several points per cap, groups and lanes that do not divide m, blocks that end inside
+    a pixel row."""
     from catadioptric.simulator.rendering.integrators.props import basis_props
     scene = DeviceScene(probe_shapes(4.0), BASIS, geometry=GEOM, resolution=8, field_mm=4.0,
                         sampler=sampler)

@@ -126,8 +126,8 @@ def test_filter_other_than_box_is_refused():
     ("independent", {"bsdf_sampling": True, "block_samples": 300}),
     ("multijitter", {"shadow_rays": False, "cap_group": 4})])
 def test_wide_caps_are_the_list_of_caps_bit_for_bit(sampler, kw):
-    """``wide`` (the default: each group of caps one kernel of a lane per camera sample and
-    cap, traced once) against the list path (``wide = false``, the connection traced once
+    """``wide = true`` (each group of caps one kernel of a lane per camera sample and cap,
+    traced once) against the list path (``wide = false``, the connection traced once
     per cap), an independent implementation of the same estimator: each lane draws the
     list path's numbers for its cap, so the PCB's images (its textures and several BSDFs,
     the glossy metals with MIS) are the same bits — for both samplers, several samples per

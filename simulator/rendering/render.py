@@ -243,7 +243,9 @@ class OnePassRenderer:
     """All m basis images of a scene in one pass (module docstring).
 
     Parameters: ``spp`` camera samples per pixel, ``seed``; ``cap_samples`` light samples
-    per cap and camera sample (cost ∝ m·spp·K); distant rung: ``bsdf_sampling`` (MIS with
+    per cap and camera sample (cost ∝ m·spp·K); ``wide`` (True: each group of caps one wide
+    kernel, traced once; False: one cap at a time, as before; default ``"auto"``: wide for
+    small blocks — the same bits every way); distant rung: ``bsdf_sampling`` (MIS with
     one BSDF sample per camera sample), ``shadow_rays`` (False: the local rung); device
     rung: ``mirror_scatters`` (default ``optics.mirror_bounces``), ``mirror_connection``
     (``analytic``, the default, or ``traced``) and ``object_interreflection`` (default
@@ -258,7 +260,8 @@ class OnePassRenderer:
     def __init__(self, scene, *, spp: int = 64, seed: int = 0, cap_samples: int = 1,
                  bsdf_sampling: bool = False, shadow_rays: bool = True,
                  mirror_scatters: int | None = None, mirror_connection: str | None = None,
-                 object_interreflection: bool | None = None, walk_rate: int | None = None):
+                 object_interreflection: bool | None = None, walk_rate: int | None = None,
+                 wide: bool | str | None = None):
         from .integrators.props import basis_props
         check_spp_seed(spp, seed)
         _check_positive_int("cap_samples", cap_samples)
@@ -268,6 +271,10 @@ class OnePassRenderer:
             raise InputError("the one-pass renderer models an ideal projector; with a "
                              "projector model (gamma, quantisation) render per pattern")
         props = {**basis_props(light.basis), "cap_samples": cap_samples}
+        if wide is not None:
+            if not (isinstance(wide, bool) or wide == "auto"):
+                raise InputError(f"wide must be true, false or 'auto', got {wide!r}")
+            props["wide"] = wide
         if isinstance(light, DistantLight):
             if (mirror_scatters, mirror_connection, object_interreflection,
                     walk_rate) != (None,) * 4:

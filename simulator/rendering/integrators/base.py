@@ -19,8 +19,12 @@ the rays (``sensor.sample_ray`` and its weight). The reconstruction filter must 
 error. The result stays on the device until the end: an ``mi.TensorXf`` (H, W, C), one
 channel per :meth:`channel_names`, in the units of the subclass's estimate.
 
-Subclasses implement :meth:`channels` (a generator of per-sample values: one channel, or a
-list of channels that are then evaluated in one kernel) and :meth:`channel_names`.
+Subclasses implement :meth:`channels` (a generator of per-sample values: one channel, a
+list of channels that are then evaluated in one kernel, or a :class:`Wide` array of several
+channels with a lane per camera sample and channel, whose code is traced once for all of
+them — where a list traces each channel's code anew, which at low spp costs more than the
+kernels run: on the device rung's 60 caps at 128², 0.5 s of tracing and code generation per
+render against ≈ 0.07 s of kernels per spp) and :meth:`channel_names`.
 
 .. pluginparameters::
 
@@ -42,6 +46,25 @@ BLOCK_SAMPLES = 1 << 20
 #: The most lanes (camera samples × channels) of one wide kernel (:class:`Wide`) that an
 #: integrator sizes its groups of channels for: its output is one float per lane (64 MiB).
 WIDE_LANES = 1 << 24
+#: ``wide = "auto"`` renders a block wide when it holds at most this many camera samples:
+#: there tracing a list of channels costs more than what a wide kernel adds — its lanes
+#: gather the camera sample's data (measured on the device rung's 60 caps at 128², AMD
+#: EPYC with AVX-512: wide 0.3 s against 0.4 s at spp 8, 131 072 samples; 0.8 against
+#: 0.7 s at spp 16).
+WIDE_MAX_SAMPLES = 1 << 17
+
+
+def wide_setting(v):
+    """A ``wide`` parameter: true, false or ``"auto"``."""
+    if isinstance(v, bool) or v == "auto":
+        return v
+    raise TypeError(v)
+
+
+def use_wide(setting, cs) -> bool:
+    """Whether a block of camera samples ``cs`` is rendered wide (``setting``: true, false
+    or ``"auto"``, :data:`WIDE_MAX_SAMPLES`)."""
+    return setting if isinstance(setting, bool) else cs.n <= WIDE_MAX_SAMPLES
 
 
 @dataclasses.dataclass
@@ -90,13 +113,19 @@ class CameraSamples:
 
 @dataclasses.dataclass
 class Wide:
-    """``count`` consecutive channels as one wide array ``value``, one lane per camera
-    sample and channel in the order of :meth:`CameraSamples.lanes`: traced once for all of
-    them (the channels' own work is the same code on other data), where a list of channels
-    traces each. Yielded by :meth:`CameraPassIntegrator.channels` like a list."""
+    """``count`` consecutive channels as wide arrays, one lane per camera sample and group
+    of r = len(``values``) channels, in the order of :meth:`CameraSamples.lanes` over
+    ⌈count/r⌉ groups: ``values[t]`` of lane group u is channel u·r + t (those ≥ count are
+    dropped). Their code is traced once for all the channels (r channels' worth), where a
+    list traces each; the r channels of a lane share its per-sample work. Yielded by
+    :meth:`CameraPassIntegrator.channels` like a list."""
 
-    value: object
+    values: list
     count: int
+
+    @property
+    def groups(self) -> int:
+        return -(-self.count // len(self.values))
 
 
 def camera_samples(scene, p: Pass, r0: int, r1: int) -> CameraSamples:
@@ -227,21 +256,24 @@ class CameraPassIntegrator(mi.SamplingIntegrator):
     def _reduce_wide(self, item: Wide, cs: CameraSamples, p: Pass, out, first: int,
                      count: int, c: int) -> int:
         """Store a :class:`Wide` item's channels (the sensor weight applied, each pixel's
-        spp lanes summed in order: the same ordered reduction as a list's); returns the
-        channels stored so far."""
-        g = item.count
+        spp lanes summed in order: the same ordered reduction as a list's), all its values
+        evaluated in one kernel; returns the channels stored so far."""
+        g, r, u = item.count, len(item.values), item.groups
         if count + g > c:
             raise RuntimeError(f"{type(self).__name__} yielded more channels than its {c} "
                                "names")
-        i, _ = cs.lanes(g)
-        v = item.value * dr.gather(mi.Float, cs.weight, i)
-        dr.eval(v)
+        i, _ = cs.lanes(u)
+        w = dr.gather(mi.Float, cs.weight, i)
+        vs = [v * w for v in item.values]
+        dr.eval(*vs)
         inv_spp = dr.opaque(mi.Float, 1.0 / p.spp)
-        px = dr.block_sum(v, p.spp, mode="evaluated") * inv_spp
-        t = dr.arange(mi.UInt32, dr.width(px))
-        cnt = dr.opaque(mi.UInt32, g)
+        t = dr.arange(mi.UInt32, (dr.width(vs[0]) // p.spp))
+        groups = dr.opaque(mi.UInt32, u)
         base = dr.opaque(mi.UInt32, first * c + count)
-        dr.scatter(out, px, base + (t // cnt) * c + t % cnt)
+        for k, v in enumerate(vs):
+            px = dr.block_sum(v, p.spp, mode="evaluated") * inv_spp
+            ch = (t % groups) * r + k
+            dr.scatter(out, px, base + (t // groups) * c + ch, ch < g)
         dr.eval(out)
         return count + g
 

@@ -95,10 +95,16 @@ distant rung (calibrated unit radiance arrives at F as 1).
      done once); 0: 10 in the list path, and in a wide kernel as many as keep it within
      :data:`~.base.WIDE_LANES` lanes (all 60 caps of a 128² block at spp ≤ 16). (Default: 0)
  * - wide
-   - |bool|
+   - |bool| or string
    - ``device_field`` only: each group of caps is one wide kernel of a lane per (camera
-     sample, cap), traced once, instead of a list of channels traced one cap at a time
-     (``false``): the same estimator and samples. (Default: true)
+     sample, ``lane_caps`` caps), traced once, instead of a list of channels traced one cap
+     at a time (``false``): the same estimator, samples and images; ``auto``: wide for
+     blocks of at most :data:`~.base.WIDE_MAX_SAMPLES` camera samples, where tracing
+     costs more than the wide kernels' gathers (:func:`~.base.use_wide`). (Default: auto)
+ * - lane_caps
+   - |int|
+   - ``device_field`` only: caps per lane of a wide kernel; they share the lane's camera
+     sample work. (Default: 5)
  * - projector_image
    - |texture|
    - ``device_pattern`` only: the projector image T (its values times E⊥ are the beam's
@@ -126,9 +132,13 @@ from ...errors import InputError
 from ...optics.geometry import DeviceGeometry, cap_disk
 from ...runtime import dr, mi
 from . import props as P
-from .base import WIDE_LANES, CameraPassIntegrator, Wide, register
+from .base import WIDE_LANES, CameraPassIntegrator, Wide, register, use_wide, wide_setting
 from .sampling import disk_sample
 
+
+#: Caps per lane of a wide kernel (``lane_caps``): a lane's caps share its camera sample's
+#: work (the first hit, the walk, the gathers); each adds its own code to the trace.
+LANE_CAPS = 5
 
 #: The plugins' defaults are the simulator's own: the default paraboloid and optics.
 _GEOMETRY, _OPTICS = DeviceGeometry(), DeviceOptics()
@@ -314,8 +324,10 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
                                  what="an integer >= 1", check=lambda v: v >= 1)
         self.cap_group = P.get(props, "cap_group", 0, int, plugin=self.plugin,
                                what="an integer >= 0", check=lambda v: v >= 0)
-        self.wide = P.get(props, "wide", True, P.strict_bool, plugin=self.plugin,
-                          what="true or false")
+        self.wide = P.get(props, "wide", "auto", wide_setting, plugin=self.plugin,
+                          what="true, false or 'auto'")
+        self.lane_caps = P.get(props, "lane_caps", LANE_CAPS, int, plugin=self.plugin,
+                               what="an integer >= 1", check=lambda v: v >= 1)
         P.reject_unknown(props, plugin=self.plugin)
 
     def channel_names(self):
@@ -335,7 +347,7 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
         return d[:, 0], d[:, 1], d[:, 2], math.pi * d[:, 2] ** 2
 
     def channels(self, scene, cs):
-        if self.wide:
+        if use_wide(self.wide, cs):
             yield from self._wide_channels(scene, cs)
             return
         b, f, st = self.basis, self.f, cs.stream
@@ -397,33 +409,39 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
         caps = [mi.Float(np.asarray(v, np.float32)) for v in self._caps()]
         K = self.cap_samples
         size = self.cap_group or max(1, min(b.m, WIDE_LANES // max(1, cs.n)))
+        r = self.lane_caps
         for j0 in range(0, b.m, size):
             g = min(size, b.m - j0)
-            i, jl = cs.lanes(g)
-            j = jl + dr.opaque(mi.UInt32, j0)
+            i, u = cs.lanes(-(-g // r))
+            j = u * r + dr.opaque(mi.UInt32, j0)  # the lane's first cap
             si_w = dr.gather(mi.SurfaceInteraction3f, si, i)
             bsdf_w = dr.gather(mi.BSDFPtr, bsdf, i)
             valid_w = dr.gather(mi.Bool, valid, i)
             chain_w = [(dr.gather(mi.SurfaceInteraction3f, x, i), dr.gather(mi.BSDFPtr, bx, i),
                         dr.gather(mi.Float, w, i), dr.gather(mi.Bool, ok, i))
                        for x, bx, w, ok in chain]
-            lst = st.gathered(i, j * K)  # cap j's numbers in the list path
-            cx, cy, radius, area = (dr.gather(mi.Float, v, j) for v in caps)
-            ch = mi.Float(0.0)
-            for _ in range(K):
-                px, py = disk_sample(lst.next_2d(), cx, cy, radius)
-                rho = dr.sqrt(px * px + py * py)
-                ok = valid_w & (rho >= r_lo) & (rho <= r_hi)
-                theta = 2.0 * dr.atan(rho / (2.0 * f))
-                x = dr.clip((theta - t0) / dt, 0.0, nc - 1.000001)
-                i0 = mi.UInt32(dr.floor(x))
-                fr = x - mi.Float(i0)
-                c = (dr.gather(mi.Float, cal_c, i0) * (1 - fr)
-                     + dr.gather(mi.Float, cal_c, dr.minimum(i0 + 1, nc - 1)) * fr)
-                val = transport(scene, si_w, bsdf_w, ctx, ok, chain_w, px, py, self.direct,
-                                **kw)
-                ch = ch + val * (c * e * area / K)
-            yield Wide(ch, g)
+            lst = st.gathered(i, j * K)  # its first cap's numbers in the list path
+            last = dr.opaque(mi.UInt32, j0 + g - 1)
+            values = []
+            for t in range(r):  # the lane's caps j … j + r − 1 draw on, as the list does
+                jt = dr.minimum(j + t, last)  # past the group: computed, not stored
+                cx, cy, radius, area = (dr.gather(mi.Float, v, jt) for v in caps)
+                ch = mi.Float(0.0)
+                for _ in range(K):
+                    px, py = disk_sample(lst.next_2d(), cx, cy, radius)
+                    rho = dr.sqrt(px * px + py * py)
+                    ok = valid_w & (rho >= r_lo) & (rho <= r_hi)
+                    theta = 2.0 * dr.atan(rho / (2.0 * f))
+                    x = dr.clip((theta - t0) / dt, 0.0, nc - 1.000001)
+                    i0 = mi.UInt32(dr.floor(x))
+                    fr = x - mi.Float(i0)
+                    c = (dr.gather(mi.Float, cal_c, i0) * (1 - fr)
+                         + dr.gather(mi.Float, cal_c, dr.minimum(i0 + 1, nc - 1)) * fr)
+                    val = transport(scene, si_w, bsdf_w, ctx, ok, chain_w, px, py,
+                                    self.direct, **kw)
+                    ch = ch + val * (c * e * area / K)
+                values.append(ch)
+            yield Wide(values, g)
         st.dim += b.m * K  # as the list path leaves it
 
 

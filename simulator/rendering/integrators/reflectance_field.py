@@ -50,10 +50,11 @@ One kernel serves every cap (the cap parameters are opaque), launched once per c
      path, and in a wide kernel as many as keep it within :data:`~.base.WIDE_LANES` lanes.
      (Default: 0)
  * - wide
-   - |bool|
+   - |bool| or string
    - Each group of caps one wide kernel of a lane per (camera sample, cap), traced once,
      instead of a list of channels traced one cap at a time (``false``): the same
-     estimator and samples, the same images. (Default: true)
+     estimator and samples, the same images; ``auto``: wide for small blocks
+     (:func:`~.base.use_wide`). (Default: auto)
  * - block_samples
    - |int|
    - See :mod:`.base`.
@@ -66,7 +67,7 @@ import numpy as np
 
 from ...runtime import dr, mi
 from . import props as P
-from .base import WIDE_LANES, CameraPassIntegrator, Wide, register
+from .base import WIDE_LANES, CameraPassIntegrator, Wide, register, use_wide, wide_setting
 from .sampling import cap_chord_pdf, chord_sample_cap, power_heuristic
 
 PLUGIN = "reflectance_field"
@@ -87,8 +88,8 @@ class ReflectanceFieldIntegrator(CameraPassIntegrator):
         self.shadow_rays = bool(props.get("shadow_rays", True))
         self.cap_group = P.get(props, "cap_group", 0, int, plugin=PLUGIN,
                                what="an integer >= 0", check=lambda v: v >= 0)
-        self.wide = P.get(props, "wide", True, P.strict_bool, plugin=PLUGIN,
-                          what="true or false")
+        self.wide = P.get(props, "wide", "auto", wide_setting, plugin=PLUGIN,
+                          what="true, false or 'auto'")
         P.reject_unknown(props, plugin=PLUGIN)
 
     def channel_names(self):
@@ -99,7 +100,7 @@ class ReflectanceFieldIntegrator(CameraPassIntegrator):
                 f"bsdf_sampling={self.bsdf_sampling}, shadow_rays={self.shadow_rays}]")
 
     def channels(self, scene, cs):
-        if self.wide:
+        if use_wide(self.wide, cs):
             yield from self._wide_channels(scene, cs)
             return
         b, st = self.basis, cs.stream
@@ -225,7 +226,7 @@ class ReflectanceFieldIntegrator(CameraPassIntegrator):
                     pdf_cb = cap_chord_pdf(d_b, z_span=span, **cap) * K
                     val += dr.select(inside, val_b * power_heuristic(pdf_b, pdf_cb), 0.0)
                 ch = ch + val
-            yield Wide(ch, g)
+            yield Wide([ch], g)
         st.dim += b.m * K  # as the list path leaves it
 
 
