@@ -256,6 +256,12 @@ def test_design_command_writes_weights_that_render_takes(tmp_path):
     assert d["camera"]["full_well_e"] == 1e4 and d["camera"]["read_noise_e"] == 8
     P = np.array(d["weights"])  # one row per capture: what the projector shows
     assert P.shape == (2, 12) and P.min() >= 0 and P.max() <= 1
+    # no scene: the budget studies' projector, 8 bits linearised for γ 2.2; the weights are
+    # its levels, and each capture's frames are recorded
+    assert (d["projector"]["bits"], d["projector"]["gamma"]) == (8, 2.2)
+    levels = (np.arange(256) / 255) ** 2.2
+    assert np.abs(P[..., None] - levels).min(axis=-1).max() < 1e-6
+    assert len(d["camera"]["noise_per_capture"]["frames"]) == 2
     C = np.array(d["combination"])  # a ± pair: the feature is c₁ − c₂, rescaled
     assert C.shape == (2, 1) and C[0, 0] == pytest.approx(-C[1, 0])
     ev = d["evaluation"]["methods"]
@@ -276,8 +282,19 @@ def test_design_command_writes_weights_that_render_takes(tmp_path):
     r = run_cli("design", "--series", series, "--captures", "2", "--scene", cam_toml,
                 "--no-evaluation", "--out", w3, "--quiet")
     assert r.returncode == 0, r.stderr
-    cam = json.loads(w3.read_text())["camera"]
+    d3 = json.loads(w3.read_text())
+    cam = d3["camera"]
     assert (cam["full_well_e"], cam["adc_bits"]) == (2000.0, 10) and "cam.toml" in cam["source"]
+    # the scene's [projector] (ideal: bits 0) unless the flags say otherwise
+    assert d3["projector"]["bits"] == 0 and "cam.toml" in d3["projector"]["source"]
+    w4 = tmp_path / "w4.json"
+    r = run_cli("design", "--series", series, "--captures", "2", "--scene", cam_toml,
+                "--projector-bits", "3", "--no-evaluation", "--out", w4, "--quiet")
+    assert r.returncode == 0, r.stderr
+    d4 = json.loads(w4.read_text())
+    assert d4["projector"]["bits"] == 3 and d4["projector"]["source"].startswith("the flags")
+    P4 = np.array(d4["weights"])
+    assert np.unique(np.round(P4, 6)).size <= 8  # at most the 3-bit projector's 8 levels
     assert cam["read_noise_e"] == pytest.approx(8.0)
     # the same seed, the same file
     w2 = tmp_path / "w2.json"
