@@ -346,101 +346,90 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
                       for j in range(b.m)], np.float64)
         return d[:, 0], d[:, 1], d[:, 2], math.pi * d[:, 2] ** 2
 
-    def channels(self, scene, cs):
-        if use_wide(self.wide, cs):
-            yield from self._wide_channels(scene, cs)
-            return
-        b, f, st = self.basis, self.f, cs.stream
-        si, valid = cs.si, cs.valid
+    def _pass(self, scene, cs) -> dict:
+        """What every cap of a block shares: the first hit, its BSDF, the walk (drawn once per
+        camera sample), the calibration and the connection's parameters."""
+        b, f = self.basis, self.f
+        si = cs.si
+        theta_c, factor, e = self.calibration_of(scene)
+        kw = self._connection(scene)
         ctx = mi.BSDFContext()
         bsdf = si.bsdf(cs.ray)
-        theta_c, factor, e = self.calibration_of(scene)
-        cal_c = mi.Float(np.asarray(factor, np.float32))
-        t0, dt, nc = float(theta_c[0]), float(theta_c[1] - theta_c[0]), len(theta_c)
-        r_lo, r_hi = self.hole, min(self.rim, 2 * f * math.tan(b.theta_max / 2))
-        kw = self._connection(scene)
         # the walk object → x1 → … is drawn once per camera sample and shared by all caps
-        chain = scatter_chain(scene, si, bsdf, ctx, valid, st, self.mirror_scatters,
+        chain = scatter_chain(scene, si, bsdf, ctx, cs.valid, cs.stream, self.mirror_scatters,
                               None if self.object_interreflection else kw["mirror_ptr"])
-        K = self.cap_samples
-        size = self.cap_group or 10
+        return dict(si=si, valid=cs.valid, bsdf=bsdf, chain=chain, ctx=ctx, kw=kw, e=e,
+                    cal=(mi.Float(np.asarray(factor, np.float32)), float(theta_c[0]),
+                         float(theta_c[1] - theta_c[0]), len(theta_c)),
+                    band=(self.hole, min(self.rim, 2 * f * math.tan(b.theta_max / 2))))
+
+    def _cap(self, scene, ps: dict, st, cx, cy, radius, area):
+        """One cap's estimate (:attr:`cap_samples` points of its disk, drawn from ``st``) for
+        the samples of ``ps`` (:meth:`_pass`, or its gather onto wide lanes)."""
+        f, K, e = self.f, self.cap_samples, ps["e"]
+        cal_c, t0, dt, nc = ps["cal"]
+        r_lo, r_hi = ps["band"]
+        ch = mi.Float(0.0)
+        for _ in range(K):
+            px, py = disk_sample(st.next_2d(), cx, cy, radius)
+            rho = dr.sqrt(px * px + py * py)
+            ok = ps["valid"] & (rho >= r_lo) & (rho <= r_hi)
+            theta = 2.0 * dr.atan(rho / (2.0 * f))
+            x = dr.clip((theta - t0) / dt, 0.0, nc - 1.000001)
+            i0 = mi.UInt32(dr.floor(x))
+            fr = x - mi.Float(i0)
+            c = (dr.gather(mi.Float, cal_c, i0) * (1 - fr)
+                 + dr.gather(mi.Float, cal_c, dr.minimum(i0 + 1, nc - 1)) * fr)
+            val = transport(scene, ps["si"], ps["bsdf"], ps["ctx"], ok, ps["chain"], px, py,
+                            self.direct, **ps["kw"])
+            ch = ch + val * (c * e * area / K)
+        return ch
+
+    def channels(self, scene, cs):
+        ps = self._pass(scene, cs)
+        if use_wide(self.wide, cs):
+            yield from self._wide_channels(scene, cs, ps)
+            return
+        b, size = self.basis, self.cap_group or 10
         group = []
         for j in range(b.m):
-            x0, y0, rad = cap_disk(float(b.theta[j]), float(b.phi[j]), b.delta, f)
+            x0, y0, rad = cap_disk(float(b.theta[j]), float(b.phi[j]), b.delta, self.f)
             cx, cy, radius, area = (mi.Float(v) for v in (x0, y0, rad, math.pi * rad * rad))
             dr.make_opaque(cx, cy, radius, area)  # one kernel for all caps
-            ch = mi.Float(0.0)
-            for _ in range(K):
-                px, py = disk_sample(st.next_2d(), cx, cy, radius)
-                rho = dr.sqrt(px * px + py * py)
-                ok = valid & (rho >= r_lo) & (rho <= r_hi)
-                theta = 2.0 * dr.atan(rho / (2.0 * f))
-                x = dr.clip((theta - t0) / dt, 0.0, nc - 1.000001)
-                i0 = mi.UInt32(dr.floor(x))
-                fr = x - mi.Float(i0)
-                c = (dr.gather(mi.Float, cal_c, i0) * (1 - fr)
-                     + dr.gather(mi.Float, cal_c, dr.minimum(i0 + 1, nc - 1)) * fr)
-                val = transport(scene, si, bsdf, ctx, ok, chain, px, py, self.direct, **kw)
-                ch = ch + val * (c * e * area / K)
-            group.append(ch)
+            group.append(self._cap(scene, ps, cs.stream, cx, cy, radius, area))
             if len(group) == size or j == b.m - 1:
                 yield group
                 group = []
 
-    def _wide_channels(self, scene, cs):
+    def _wide_channels(self, scene, cs, ps: dict):
         """The caps ``cap_group`` at a time, each group one wide kernel of a lane per
-        (camera sample, cap) (:class:`~.base.Wide`): the connection is traced once per
-        group instead of once per cap. The first hit, its BSDF and the walk are the camera
-        sample's, gathered, and each lane draws the numbers the list path (``wide = false``) draws
-        for its cap (:meth:`~.sampling.SampleStream.gathered`): the same estimator, the
-        same samples; the images equal up to the order of floating-point operations."""
-        b, f, st = self.basis, self.f, cs.stream
-        si, valid = cs.si, cs.valid
-        ctx = mi.BSDFContext()
-        bsdf = si.bsdf(cs.ray)
-        theta_c, factor, e = self.calibration_of(scene)
-        cal_c = mi.Float(np.asarray(factor, np.float32))
-        t0, dt, nc = float(theta_c[0]), float(theta_c[1] - theta_c[0]), len(theta_c)
-        r_lo, r_hi = self.hole, min(self.rim, 2 * f * math.tan(b.theta_max / 2))
-        kw = self._connection(scene)
-        chain = scatter_chain(scene, si, bsdf, ctx, valid, st, self.mirror_scatters,
-                              None if self.object_interreflection else kw["mirror_ptr"])
-        dr.eval(bsdf)
+        (camera sample, ``lane_caps`` caps) (:class:`~.base.Wide`): the connection is traced
+        once per group instead of once per cap. The first hit, its BSDF and the walk are the
+        camera sample's, gathered, and each lane draws the numbers the list path
+        (``wide = false``) draws for its caps (:meth:`~.sampling.SampleStream.gathered`):
+        the same estimator, the same samples, the same images."""
+        b, st, K = self.basis, cs.stream, self.cap_samples
+        dr.eval(ps["bsdf"])
         caps = [mi.Float(np.asarray(v, np.float32)) for v in self._caps()]
-        K = self.cap_samples
         size = self.cap_group or max(1, min(b.m, WIDE_LANES // max(1, cs.n)))
         r = self.lane_caps
         for j0 in range(0, b.m, size):
             g = min(size, b.m - j0)
             i, u = cs.lanes(-(-g // r))
             j = u * r + dr.opaque(mi.UInt32, j0)  # the lane's first cap
-            si_w = dr.gather(mi.SurfaceInteraction3f, si, i)
-            bsdf_w = dr.gather(mi.BSDFPtr, bsdf, i)
-            valid_w = dr.gather(mi.Bool, valid, i)
-            chain_w = [(dr.gather(mi.SurfaceInteraction3f, x, i), dr.gather(mi.BSDFPtr, bx, i),
-                        dr.gather(mi.Float, w, i), dr.gather(mi.Bool, ok, i))
-                       for x, bx, w, ok in chain]
+            lane = {**ps, "si": dr.gather(mi.SurfaceInteraction3f, ps["si"], i),
+                    "bsdf": dr.gather(mi.BSDFPtr, ps["bsdf"], i),
+                    "valid": dr.gather(mi.Bool, ps["valid"], i),
+                    "chain": [(dr.gather(mi.SurfaceInteraction3f, x, i),
+                               dr.gather(mi.BSDFPtr, bx, i), dr.gather(mi.Float, w, i),
+                               dr.gather(mi.Bool, ok, i)) for x, bx, w, ok in ps["chain"]]}
             lst = st.gathered(i, j * K)  # its first cap's numbers in the list path
             last = dr.opaque(mi.UInt32, j0 + g - 1)
             values = []
             for t in range(r):  # the lane's caps j … j + r − 1 draw on, as the list does
                 jt = dr.minimum(j + t, last)  # past the group: computed, not stored
-                cx, cy, radius, area = (dr.gather(mi.Float, v, jt) for v in caps)
-                ch = mi.Float(0.0)
-                for _ in range(K):
-                    px, py = disk_sample(lst.next_2d(), cx, cy, radius)
-                    rho = dr.sqrt(px * px + py * py)
-                    ok = valid_w & (rho >= r_lo) & (rho <= r_hi)
-                    theta = 2.0 * dr.atan(rho / (2.0 * f))
-                    x = dr.clip((theta - t0) / dt, 0.0, nc - 1.000001)
-                    i0 = mi.UInt32(dr.floor(x))
-                    fr = x - mi.Float(i0)
-                    c = (dr.gather(mi.Float, cal_c, i0) * (1 - fr)
-                         + dr.gather(mi.Float, cal_c, dr.minimum(i0 + 1, nc - 1)) * fr)
-                    val = transport(scene, si_w, bsdf_w, ctx, ok, chain_w, px, py,
-                                    self.direct, **kw)
-                    ch = ch + val * (c * e * area / K)
-                values.append(ch)
+                values.append(self._cap(scene, lane, lst,
+                                        *(dr.gather(mi.Float, v, jt) for v in caps)))
             yield Wide(values, g)
         st.dim += b.m * K  # as the list path leaves it
 

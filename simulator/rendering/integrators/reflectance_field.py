@@ -99,135 +99,118 @@ class ReflectanceFieldIntegrator(CameraPassIntegrator):
         return (f"ReflectanceFieldIntegrator[m={self.basis.m}, cap_samples={self.cap_samples}, "
                 f"bsdf_sampling={self.bsdf_sampling}, shadow_rays={self.shadow_rays}]")
 
-    def channels(self, scene, cs):
-        if use_wide(self.wide, cs):
-            yield from self._wide_channels(scene, cs)
-            return
+    def _pass(self, scene, cs) -> dict:
+        """What every cap of a block shares: the first hit, its BSDF and, with
+        ``bsdf_sampling``, the BSDF sample (its direction, weight and density)."""
         b, st = self.basis, cs.stream
         si, valid = cs.si, cs.valid
         ctx = mi.BSDFContext()
         bsdf = si.bsdf(cs.ray)
-        z_band_lo, z_band_hi = math.cos(b.theta_max), math.cos(b.theta_min)
-
-        def in_band(d):
-            return (d.z >= z_band_lo) & (d.z <= z_band_hi)
-
-        def visible(d, active):
-            if not self.shadow_rays:
-                return active
-            return active & ~scene.ray_test(si.spawn_ray(d), active)
-
+        ps = dict(si=si, valid=valid, bsdf=bsdf, ctx=ctx,
+                  band=(math.cos(b.theta_max), math.cos(b.theta_min)))
         if self.bsdf_sampling:
             bs, bs_w = bsdf.sample(ctx, si, st.next_1d(), st.next_2d(), valid)
             d_b = si.to_world(bs.wo)
             ok_b = valid & (bs.pdf > 0)
-            ok_b &= mi.has_flag(bs.sampled_type, mi.BSDFFlags.Smooth) & in_band(d_b)
-            ok_b = visible(d_b, ok_b)
-            val_b = dr.select(ok_b, bs_w[0], 0.0)
-            pdf_b = dr.select(ok_b, bs.pdf, 0.0)
-            dr.eval(d_b, val_b, pdf_b)
+            ok_b &= mi.has_flag(bs.sampled_type, mi.BSDFFlags.Smooth) & _in_band(d_b, ps)
+            ok_b = self._visible(scene, si, d_b, ok_b)
+            ps["bsdf_sample"] = (d_b, dr.select(ok_b, bs_w[0], 0.0), dr.select(ok_b, bs.pdf, 0.0))
+            dr.eval(*ps["bsdf_sample"])
+        return ps
 
-        a = 0.5 * b.delta
-        cos_a = math.cos(a)
+    def _visible(self, scene, si, d, active):
+        if not self.shadow_rays:
+            return active
+        return active & ~scene.ray_test(si.spawn_ray(d), active)
+
+    def _cap(self, scene, ps: dict, st, centre, lo, span, phi0, ct, stj):
+        """One cap's estimate (:attr:`cap_samples` chord samples of it, drawn from ``st``,
+        and the BSDF sample's share by MIS) for the samples of ``ps`` (:meth:`_pass`, or its
+        gather onto wide lanes)."""
+        si, valid, bsdf, ctx = ps["si"], ps["valid"], ps["bsdf"], ps["ctx"]
         K = self.cap_samples
-        size = self.cap_group or CAP_GROUP
+        cos_a = math.cos(0.5 * self.basis.delta)
+        cap = dict(cos_half_delta=cos_a, cos_tc=ct, sin_tc=stj)
+        ch = mi.Float(0.0)
+        for k in range(K):
+            d, pdf_c, ok = chord_sample_cap(st.next_2d(), z_lo=lo, z_span=span, phi0=phi0,
+                                            **cap)
+            pdf_c = pdf_c * K  # K samples per cap
+            wo = si.to_local(d)
+            ok &= valid & _in_band(d, ps)
+            f = bsdf.eval(ctx, si, wo, ok)[0]  # mono: one channel
+            if self.bsdf_sampling:
+                f *= power_heuristic(pdf_c, bsdf.pdf(ctx, si, wo, ok))
+            ok &= f > 0
+            ok = self._visible(scene, si, d, ok)
+            val = dr.select(ok, f / pdf_c, 0.0)
+            if self.bsdf_sampling and k == 0:
+                d_b, val_b, pdf_b = ps["bsdf_sample"]
+                inside = dr.dot(d_b, centre) >= cos_a
+                pdf_cb = cap_chord_pdf(d_b, z_span=span, **cap) * K
+                val += dr.select(inside, val_b * power_heuristic(pdf_b, pdf_cb), 0.0)
+            ch = ch + val
+        return ch
+
+    def _caps(self):
+        """Per cap: (centre, z_lo, z span, φ, cos θ, sin θ) of its chord sampling."""
+        b = self.basis
+        a = 0.5 * b.delta
+        th = [float(t) for t in b.theta]
+        z_hi = np.array([math.cos(max(t - a, 0.0)) for t in th])
+        z_lo = np.array([math.cos(min(t + a, math.pi)) for t in th])
+        return (np.asarray(b.centres, np.float64), z_lo, z_hi - z_lo,
+                np.asarray(b.phi, np.float64), np.array([math.cos(t) for t in th]),
+                np.array([math.sin(t) for t in th]))
+
+    def channels(self, scene, cs):
+        ps = self._pass(scene, cs)
+        if use_wide(self.wide, cs):
+            yield from self._wide_channels(scene, cs, ps)
+            return
+        b, size = self.basis, self.cap_group or CAP_GROUP
+        centres, *rest = self._caps()
         group = []
-        for j, c in enumerate(b.centres):
-            tj, pj = float(b.theta[j]), float(b.phi[j])
-            z_hi, z_lo = math.cos(max(tj - a, 0.0)), math.cos(min(tj + a, math.pi))
-            centre = mi.Vector3f(*[float(v) for v in c])
-            lo, span, phi0, ct, stj = (mi.Float(v) for v in
-                                       (z_lo, z_hi - z_lo, pj, math.cos(tj), math.sin(tj)))
+        for j in range(b.m):
+            centre = mi.Vector3f(*[float(v) for v in centres[j]])
+            lo, span, phi0, ct, stj = (mi.Float(float(v[j])) for v in rest)
             dr.make_opaque(centre, lo, span, phi0, ct, stj)  # one kernel for all caps
-            cap = dict(cos_half_delta=cos_a, cos_tc=ct, sin_tc=stj)
-            ch = mi.Float(0.0)
-            for k in range(K):
-                d, pdf_c, ok = chord_sample_cap(st.next_2d(), z_lo=lo, z_span=span, phi0=phi0,
-                                                **cap)
-                pdf_c = pdf_c * K  # K samples per cap
-                wo = si.to_local(d)
-                ok &= valid & in_band(d)
-                f = bsdf.eval(ctx, si, wo, ok)[0]  # mono: one channel
-                if self.bsdf_sampling:
-                    f *= power_heuristic(pdf_c, bsdf.pdf(ctx, si, wo, ok))
-                ok &= f > 0
-                ok = visible(d, ok)
-                val = dr.select(ok, f / pdf_c, 0.0)
-                if self.bsdf_sampling and k == 0:
-                    inside = dr.dot(d_b, centre) >= cos_a
-                    pdf_cb = cap_chord_pdf(d_b, z_span=span, **cap) * K
-                    val += dr.select(inside, val_b * power_heuristic(pdf_b, pdf_cb), 0.0)
-                ch = ch + val
-            group.append(ch)
+            group.append(self._cap(scene, ps, cs.stream, centre, lo, span, phi0, ct, stj))
             if len(group) == size or j == b.m - 1:
                 yield group
                 group = []
 
-    def _wide_channels(self, scene, cs):
+    def _wide_channels(self, scene, cs, ps: dict):
         """The caps ``cap_group`` at a time (0: as many as keep a kernel within
         :data:`~.base.WIDE_LANES` lanes), each group one wide kernel of a lane per (camera
         sample, cap) (:class:`~.base.Wide`), traced once: the first hit, its BSDF and the
         BSDF sample are the camera sample's, gathered, and each lane draws the numbers the
         list path (``wide = false``) draws for its cap, so the images are the same."""
-        b, st = self.basis, cs.stream
-        ctx = mi.BSDFContext()
-        bsdf = cs.si.bsdf(cs.ray)
-        z_band_lo, z_band_hi = math.cos(b.theta_max), math.cos(b.theta_min)
-
-        def in_band(d):
-            return (d.z >= z_band_lo) & (d.z <= z_band_hi)
-
-        shared = [cs.si, cs.valid, bsdf]
-        if self.bsdf_sampling:
-            si, valid = cs.si, cs.valid
-            bs, bs_w = bsdf.sample(ctx, si, st.next_1d(), st.next_2d(), valid)
-            d_b = si.to_world(bs.wo)
-            ok_b = valid & (bs.pdf > 0)
-            ok_b &= mi.has_flag(bs.sampled_type, mi.BSDFFlags.Smooth) & in_band(d_b)
-            if self.shadow_rays:
-                ok_b &= ~scene.ray_test(si.spawn_ray(d_b), ok_b)
-            shared += [d_b, dr.select(ok_b, bs_w[0], 0.0), dr.select(ok_b, bs.pdf, 0.0)]
-        dr.eval(*shared)
-        a = 0.5 * b.delta
-        cos_a = math.cos(a)
-        th = np.asarray(b.theta, np.float64)
-        z_hi, z_lo = np.cos(np.maximum(th - a, 0.0)), np.cos(np.minimum(th + a, math.pi))
-        caps = [mi.Float(np.asarray(v, np.float32)) for v in (
-            z_lo, z_hi - z_lo, np.asarray(b.phi, np.float64), np.cos(th), np.sin(th))]
-        centres = mi.Vector3f(*(np.asarray(b.centres, np.float32)[:, k] for k in range(3)))
-        K = self.cap_samples
+        b, st, K = self.basis, cs.stream, self.cap_samples
+        shared = ["si", "valid", "bsdf"]
+        dr.eval(*(ps[k] for k in shared))
+        centres, *rest = self._caps()
+        arrays = [mi.Float(np.asarray(v, np.float32)) for v in rest]
+        centres = mi.Vector3f(*(np.asarray(centres, np.float32)[:, k] for k in range(3)))
         size = self.cap_group or max(1, min(b.m, WIDE_LANES // max(1, cs.n)))
         for j0 in range(0, b.m, size):
             g = min(size, b.m - j0)
             i, jl = cs.lanes(g)
             j = jl + dr.opaque(mi.UInt32, j0)
-            si, valid, bsdf_w, *bsd = (dr.gather(type(v), v, i) for v in shared)
+            lane = {**ps, **{k: dr.gather(type(ps[k]), ps[k], i) for k in shared}}
+            if "bsdf_sample" in ps:
+                lane["bsdf_sample"] = tuple(dr.gather(type(v), v, i) for v in ps["bsdf_sample"])
             lst = st.gathered(i, j * K)  # cap j's numbers in the list path
-            lo, span, phi0, ct, stj = (dr.gather(mi.Float, v, j) for v in caps)
-            centre = dr.gather(mi.Vector3f, centres, j)
-            cap = dict(cos_half_delta=cos_a, cos_tc=ct, sin_tc=stj)
-            ch = mi.Float(0.0)
-            for k in range(K):
-                d, pdf_c, ok = chord_sample_cap(lst.next_2d(), z_lo=lo, z_span=span,
-                                                phi0=phi0, **cap)
-                pdf_c = pdf_c * K  # K samples per cap
-                wo = si.to_local(d)
-                ok &= valid & in_band(d)
-                f = bsdf_w.eval(ctx, si, wo, ok)[0]  # mono: one channel
-                if self.bsdf_sampling:
-                    f *= power_heuristic(pdf_c, bsdf_w.pdf(ctx, si, wo, ok))
-                ok &= f > 0
-                if self.shadow_rays:
-                    ok &= ~scene.ray_test(si.spawn_ray(d), ok)
-                val = dr.select(ok, f / pdf_c, 0.0)
-                if self.bsdf_sampling and k == 0:
-                    d_b, val_b, pdf_b = bsd
-                    inside = dr.dot(d_b, centre) >= cos_a
-                    pdf_cb = cap_chord_pdf(d_b, z_span=span, **cap) * K
-                    val += dr.select(inside, val_b * power_heuristic(pdf_b, pdf_cb), 0.0)
-                ch = ch + val
+            ch = self._cap(scene, lane, lst, dr.gather(mi.Vector3f, centres, j),
+                           *(dr.gather(mi.Float, v, j) for v in arrays))
             yield Wide([ch], g)
         st.dim += b.m * K  # as the list path leaves it
+
+
+def _in_band(d, ps):
+    """Whether directions ``d`` lie in the basis's band of polar angles."""
+    lo, hi = ps["band"]
+    return (d.z >= lo) & (d.z <= hi)
 
 
 register(PLUGIN, ReflectanceFieldIntegrator)
