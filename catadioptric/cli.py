@@ -260,8 +260,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="projector bits per pixel (0: ideal; default: the scene's "
                          "[projector], else 8); the patterns are designed as its levels")
     dg.add_argument("--projector-gamma", type=_finite(0, open_lo=True), default=None,
-                    help="the γ the projector is linearised for (default: the scene's, "
-                         "else 2.2)")
+                    help="the γ the projector is linearised for (default: the scene's "
+                         "[projector] gamma with --scene, else 2.2)")
     dg.add_argument("--budget", type=_finite(0, open_lo=True), default=60.0,
                     help="total exposure of the k captures [t_FW: the time in which the "
                          "reference pixel fills the well] (default 60, as stability: the "

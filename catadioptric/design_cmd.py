@@ -80,7 +80,9 @@ def design_camera(args) -> tuple[dict, str]:
 
 def design_projector(args):
     """(ProjectorModel, source): the flags', else the scene file's [projector], else
-    :data:`catadioptric.features.budget.PROJECTOR` (8 bits, γ 2.2)."""
+    :data:`catadioptric.features.budget.PROJECTOR` (8 bits, γ 2.2). The design takes the
+    projector as linearised for its γ: a scene's ``true_gamma`` (a linearisation error,
+    which stability's map (b) studies) is not designed for."""
     from catadioptric.features.budget import PROJECTOR
     from catadioptric.simulator.capture.camera import ProjectorModel
     proj, source = PROJECTOR, "defaults"

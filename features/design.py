@@ -271,28 +271,35 @@ def design(X, y, *, captures: int, noise: CaptureNoise, signed: bool = False,
         return -J, -G.ravel()
 
     def run(P0):
+        """L-BFGS-B from P0 over the candidate rows, then (the frames depending on the
+        brightest pixel) the check over every row: a capture whose brightest pixel lies
+        outside the candidates and needs more than one frame adds it, and the run goes on
+        from there. Returns the optimum and its relaxed J over every row."""
         for _ in range(PEAK_ROUNDS):
             r = scipy.optimize.minimize(f, P0, jac=True, method="L-BFGS-B",
                                         bounds=[(0.0, 1.0)] * (m * k),
                                         options={"maxiter": maxiter})
-            P = r.x.reshape(m, k)
-            brightest = np.unique(np.argmax(X @ P, axis=0))
-            missing = np.setdiff1d(brightest, rows[0])
-            if noise.frames_per_radiance == 0 or missing.size == 0:
+            if noise.frames_per_radiance == 0:
                 break
-            rows[0] = np.union1d(rows[0], missing)
+            C = X @ r.x.reshape(m, k)
+            peak = C.max(axis=0)
+            missed = ((peak > (X[rows[0]] @ r.x.reshape(m, k)).max(axis=0))
+                      & (peak * noise.frames_per_radiance > 1.0))
+            if not missed.any():
+                break
+            rows[0] = np.union1d(rows[0], np.argmax(C[:, missed], axis=0))
             P0 = r.x
-        return r
-    best, results = None, []
+        return r.x, objective(r.x.reshape(m, k), sw, sb, g, M, noise, X)[0]
+    best, best_J, results = None, -np.inf, []
     for P0 in _starts(X, y, captures, signed, rng, restarts):
-        r = run(P0.ravel())
-        results.append(float(-r.fun))
-        if np.isfinite(r.fun) and (best is None or -r.fun > -best.fun):
-            best = r
+        x, J = run(P0.ravel())
+        results.append(float(J))
+        if np.isfinite(J) and (best is None or J > best_J):
+            best, best_J = x, J
     if best is None:
         raise InputError("the design's criterion is not finite from any start (no light, "
                          "or no noise and no within-class variance)")
-    P = shown(best.x.reshape(m, k), projector)
+    P = shown(best.reshape(m, k), projector)
     J = objective(P, sw, sb, g, M, noise, X, relaxed=False)[0]
     return {"patterns": P, "combination": M @ discriminants(P, sw, sb, g, M, noise,
                                                           np.unique(y).size, X),

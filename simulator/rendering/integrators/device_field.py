@@ -337,14 +337,14 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
         return (f"DeviceFieldIntegrator[m={self.basis.m}, f={self.f} mm, "
                 f"mirror_scatters={self.mirror_scatters}, cap_samples={self.cap_samples}, "
                 f"direct={self.direct}, object_interreflection={self.object_interreflection}"
-                f"{', wide' if self.wide else ''}]")
+                f", wide={self.wide}]")
 
     def _caps(self):
         """Per cap: its disk's centre, radius [mm] and area [mm²] in the projector plane."""
         b = self.basis
         d = np.array([cap_disk(float(b.theta[j]), float(b.phi[j]), b.delta, self.f)
                       for j in range(b.m)], np.float64)
-        return d[:, 0], d[:, 1], d[:, 2], math.pi * d[:, 2] ** 2
+        return d[:, 0], d[:, 1], d[:, 2], math.pi * d[:, 2] * d[:, 2]  # as the list's π·r·r
 
     def _pass(self, scene, cs) -> dict:
         """What every cap of a block shares: the first hit, its BSDF, the walk (drawn once per
@@ -411,7 +411,7 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
         b, st, K = self.basis, cs.stream, self.cap_samples
         dr.eval(ps["bsdf"])
         caps = [mi.Float(np.asarray(v, np.float32)) for v in self._caps()]
-        size = self.cap_group or max(1, min(b.m, WIDE_LANES // max(1, cs.n)))
+        size = max(1, min(self.cap_group or b.m, WIDE_LANES // max(1, cs.n)))
         r = self.lane_caps
         for j0 in range(0, b.m, size):
             g = min(size, b.m - j0)
@@ -431,7 +431,8 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
                 values.append(self._cap(scene, lane, lst,
                                         *(dr.gather(mi.Float, v, jt) for v in caps)))
             yield Wide(values, g)
-        st.dim += b.m * K  # as the list path leaves it
+        st.dim += b.m * K  # as the list path leaves the stream
+        st.rng += mi.Int64(2 * b.m * K)
 
 
 class DevicePatternIntegrator(_DeviceIntegrator):

@@ -192,7 +192,7 @@ class ReflectanceFieldIntegrator(CameraPassIntegrator):
         centres, *rest = self._caps()
         arrays = [mi.Float(np.asarray(v, np.float32)) for v in rest]
         centres = mi.Vector3f(*(np.asarray(centres, np.float32)[:, k] for k in range(3)))
-        size = self.cap_group or max(1, min(b.m, WIDE_LANES // max(1, cs.n)))
+        size = max(1, min(self.cap_group or b.m, WIDE_LANES // max(1, cs.n)))
         for j0 in range(0, b.m, size):
             g = min(size, b.m - j0)
             i, jl = cs.lanes(g)
@@ -204,7 +204,8 @@ class ReflectanceFieldIntegrator(CameraPassIntegrator):
             ch = self._cap(scene, lane, lst, dr.gather(mi.Vector3f, centres, j),
                            *(dr.gather(mi.Float, v, j) for v in arrays))
             yield Wide([ch], g)
-        st.dim += b.m * K  # as the list path leaves it
+        st.dim += b.m * K  # as the list path leaves the stream
+        st.rng += mi.Int64(2 * b.m * K)
 
 
 def _in_band(d, ps):
