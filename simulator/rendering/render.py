@@ -262,6 +262,7 @@ class OnePassRenderer:
                  mirror_scatters: int | None = None, mirror_connection: str | None = None,
                  object_interreflection: bool | None = None, walk_rate: int | None = None,
                  wide: bool | str | None = None):
+        from .integrators.base import wide_setting
         from .integrators.props import basis_props
         check_spp_seed(spp, seed)
         _check_positive_int("cap_samples", cap_samples)
@@ -272,9 +273,10 @@ class OnePassRenderer:
                              "projector model (gamma, quantisation) render per pattern")
         props = {**basis_props(light.basis), "cap_samples": cap_samples}
         if wide is not None:
-            if not (isinstance(wide, bool) or wide == "auto"):
-                raise InputError(f"wide must be true, false or 'auto', got {wide!r}")
-            props["wide"] = wide
+            try:
+                props["wide"] = wide_setting(wide)
+            except TypeError:
+                raise InputError(f"wide must be true, false or 'auto', got {wide!r}") from None
         if isinstance(light, DistantLight):
             if (mirror_scatters, mirror_connection, object_interreflection,
                     walk_rate) != (None,) * 4:

@@ -344,7 +344,7 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
         b = self.basis
         d = np.array([cap_disk(float(b.theta[j]), float(b.phi[j]), b.delta, self.f)
                       for j in range(b.m)], np.float64)
-        return d[:, 0], d[:, 1], d[:, 2], math.pi * d[:, 2] * d[:, 2]  # as the list's π·r·r
+        return d[:, 0], d[:, 1], d[:, 2], math.pi * d[:, 2] * d[:, 2]
 
     def _pass(self, scene, cs) -> dict:
         """What every cap of a block shares: the first hit, its BSDF, the walk (drawn once per
@@ -391,10 +391,10 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
             yield from self._wide_channels(scene, cs, ps)
             return
         b, size = self.basis, self.cap_group or 10
+        caps = self._caps()
         group = []
         for j in range(b.m):
-            x0, y0, rad = cap_disk(float(b.theta[j]), float(b.phi[j]), b.delta, self.f)
-            cx, cy, radius, area = (mi.Float(v) for v in (x0, y0, rad, math.pi * rad * rad))
+            cx, cy, radius, area = (mi.Float(float(v[j])) for v in caps)
             dr.make_opaque(cx, cy, radius, area)  # one kernel for all caps
             group.append(self._cap(scene, ps, cs.stream, cx, cy, radius, area))
             if len(group) == size or j == b.m - 1:
