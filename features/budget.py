@@ -29,7 +29,7 @@ from catadioptric.simulator.capture.budget import Sensor, capture
 from catadioptric.simulator.capture.camera import ProjectorModel
 from catadioptric.simulator.errors import InputError
 
-from .design import NoiseAwareFDA, PatternDesign, shown
+from .design import NoiseAwareFDA, PatternDesign, pm_plan, shown
 from .evaluation import KMeansClassifier, _linear_classifier
 from .linear import FDA, PCA
 from .selection import ForwardSelection
@@ -40,22 +40,6 @@ PROJECTOR = ProjectorModel(gamma=2.2, bits=8)
 
 METHODS = ("uniform", "fda", "fda_balanced", "fda_noise", "pca", "fs", "design",
            "design_signed")
-
-
-def pm_plan(W: np.ndarray):
-    """The ± plan of loadings W (m × l): P holds each loading's positive and negative parts
-    scaled to a maximum of 1 (a part that is zero everywhere: a dark capture), M the scales
-    (+s⁺, −s⁻), so that C·M = X·W."""
-    m, l = W.shape
-    P = np.zeros((m, 2 * l))
-    M = np.zeros((2 * l, l))
-    for i in range(l):
-        for j, part in enumerate((np.maximum(W[:, i], 0), np.maximum(-W[:, i], 0))):
-            s = part.max()
-            if s > 0:
-                P[:, 2 * i + j] = part / s
-                M[2 * i + j, i] = s if j == 0 else -s
-    return P, M
 
 
 def plan(method: str, X, y, *, captures: int, sensor: Sensor, budget: float, r_ref: float,
@@ -112,8 +96,8 @@ def captured_features(X, u, P, M, *, sensor: Sensor, budget: float, r_ref: float
 def budget_accuracy(X, y, u, method: str, *, captures: int, sensor: Sensor, budget: float,
                     r_ref: float, projector=None, n_splits: int = 10, seed: int = 0) -> dict:
     """Cross-validated accuracy and per-class recall of ``method`` at the budget (module
-    docstring), the patterns shown through ``projector`` (None: ideal): ``{"kmeans": acc, "linear": acc, "recall": {class: recall (k-means)},
-    "captures": images captured}``."""
+    docstring), the patterns shown through ``projector`` (None: ideal): ``{"kmeans": acc,
+    "linear": acc, "recall": {class: recall (k-means)}, "captures": images captured}``."""
     X = np.asarray(X, float)
     y = np.asarray(y)
     u = np.asarray(u, float)

@@ -133,6 +133,22 @@ def shown(P, projector=None) -> np.ndarray:
     return np.asarray(projector.emitted(P), dtype=np.float64)
 
 
+def pm_plan(W: np.ndarray):
+    """The ± plan of loadings W (m × l): P holds each loading's positive and negative parts
+    scaled to a maximum of 1 (a part that is zero everywhere: a dark capture), M the scales
+    (+s⁺, −s⁻), so that C·M = X·W."""
+    m, l = W.shape
+    P = np.zeros((m, 2 * l))
+    M = np.zeros((2 * l, l))
+    for i in range(l):
+        for j, part in enumerate((np.maximum(W[:, i], 0), np.maximum(-W[:, i], 0))):
+            s = part.max()
+            if s > 0:
+                P[:, 2 * i + j] = part / s
+                M[2 * i + j, i] = s if j == 0 else -s
+    return P, M
+
+
 def reference_radiance(X) -> float:
     """R_ref: the 99th percentile of the pixels under every cap at full output (G·1)."""
     return float(np.percentile(np.asarray(X, float).sum(axis=1), 99))
@@ -265,9 +281,10 @@ def design(X, y, *, captures: int, noise: CaptureNoise, signed: bool = False,
     # every row, adding the brightest where it is not among them and going on from there,
     # so that the optimum's frames are those of all the pixels
     rows = [_peak_candidates(X)]
+    cand = [X[rows[0]]]  # their values, gathered when rows change, not at every evaluation
 
     def f(v):
-        J, G = objective(v.reshape(m, k), sw, sb, g, M, noise, X[rows[0]])
+        J, G = objective(v.reshape(m, k), sw, sb, g, M, noise, cand[0])
         return -J, -G.ravel()
 
     def run(P0):
@@ -283,11 +300,12 @@ def design(X, y, *, captures: int, noise: CaptureNoise, signed: bool = False,
                 break
             C = X @ r.x.reshape(m, k)
             peak = C.max(axis=0)
-            missed = ((peak > (X[rows[0]] @ r.x.reshape(m, k)).max(axis=0))
+            missed = ((peak > (cand[0] @ r.x.reshape(m, k)).max(axis=0))
                       & (peak * noise.frames_per_radiance > 1.0))
             if not missed.any():
                 break
             rows[0] = np.union1d(rows[0], np.argmax(C[:, missed], axis=0))
+            cand[0] = X[rows[0]]
             P0 = r.x
         return r.x, objective(r.x.reshape(m, k), sw, sb, g, M, noise, X)[0]
     best, best_J, results = None, -np.inf, []
@@ -359,9 +377,10 @@ class PatternDesign(_Linear):
     ``restarts``.
 
     Fitted: ``patterns_`` (m × k, in [0, 1]: what the projector shows, one column per
-    capture, each weight one of its levels), ``combination_`` (k × l': the features from the captures, M times
-    :func:`discriminants`), ``loadings_`` = patterns_·combination_ (m × l': the features
-    over the basis, ``transform(X) = X·loadings_``), ``objective_``, ``noise_``.
+    capture, each weight one of its levels), ``combination_`` (k × l': the features from
+    the captures, M times :func:`discriminants`), ``loadings_`` = patterns_·combination_
+    (m × l': the features over the basis, ``transform(X) = X·loadings_``), ``objective_``,
+    ``noise_``.
     """
 
     def __init__(self, captures: int = 2, *, signed: bool = False, class_weight: str = "size",
@@ -437,9 +456,8 @@ class NoiseAwareFDA(_Linear):
             vals, vecs = scipy.linalg.eigh(sb, a)  # vᵀ(S_W + N)v = 1: unit noisy variance
             order = np.argsort(vals)[::-1][:l]
             W = _fix_signs(vecs[:, order])
-            parts = [p / p.max() for w in W.T for p in (np.maximum(w, 0), np.maximum(-w, 0))
-                     if p.max() > 0]
-            new = float(np.mean(noise.frames([np.max(X @ p) for p in parts])))
+            parts, _ = pm_plan(W)
+            new = float(np.mean(noise.frames([np.max(X @ p) for p in parts.T if p.max() > 0])))
             if new == frames:
                 break
             frames = new
@@ -453,4 +471,5 @@ class NoiseAwareFDA(_Linear):
 
 
 __all__ = ["CaptureNoise", "NoiseAwareFDA", "PatternDesign", "capture_variance", "combination",
-           "design", "discriminants", "objective", "reference_radiance", "scatter", "shown"]
+           "design", "discriminants", "objective", "pm_plan", "reference_radiance", "scatter",
+           "shown"]
