@@ -56,8 +56,9 @@ SCHEMA = {
               "delta_deg": ck.num(0, 180, open_lo=True, open_hi=True)},
     "camera": {"resolution": ck.int_in(4, 8192), "field_mm": ck.num(0, 1e3, open_lo=True),
                "exposure": ck.num(0, 1e12, open_lo=True), "full_well": ck.num(0, 1e12),
-               "read_noise": ck.num(0, 1e6), "bit_depth": ck.int_in(0, 32),
-               "hdr_exposures": ck.num_list(0, 1e6, open_lo=True)},
+               "read_noise_e": ck.num(0, 1e6), "bit_depth": ck.int_in(0, 32),
+               "hdr_exposures": ck.num_list(0, 1e6, open_lo=True),
+               "frames": ck.int_in(1, 10_000)},
     "projector": {"gamma": ck.num(0.1, 10), "bits": ck.int_in(0, 16),
                   "true_gamma": ck.num(0.1, 10, optional=True)},
     "render": {"rung": ck.one_of(*RUNGS, "auto"), "rung_error": ck.num(0, 10, open_lo=True),
@@ -97,17 +98,18 @@ class BasisSettings:
 class CameraSettings:
     """``[camera]``: the image (resolution [px], square field [mm] around F) and the sensor
     (:class:`catadioptric.simulator.capture.camera.CameraModel`: exposure, full well [e⁻ at
-    signal 1], read noise [std in units of signal 1, not e⁻], ADC bits, HDR exposures;
-    zeros = an ideal camera)."""
+    signal 1], read noise ``read_noise_e`` [e⁻ RMS per frame], ADC bits, frames per capture,
+    HDR exposures; zeros = an ideal camera)."""
 
     resolution: int = 96
     field_mm: float = 18.0
     # the sensor's keys and defaults are CameraModel's own
     exposure: float = _CAMERA.exposure
     full_well: float = _CAMERA.full_well
-    read_noise: float = _CAMERA.read_noise
+    read_noise_e: float = _CAMERA.read_noise_e
     bit_depth: int = _CAMERA.bit_depth
     hdr_exposures: tuple = _CAMERA.hdr_exposures
+    frames: int = _CAMERA.frames
 
     def __post_init__(self):
         _checked(self, "camera")
@@ -173,9 +175,23 @@ SECTIONS = {"device": DeviceGeometry, "optics": DeviceOptics, "basis": BasisSett
             "camera": CameraSettings, "projector": ProjectorModel, "render": RenderSettings}
 
 
+#: Keys that were renamed because their unit changed: refused with the new name, never read
+#: in the old unit. (section, old key) → what to write instead.
+RENAMED = {("camera", "read_noise"): (
+    "read_noise was in units of signal 1 and is no longer read: give read_noise_e, the read "
+    "noise in e⁻ RMS per frame (the old value × full_well)")}
+
+
+def _renamed(section: str, values, where: str) -> None:
+    for key in values:
+        if (section, key) in RENAMED:
+            raise ConfigError(f"{where}: [{section}] {RENAMED[section, key]}")
+
+
 def _section(section: str, values: dict, where: str):
     """One section's dataclass from plain values, or one line naming file, section, key."""
     cls = SECTIONS[section]
+    _renamed(section, values, where)
     try:
         unknown = set(values) - {f.name for f in dataclasses.fields(cls)}
         if unknown:
@@ -350,6 +366,7 @@ def load_scene_config(path: str | None = None) -> SceneConfig:
                               f"{sorted(list(SECTIONS) + list(OBJECT_SECTIONS))}")
         if not isinstance(values, dict):
             raise ConfigError(f"{where}: [{section}] must be a table")
+        _renamed(section, values, where)
         for key in values:
             if key not in DEFAULTS[section]:
                 raise ConfigError(f"{where}: unknown key '{key}' in [{section}]; expected one "

@@ -22,7 +22,7 @@ SCENE_OVERRIDES = {
     "delta": ("basis", "delta_deg"), "rung": ("render", "rung"),
     "rung_error": ("render", "rung_error"),
     "exposure": ("camera", "exposure"), "full_well": ("camera", "full_well"),
-    "read_noise": ("camera", "read_noise"), "bit_depth": ("camera", "bit_depth"),
+    "read_noise": ("camera", "read_noise_e"), "bit_depth": ("camera", "bit_depth"),
     "projector_gamma": ("projector", "gamma"), "projector_bits": ("projector", "bits"),
     "focal_length": ("device", "focal_length_mm"), "hole_radius": ("device", "hole_radius_mm"),
 }

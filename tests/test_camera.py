@@ -13,14 +13,18 @@ def test_ideal_camera_is_identity():
 
 
 def test_shot_and_read_noise_statistics():
-    """Mean preserved; variance = L/(t·N_fw) + σ_r²/t² in radiance units (Poisson + Gaussian).
-    With 10⁶ pixels the sample variance has a relative standard error of ≈ 0.14 %: a 3 %
-    tolerance is > 20 standard errors and still catches a factor-of-exposure error."""
-    L, t, fw, rn = 0.2, 2.0, 1000.0, 0.01
-    cam = CameraModel(exposure=t, full_well=fw, read_noise=rn)
-    img = cam.capture(np.full((1000, 1000), L), np.random.default_rng(1)).astype(np.float64)
-    assert img.mean() == pytest.approx(L, rel=2e-3)
-    assert img.var() == pytest.approx(L / (t * fw) + rn ** 2 / t ** 2, rel=0.03)
+    """Mean preserved; variance = L/(t·N_fw) + n·(σ_e/N_fw)²/t² in radiance units (Poisson
+    + Gaussian read noise σ_e [e⁻] in each of n frames). With 10⁶ pixels the sample variance
+    has a relative standard error of ≈ 0.14 %: a 3 % tolerance is > 20 standard errors and
+    still catches a factor-of-exposure error, or read noise taken in full-scale units."""
+    L, t, fw, rn = 0.2, 2.0, 1000.0, 10.0
+    for frames in (1, 4):
+        cam = CameraModel(exposure=t, full_well=fw, read_noise_e=rn, frames=frames)
+        img = cam.capture(np.full((1000, 1000), L), np.random.default_rng(1)).astype(
+            np.float64)
+        assert img.mean() == pytest.approx(L, rel=2e-3)
+        assert img.var() == pytest.approx(
+            L / (t * fw) + frames * (rn / fw) ** 2 / t ** 2, rel=0.03)
 
 
 def test_quantisation_and_saturation():
@@ -52,7 +56,8 @@ def test_projector_linearisation_and_quantisation():
 
 
 @pytest.mark.parametrize("kw", [dict(exposure=0), dict(full_well=-1), dict(bit_depth=40),
-                                dict(hdr_exposures=(1.0, -2.0))])
+                                dict(hdr_exposures=(1.0, -2.0)), dict(read_noise_e=3.0),
+                                dict(full_well=1e3, frames=0)])
 def test_bad_camera(kw):
     with pytest.raises(ValueError, match="camera"):
         CameraModel(**kw)

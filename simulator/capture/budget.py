@@ -63,28 +63,46 @@ def frames_needed(peak: float, t: float, sensor: Sensor, r_ref: float) -> int:
     return max(1, int(math.ceil(e / (0.95 * sensor.full_well))))
 
 
+def read_frames(per_frame, *, frames: int, full_well: float, read_noise: float,
+                adc_bits: int, rng, shape=None, shot: bool = True) -> np.ndarray:
+    """The sum of ``frames`` equal frames, each collecting ``per_frame`` electrons on
+    average (an array, ≥ 0): each frame Poisson shot noise (``shot``), Gaussian read noise σ_r = ``read_noise`` [e⁻ RMS], and an ADC
+    of ``adc_bits`` (0: none) spanning [−black, FW] with a black level of 6 σ_r (as sensors
+    offset their zero: the read noise of dark pixels stays unclipped, so the sum is unbiased
+    up to quantisation). Returns the summed electrons, float64, of ``shape`` (default
+    per_frame's shape; a leading axis of independent draws broadcasts). The one frame model
+    of this package: :func:`capture` (the budget studies, ``design``) and
+    :class:`~catadioptric.simulator.capture.camera.CameraModel` (``render``) both read
+    their captures through it."""
+    e = np.asarray(per_frame, dtype=np.float64)
+    shape = e.shape if shape is None else tuple(shape)
+    total = np.zeros(shape)
+    step = full_well / (2 ** int(adc_bits) - 1) if adc_bits else 0.0
+    black = 6.0 * read_noise
+    for _ in range(int(frames)):
+        f = (rng.poisson(np.broadcast_to(e, shape)).astype(np.float64) if shot
+             else np.array(np.broadcast_to(e, shape), dtype=np.float64))
+        if read_noise > 0:
+            f += rng.normal(0.0, read_noise, shape)
+        if step:
+            f = np.round(np.clip(f, -black, full_well) / step) * step
+        total += f
+    return total
+
+
 def capture(radiance, *, t: float, sensor: Sensor, r_ref: float, rng, draws: int = 1
             ) -> np.ndarray:
     """``draws`` independent noisy estimates of the radiance image from one capture of
-    exposure ``t`` [t_FW]: shape (draws, *radiance.shape), in radiance units."""
+    exposure ``t`` [t_FW], split into the frames its brightest pixel needs
+    (:func:`frames_needed`), each read by :func:`read_frames`: shape
+    (draws, *radiance.shape), in radiance units."""
     if not (t > 0 and math.isfinite(t)):
         raise InputError(f"exposure must be a finite number > 0, got {t!r}")
     R = np.clip(np.asarray(radiance, dtype=np.float64), 0.0, None)
     n = frames_needed(float(R.max(initial=0.0)), t, sensor, r_ref)
-    e = sensor.full_well * R / r_ref * (t / n)  # mean electrons per frame
-    total = np.zeros((draws,) + R.shape)
-    step = sensor.full_well / (2 ** sensor.adc_bits - 1) if sensor.adc_bits else 0.0
-    for _ in range(n):
-        f = rng.poisson(np.broadcast_to(e, total.shape)).astype(np.float64)
-        if sensor.read_noise > 0:
-            f += rng.normal(0.0, sensor.read_noise, total.shape)
-        if step:
-            # the ADC spans [−black, FW]: a black level of 6 σ_r (as sensors offset their
-            # zero) keeps the read noise of dark pixels unclipped, so the estimate stays
-            # unbiased
-            black = 6.0 * sensor.read_noise
-            f = np.round(np.clip(f, -black, sensor.full_well) / step) * step
-        total += f
+    total = read_frames(sensor.full_well * R / r_ref * (t / n), frames=n,
+                        full_well=sensor.full_well, read_noise=sensor.read_noise,
+                        adc_bits=sensor.adc_bits, rng=rng, shape=(draws,) + R.shape)
     return total * r_ref / (sensor.full_well * t)
 
 

@@ -1,9 +1,13 @@
 """Camera and projector models: linear camera with optional noise, quantisation and HDR merge;
 projector with a native gamma, its linearisation and optional quantisation. All off by default.
 
-Units: the camera's *signal* is radiance [W/(sr·m²)] × ``exposure`` (1.0 = full scale);
-:meth:`CameraModel.capture` returns radiance again (signal / exposure), so captured images are
-comparable with rendered ones whatever the exposure.
+Units: the camera's *signal* is radiance [W/(sr·m²)] × ``exposure`` (1.0 = full scale, the
+full well); read noise is in electrons [e⁻ RMS per frame], as every command and scene file
+gives it. :meth:`CameraModel.capture` returns radiance again (signal / exposure), so
+captured images are comparable with rendered ones whatever the exposure. The frames are
+read by :func:`catadioptric.simulator.capture.budget.read_frames`, the frame model the
+budget studies and ``design`` use: a capture of exposure t [t_FW] at the reference radiance
+R_ref there is a ``CameraModel`` of exposure t/R_ref (:meth:`CameraModel.at_budget`).
 """
 from __future__ import annotations
 
@@ -12,39 +16,64 @@ import dataclasses
 import numpy as np
 
 from ..errors import InputError
+from .budget import read_frames
 
 
 @dataclasses.dataclass(frozen=True)
 class CameraModel:
     """Linear camera (the paper assumes a linear response, eq. 2).
 
-    exposure: gain from radiance to signal (1.0 = full scale). full_well: photo-electrons at
-    full scale, for Poisson shot noise (0 = none). read_noise: Gaussian read noise, std in
-    full-scale units (0 = none). bit_depth: ADC bits (0 = float, no clipping).
-    hdr_exposures: several exposures merged into one HDR image (paper: HDR capture): each
-    pixel is the weighted mean of signal/exposure over the exposures where it is not saturated.
+    exposure: gain from radiance [W/(sr·m²)] to signal (1.0 = full scale). full_well:
+    photo-electrons at full scale, for Poisson shot noise (0 = none, and then no read noise).
+    read_noise_e: Gaussian read noise [e⁻ RMS per frame] (0 = none; needs a full well).
+    bit_depth: ADC bits over the full well, above a black level of 6 σ_r (0 = float, no
+    clipping). frames: the exposure split into this many equal frames, each read (and
+    clipped at the full well) on its own and summed (averaging, the simplest HDR: every
+    frame adds its read noise). hdr_exposures: several exposures merged into one HDR image
+    (paper: HDR capture): each pixel is the weighted mean of signal/exposure over the
+    exposures where it is not saturated.
     """
 
     exposure: float = 1.0
     full_well: float = 0.0
-    read_noise: float = 0.0
+    read_noise_e: float = 0.0
     bit_depth: int = 0
     hdr_exposures: tuple = ()
+    frames: int = 1
 
     def __post_init__(self):
         if not self.exposure > 0:
             raise InputError(f"camera exposure must be > 0, got {self.exposure!r}")
-        if self.full_well < 0 or self.read_noise < 0:
-            raise InputError("camera full_well and read_noise must be >= 0")
+        if self.full_well < 0 or self.read_noise_e < 0:
+            raise InputError("camera full_well and read_noise_e must be >= 0")
+        if self.read_noise_e > 0 and self.full_well == 0:
+            raise InputError(f"camera read_noise_e = {self.read_noise_e:g} e⁻ needs a full "
+                             "well (full_well > 0 e⁻): the electrons are counted against it")
         if not (0 <= int(self.bit_depth) <= 32):
             raise InputError(f"camera bit_depth must be in [0, 32], got {self.bit_depth!r}")
+        if not (isinstance(self.frames, (int, np.integer)) and not isinstance(self.frames, bool)
+                and self.frames >= 1):
+            raise InputError(f"camera frames must be an integer >= 1, got {self.frames!r}")
         object.__setattr__(self, "hdr_exposures", tuple(float(e) for e in self.hdr_exposures))
         if any(e <= 0 for e in self.hdr_exposures):
             raise InputError("camera hdr_exposures must be positive")
+        if self.hdr_exposures and self.frames > 1:
+            raise InputError("camera: frames and hdr_exposures are two ways to extend the "
+                             "range; give one")
+
+    @classmethod
+    def at_budget(cls, sensor, *, t: float, r_ref: float, frames: int) -> "CameraModel":
+        """The capture of exposure ``t`` [t_FW] in ``frames`` frames by ``sensor`` (a
+        :class:`~catadioptric.simulator.capture.budget.Sensor`), R_ref [W/(sr·m²)] the
+        radiance that fills its well in t_FW: the same draws as
+        :func:`~catadioptric.simulator.capture.budget.capture` with that many frames."""
+        return cls(exposure=float(t) / float(r_ref), full_well=float(sensor.full_well),
+                   read_noise_e=float(sensor.read_noise), bit_depth=int(sensor.adc_bits),
+                   frames=int(frames))
 
     @property
     def is_ideal(self) -> bool:
-        return (self.full_well == 0 and self.read_noise == 0 and self.bit_depth == 0
+        return (self.full_well == 0 and self.read_noise_e == 0 and self.bit_depth == 0
                 and not self.hdr_exposures)
 
     def check(self, max_radiance: float = 100.0) -> "CameraModel":
@@ -66,15 +95,15 @@ class CameraModel:
         return self
 
     def _single(self, signal, rng):
-        s = np.asarray(signal, dtype=np.float64)
-        if self.full_well > 0:
-            s = rng.poisson(np.clip(s, 0, None) * self.full_well) / self.full_well
-        if self.read_noise > 0:
-            s = s + rng.normal(0.0, self.read_noise, s.shape)
-        if self.bit_depth > 0:
-            q = 2 ** int(self.bit_depth) - 1
-            s = np.round(np.clip(s, 0.0, 1.0) * q) / q
-        return s
+        """Signal [full scale 1] read in ``frames`` frames: electrons against the full well
+        (or, without one, the signal itself, quantised over [0, 1])."""
+        s = np.clip(np.asarray(signal, dtype=np.float64), 0, None)
+        unit = self.full_well if self.full_well > 0 else 1.0
+        n = int(self.frames)
+        total = read_frames(s * unit / n, frames=n, full_well=unit,
+                            read_noise=self.read_noise_e, adc_bits=int(self.bit_depth),
+                            rng=rng, shot=self.full_well > 0)
+        return total / unit
 
     def capture(self, radiance, rng: np.random.Generator) -> np.ndarray:
         """Captured image in radiance units [W/(sr·m²)], float32."""
