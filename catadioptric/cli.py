@@ -89,6 +89,26 @@ def _quiet(p):
                    help="no progress output (errors and the final line still print)")
 
 
+def _capture_flags(p, *, what: str):
+    """The camera and projector a capture model is made for (design, fit --budget)."""
+    p.add_argument("--scene", default=None,
+                   help="take the camera from this scene file's [camera] (full_well, "
+                        "read_noise_e, bit_depth), where it has a full well; the flags below "
+                        "override it")
+    p.add_argument("--full-well", type=_finite(1), default=None,
+                   help="camera full well [e⁻] (default: the scene's, else 1e4)")
+    p.add_argument("--read-noise", type=_finite(0), default=None,
+                   help="camera read noise [e⁻ RMS per frame] (default: the scene's, else 8)")
+    p.add_argument("--adc-bits", type=_int_at_least(0), default=None,
+                   help="camera ADC bits (0: none; default: the scene's bit_depth, else 12)")
+    p.add_argument("--projector-bits", type=_int_at_least(0), default=None,
+                   help="projector bits per pixel (0: ideal; default: the scene's "
+                        "[projector], else 8); the patterns are " + what + " its levels")
+    p.add_argument("--projector-gamma", type=_finite(0, open_lo=True), default=None,
+                   help="the γ the projector is linearised for (default: the scene's "
+                        "[projector] gamma with --scene, else 2.2)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="catadioptric", description=__doc__.split("\n\n")[0].replace("``", ""))
     p.add_argument("--variant", choices=["llvm_ad_mono", "cuda_ad_mono"], default=None,
@@ -180,8 +200,12 @@ def build_parser() -> argparse.ArgumentParser:
                      help="gain radiance → signal (1 = full scale)")
     cam.add_argument("--full-well", type=_finite(0),
                      help="photo-electrons at full scale (shot noise)")
-    cam.add_argument("--read-noise", type=_finite(0), help="read noise std, full-scale units")
+    cam.add_argument("--read-noise", type=_finite(0),
+                     help="read noise [e⁻ RMS per frame] (needs a full well)")
     cam.add_argument("--bit-depth", type=int, help="ADC bits (0 = float)")
+    cam.add_argument("--budget", type=_finite(0, open_lo=True),
+                     help="a weights file with a capture model: total exposure [t_FW] split "
+                          "over its captures, instead of the recorded one")
     cam.add_argument("--hdr", help="comma-separated exposures merged into one HDR image")
     cam.add_argument("--projector-gamma", type=_finite(0, open_lo=True),
                      help="native projector gamma")
@@ -227,8 +251,15 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--class-weight", choices=["size", "balanced"], default="size",
                    help="FDA: classes weighed by their pixels (eq. 17) or equally (for small "
                         "classes such as defects)")
-    f.add_argument("--seed", type=_nonneg_int, default=0, help="seed of forward selection (its cross-validation folds)")
+    f.add_argument("--seed", type=_nonneg_int, default=0,
+                   help="seed of forward selection (its cross-validation folds), of the "
+                        "recorded classifiers and of the captures they are fitted on")
     f.add_argument("--out", required=True, help="output .json")
+    f.add_argument("--budget", type=_finite(0, open_lo=True), default=None,
+                   help="record a capture model: the total exposure [t_FW] of the weights' "
+                        "captures (each ± part one capture), for the camera and projector "
+                        "below (default: none, ideal captures)")
+    _capture_flags(f, what="shown as")
     _quiet(f)
 
     dg = sub.add_parser("design", help="design k projector patterns for a basis series' "
@@ -245,23 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
     dg.add_argument("--class-weight", choices=["size", "balanced"], default="size",
                     help="classes weighed by their pixels or equally (small classes such "
                          "as defects)")
-    dg.add_argument("--scene", default=None,
-                    help="take the camera from this scene file's [camera] (full_well, "
-                         "read_noise × full_well in e⁻, bit_depth), where it has a full well; "
-                         "the flags below override it")
-    dg.add_argument("--full-well", type=_finite(1), default=None,
-                    help="camera full well [e⁻] (default: the scene's, else 1e4)")
-    dg.add_argument("--read-noise", type=_finite(0), default=None,
-                    help="camera read noise [e⁻ RMS per frame, as stability; render's "
-                         "--read-noise is in full-scale units] (default: the scene's, else 8)")
-    dg.add_argument("--adc-bits", type=_int_at_least(0), default=None,
-                    help="camera ADC bits (0: none; default: the scene's bit_depth, else 12)")
-    dg.add_argument("--projector-bits", type=_int_at_least(0), default=None,
-                    help="projector bits per pixel (0: ideal; default: the scene's "
-                         "[projector], else 8); the patterns are designed as its levels")
-    dg.add_argument("--projector-gamma", type=_finite(0, open_lo=True), default=None,
-                    help="the γ the projector is linearised for (default: the scene's "
-                         "[projector] gamma with --scene, else 2.2)")
+    _capture_flags(dg, what="designed for")
     dg.add_argument("--budget", type=_finite(0, open_lo=True), default=60.0,
                     help="total exposure of the k captures [t_FW: the time in which the "
                          "reference pixel fills the well] (default 60, as stability: the "
@@ -270,15 +285,38 @@ def build_parser() -> argparse.ArgumentParser:
                     help="cross-validation folds of the evaluation (default 10)")
     dg.add_argument("--no-evaluation", action="store_true",
                     help="write the patterns without comparing them with FDA")
+    dg.add_argument("--check-optical", choices=["auto", "on", "off"], default="auto",
+                    help="render the designed captures through the device (the series' "
+                         "scene) and check them against G·p and the evaluation (auto: for "
+                         "series of at most 64² px)")
     dg.add_argument("--seed", type=_nonneg_int, default=0, help="the design's random starts "
                                                                "and the evaluation's folds")
     _quiet(dg)
 
-    s = sub.add_parser("score", help="turn a rendered pattern file into score images "
-                                     "(EXR + PNG)")
+    s = sub.add_parser("score", help="a rendered weights file's feature images (EXR + PNG) "
+                                     "and, with labels, its recorded classifier's accuracy")
     s.add_argument("--series", required=True, help="an .exr rendered with --patterns w.json")
     s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--refit", action="store_true",
+                   help="instead of the recorded classifier: k-means and a linear "
+                        "classifier refitted on the feature images, cross-validated")
     _quiet(s)
+
+    ins = sub.add_parser("inspect", help="apply a weights file's patterns and classifier to "
+                                         "another instance: accuracy and recall by class, "
+                                         "a segmentation")
+    ins.add_argument("--weights", required=True, help="a weights file of design or fit")
+    src = ins.add_mutually_exclusive_group(required=True)
+    src.add_argument("--captures", default=None,
+                     help="the instance's captures: render --patterns WEIGHTS of its scene")
+    src.add_argument("--series", default=None,
+                     help="the instance's basis series: its captures simulated with the "
+                          "weights' capture model")
+    ins.add_argument("--seed", type=_nonneg_int, default=0,
+                     help="--series: the noise of the simulated captures (design's --seed "
+                          "reproduces its own numbers)")
+    ins.add_argument("--out", required=True, help="output folder")
+    _quiet(ins)
 
     st = sub.add_parser("stability", help="where each method fails: stability maps a–g at a "
                                           "fixed photon budget")
@@ -381,8 +419,11 @@ def _dispatch(args) -> int:
         from .design_cmd import cmd_design
         return cmd_design(args)
     elif args.command == "score":
-        from .fit_cmd import cmd_score
+        from .inspect_cmd import cmd_score
         return cmd_score(args)
+    elif args.command == "inspect":
+        from .inspect_cmd import cmd_inspect
+        return cmd_inspect(args)
     elif args.command == "stability":
         from .stability_cmd import cmd_stability
         return cmd_stability(args)

@@ -24,6 +24,8 @@ from .workflow import (
     Timings,
     build_setup,
     check_classes,
+    check_design,
+    compare_design,
     compare_optical,
     demo_accuracy,
     demo_recall,
@@ -31,6 +33,7 @@ from .workflow import (
     fit_patterns,
     gap_to_distant,
     image_counts,
+    render_design,
     render_optical,
     render_series,
 )
@@ -82,7 +85,15 @@ def run_demo(out: str, cfg: SceneConfig, settings: DemoSettings = DemoSettings()
         opt_a, opt_b, optical_desc = render_optical(rr, patterns.pairs, progress=bar.update)
     loadings = {p.name: p.weights for p in patterns.pairs}
     check = compare_optical(patterns.pairs, opt_a, opt_b, series, loadings, setup.mask)
-    _log(outputs.optical_table(check), quiet)
+    with timings.stage("design_optical"):
+        _log("designing 2 captures at the budget for the optical check of designs …", quiet)
+        design, design_eval = check_design(X, y, series.uniform.ravel()[setup.mask], setup, s)
+        with Progress(2 * len(design["names"]), "rendering the design's captures (2 seeds)",
+                      unit="render", quiet=quiet) as bar:
+            des_a, des_b, _ = render_design(rr, design, progress=bar.update)
+        design_check = compare_design(design, des_a, des_b, series, setup,
+                                      evaluation=design_eval, seed=s.seed)
+    _log(outputs.optical_table(check, design_check), quiet)
 
     with timings.stage("cross_validation"):
         accuracy = demo_accuracy(X, y, series.uniform.ravel()[setup.mask], patterns, s)
@@ -108,7 +119,9 @@ def run_demo(out: str, cfg: SceneConfig, settings: DemoSettings = DemoSettings()
     summary = {
         **setup.describe(),
         "optical_vs_digital": check,
-        "optical_check_passed": all(v["passed"] for v in check.values()),
+        "optical_check_passed": all(v["passed"] for v in check.values())
+        and design_check["passed"],
+        "optical_design": design_check,
         "accuracy": accuracy,
         "recall": recall,
         "accuracy_protocol": outputs.ACCURACY_PROTOCOL.format(
@@ -125,6 +138,9 @@ def run_demo(out: str, cfg: SceneConfig, settings: DemoSettings = DemoSettings()
         "figures": figs,
         "versions": outputs.versions(),
     }
+    outputs.write_weights(os.path.join(out, "design.json"), design, basis=setup.basis,
+                          note="the demo's design check: 'render --patterns' and 'inspect "
+                               "--weights' take it")
     outputs.write_demo(out, summary, series=series, labels=setup.labels,
                        fda_optical=optical[:len(patterns.fda_pairs)],
                        pca_optical=optical[len(patterns.fda_pairs):])

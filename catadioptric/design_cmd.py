@@ -12,6 +12,7 @@ import numpy as np
 
 from catadioptric.simulator.errors import InputError
 
+from .capture_settings import capture_camera, capture_projector
 from .outputs import table, versions
 from .paths import check_output_file
 
@@ -50,52 +51,6 @@ def check_design_args(args, m: int | None = None):
         raise InputError(f"--captures {k}: at most the series' m = {m} basis images")
 
 
-#: The camera a design assumes where neither a flag nor the scene file gives one.
-DEFAULT_CAMERA = {"full_well": 1e4, "read_noise": 8.0, "adc_bits": 12}
-
-
-def design_camera(args) -> tuple[dict, str]:
-    """(full_well [e⁻], read_noise [e⁻], adc_bits) from the flags, else the scene file's
-    [camera] (where it models a sensor: full_well > 0; its read_noise is in full-scale
-    units, so × full_well), else :data:`DEFAULT_CAMERA`; and where they came from."""
-    cam, source = dict(DEFAULT_CAMERA), "defaults"
-    if args.scene is not None:
-        from .config import load_scene_config
-        c = load_scene_config(args.scene).camera
-        if c.full_well > 0:
-            cam = {"full_well": float(c.full_well),
-                   "read_noise": float(c.read_noise * c.full_well),
-                   "adc_bits": int(c.bit_depth)}
-            source = f"the [camera] of {args.scene}"
-        elif all(getattr(args, k) is None for k in cam):
-            raise InputError(f"--scene {args.scene}: its [camera] is ideal (full_well = 0); "
-                             "give the camera with --full-well, --read-noise and --adc-bits")
-    given = {k: getattr(args, k) for k in cam if getattr(args, k) is not None}
-    if given:
-        cam.update(given)
-        source = ("the flags" if len(given) == 3 else
-                  f"the flags ({', '.join(sorted(given))}) and {source}")
-    return cam, source
-
-
-def design_projector(args):
-    """(ProjectorModel, source): the flags', else the scene file's [projector], else
-    :data:`catadioptric.features.budget.PROJECTOR` (8 bits, γ 2.2). The design takes the
-    projector as linearised for its γ: a scene's ``true_gamma`` (a linearisation error,
-    which stability's map (b) studies) is not designed for."""
-    from catadioptric.features.budget import PROJECTOR
-    from catadioptric.simulator.capture.camera import ProjectorModel
-    proj, source = PROJECTOR, "defaults"
-    if args.scene is not None:
-        from .config import load_scene_config
-        proj, source = load_scene_config(args.scene).projector, f"the [projector] of {args.scene}"
-    bits = proj.bits if args.projector_bits is None else args.projector_bits
-    gamma = proj.gamma if args.projector_gamma is None else args.projector_gamma
-    if (bits, gamma) != (proj.bits, proj.gamma):
-        source = f"the flags and {source}"
-    return ProjectorModel(gamma=gamma, bits=bits), source
-
-
 def check_no_dark(est) -> None:
     """A capture the design leaves dark (every weight 0: the criterion gains nothing from
     it) cannot be projected (``render`` refuses an all-zero row): one line naming it."""
@@ -107,31 +62,40 @@ def check_no_dark(est) -> None:
 
 def cmd_design(args) -> int:
     from catadioptric.features.budget import budget_accuracy
-    from catadioptric.features.design import CaptureNoise, PatternDesign, reference_radiance
+    from catadioptric.features.design import CaptureNoise, reference_radiance
     from catadioptric.simulator.capture.budget import Sensor
     from catadioptric.simulator.files.io import write_json
+    from catadioptric.simulator.optics.patterns import BasisPatterns
+
+    from .inspection import design_weights
 
     out = check_output_file(args.out, suffix=".json", what="--out")
     check_design_args(args)
-    cam, cam_source = design_camera(args)
-    projector, projector_source = design_projector(args)
+    cam, cam_source = capture_camera(args)
+    projector, projector_source = capture_projector(args)
     sensor = Sensor(**cam)
     # the frames a capture needs depend on the budget alone (R_ref cancels): checked now
     CaptureNoise.at_budget(sensor, budget=args.budget, captures=args.captures, r_ref=1.0)
     X, y, meta = read_basis_series(args.series)
     check_design_args(args, X.shape[1])
+    basis = BasisPatterns.from_dict(meta["patterns"]["basis"])
     r_ref = reference_radiance(X)
     if not r_ref > 0:
         raise InputError(f"--series {args.series}: no light in the scored pixels")
-    est = PatternDesign(captures=args.captures, signed=args.signed,
-                        class_weight=args.class_weight, **cam,
-                        budget=args.budget, r_ref=r_ref, projector=projector,
-                        seed=args.seed).fit(X, y)
-    # one row per capture: the pattern the projector shows (non-negative, so render keeps
-    # it one capture); the features are the captures combined by ``combination``
+    say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr,
+                                                                  flush=True))
+    say(f"designing {args.captures} capture(s) for a camera of full well "
+        f"{cam['full_well']:g} e⁻, read noise {cam['read_noise']:g} e⁻, {cam['adc_bits']}-bit "
+        f"ADC ({cam_source}), a {projector.bits}-bit projector (γ {projector.gamma:g}, "
+        f"{projector_source}), {args.budget:g} t_FW in all …")
+    est, info = design_weights(X, y, basis, captures=args.captures, signed=args.signed,
+                               class_weight=args.class_weight, sensor=sensor,
+                               budget=args.budget, r_ref=r_ref, projector=projector,
+                               seed=args.seed, classes=meta.get("classes"),
+                               sources={"sensor": cam_source, "projector": projector_source})
     check_no_dark(est)
-    W = est.patterns_.T  # k × m
-    names = [f"design_{i + 1}" for i in range(W.shape[0])]
+    W, names, classes = est.patterns_.T, info["names"], info["classes"]
+    record = info["capture_model"]
     evaluation = None
     if not args.no_evaluation:
         kw = dict(captures=args.captures, sensor=sensor, budget=args.budget, r_ref=r_ref,
@@ -141,55 +105,128 @@ def cmd_design(args) -> int:
                                    "patterns designed or fitted on the training folds only; "
                                    "one noisy capture of every pattern at the budget, as "
                                    "the projector shows it"),
-                      "methods": {}}
+                      "pixels": int(y.size), "methods": {}}
         for meth in methods:
             if meth.startswith("fda") and args.captures % 2:
                 continue  # FDA projects ± pairs
-            evaluation["methods"][meth] = budget_accuracy(X, y, X.sum(1), meth, **kw)
-    classes = meta.get("classes")
+            say(f"  evaluating {meth} ({args.folds} folds) …")
+            r = budget_accuracy(X, y, X.sum(1), meth, **kw)
+            r["recall"] = named_recall(r["recall"], classes)
+            evaluation["methods"][meth] = r
+    optical = None
+    if optical_check_wanted(args, meta):
+        say("the optical check: the designed captures rendered through the device …")
+        ev = (evaluation or {}).get("methods", {}).get(
+            "design_signed" if args.signed else "design")
+        optical = optical_check_of(args.series, meta, info, evaluation=ev,
+                                   seed=args.seed, quiet=args.quiet)
     write_json(out, {
-        "method": "design", "names": names, "weights": W.tolist(), "m": int(X.shape[1]),
-        "basis": (meta.get("patterns") or {}).get("basis"),
-        "series": os.path.abspath(args.series), "classes": classes,
+        "method": "design", **info, "optical_check": optical, "m": int(X.shape[1]), "basis": basis.to_dict(),
+        "series": os.path.abspath(args.series),
         "captures": args.captures, "signed": bool(args.signed),
         "class_weight": args.class_weight,
-        "camera": {"full_well_e": cam["full_well"], "read_noise_e": cam["read_noise"],
-                   "adc_bits": cam["adc_bits"], "budget_t_fw": args.budget,
-                   "source": cam_source,
-                   "r_ref": r_ref, "r_ref_is": "99th percentile of the scored pixels under "
-                                               "every cap at full output",
-                   "noise_per_capture": {
-                       "shot": est.noise_.shot, "read_per_frame": est.noise_.read,
-                       "frames": [int(n) for n in est.noise_.frames((X @ est.patterns_).max(0))],
-                       "is": "Var = shot·c + frames·read_per_frame per pixel of radiance c "
-                             "(frames: the capture's brightest scored pixel's)"}},
-        "projector": {"bits": projector.bits, "gamma": projector.gamma,
-                      "source": projector_source,
-                      "weights_are": "its levels (each weight (i/(2^bits − 1))^γ): what it "
-                                     "shows, unchanged through it again"},
-        "combination": est.combination_.tolist(),
-        "combination_is": ("features = the k captures' images (the rows, in order; score "
-                           "images of a rendered file: 'score') times this k × l matrix: the "
-                           "± pairs (--signed) and the discriminant coordinates, whose "
-                           "within-class covariance (capture noise included) is the identity"),
+        "design_noise": {"shot": est.noise_.shot, "read_per_frame": est.noise_.read,
+                         "is": "Var = shot·c + frames·read_per_frame per pixel of radiance "
+                               "c (frames: the capture's brightest scored pixel's)"},
+        "combination_is": ("features = the k captures' images (the rows, in order, as "
+                           "rendered: 'score' and 'inspect' apply it) times this k × l "
+                           "matrix: the ± pairs (--signed) and the discriminant "
+                           "coordinates, whose within-class covariance (capture noise "
+                           "included) is the identity"),
         "objective": est.objective_, "objective_per_start": est.starts_,
         "evaluation": evaluation, "seed": args.seed, "versions": versions()})
     if not args.quiet:
-        print(f"designed for a camera from {cam_source} and a {projector.bits}-bit projector "
-              f"(γ {projector.gamma:g}) from {projector_source}", file=sys.stderr)
+        frames = [c["frames"] for c in record["captures"]]
         print(f"wrote {out}: {len(names)} designed capture pattern(s) over m = {X.shape[1]}"
               + (" (± pairs)" if args.signed else "") + f", {est.combination_.shape[1]} "
-              f"feature(s) (noise-aware Fisher criterion {est.objective_:.4g})", file=sys.stderr)
+              f"feature(s) (noise-aware Fisher criterion {est.objective_:.4g}); each capture "
+              f"{args.budget / args.captures:g} t_FW in {frames} frame(s)", file=sys.stderr)
         if evaluation:
             print(design_table(evaluation, classes, args.captures), file=sys.stderr)
+        if optical:
+            from .outputs import optical_table
+            print(optical_table({}, optical), file=sys.stderr)
+    if optical and not optical["passed"]:
+        print(f"catadioptric: the optical check of {out} did not pass (see above)",
+              file=sys.stderr)
+        return 1
     return 0
+
+
+#: ``--check-optical auto``: on for series of at most this many pixels (48² renders its
+#: checks in seconds).
+CHECK_OPTICAL_PIXELS = 64 * 64
+
+
+def optical_check_wanted(args, meta) -> bool:
+    """``--check-optical``: on, off, or auto (on below :data:`CHECK_OPTICAL_PIXELS`, for a
+    one-pass series of an ideal camera, which the check can render again)."""
+    mode = getattr(args, "check_optical", "auto")
+    if mode == "off":
+        return False
+    problem = None
+    cam = meta.get("camera_model") or {}
+    if meta.get("method") != "one-pass":
+        problem = f"the series was rendered {meta.get('method')!r}, not in one pass"
+    elif any(cam.get(k) for k in ("full_well", "read_noise_e", "bit_depth", "hdr_exposures")):
+        problem = "the series was captured by a noisy camera"
+    elif "scene_config" not in meta:
+        problem = "the series records no scene"
+    if mode == "on" and problem:
+        raise InputError(f"--check-optical: {problem}; the check renders the series again "
+                         "(one pass, ideal camera)")
+    if problem:
+        return False
+    res = (meta.get("scene_config") or {}).get("camera", {}).get("resolution", 0)
+    return mode == "on" or res * res <= CHECK_OPTICAL_PIXELS
+
+
+def optical_check_of(path: str, meta: dict, info: dict, *, evaluation, seed: int,
+                     quiet: bool) -> dict:
+    """The optical check of a design (:func:`catadioptric.workflow.compare_design`) on the
+    scene its series records: the series' second half rendered again (another seed, the
+    same samples), the designed captures rendered twice at the scene's ± pattern samples.
+    ``evaluation``: the design's cross-validated accuracy (None: its recorded classifier's
+    own, ``classifier.training``)."""
+    from catadioptric.simulator.files.exr import read_series
+
+    from .config import SceneConfig
+    from .progress import Progress
+    from .renderers import SECOND_SEED, Renderers
+    from .workflow import DemoSettings, Series, build_setup, compare_design, render_design
+    cfg = SceneConfig.from_dict(meta["scene_config"], f"the scene of {path}")
+    setup = build_setup(cfg, rung=meta["rung"])
+    images, _, labels, _ = read_series(path)
+    if labels is None or not np.array_equal(labels, setup.labels):
+        raise InputError(f"--check-optical: the labels of {path} differ from its scene's: "
+                         "render the series again")
+    rr = Renderers(setup, DemoSettings.from_scene(cfg, seed=int(meta.get("seed", 0))))
+    with Progress(1 + 2 * len(info["names"]), "rendering the check", unit="render",
+                  quiet=quiet) as bar:
+        b = rr.series(int(meta.get("seed", 0)) + SECOND_SEED, int(meta["spp"])).render_basis()
+        bar.update()
+        A, B, desc = render_design(rr, info, progress=bar.update)
+    if evaluation is None:
+        evaluation = {k: v["value"] for k, v in info["classifier"]["training"]["accuracy"].items()}
+    r = compare_design(info, A, B, Series(images.astype(np.float64), b, None, {}), setup,
+                       evaluation=evaluation, seed=seed)
+    r["renders"] = {"series_second_half": {"spp": int(meta["spp"]),
+                                           "seed": int(meta.get("seed", 0)) + SECOND_SEED},
+                    "captures": desc}
+    return r
+
+
+def named_recall(recall: dict, classes) -> dict:
+    """Per-class recall keyed by class name (the series' classes) instead of label."""
+    return {(str(classes[int(k)]) if classes else str(k)): v for k, v in recall.items()}
 
 
 def design_table(evaluation: dict, classes, captures: int) -> str:
     from .outputs import BUDGET_HEADER, budget_rows
     return table(BUDGET_HEADER, budget_rows({"accuracy": {str(captures): evaluation["methods"]}},
-                                            classes),
-                 f"at the budget ({evaluation['protocol']})")
+                                            classes, evaluation.get("pixels")),
+                 f"at the budget, ± 1 SE over {evaluation.get('pixels')} pixels "
+                 f"({evaluation['protocol']})")
 
 
 __all__ = ["cmd_design"]

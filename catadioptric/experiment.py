@@ -244,8 +244,11 @@ def second_object(setup, X, y, uniform1, settings, cfg: ReportConfig, *, design:
                          "'image_space' gives G₂·W for comparison")}
 
 
-def check_claims(acc: dict, n: int, optical_vs_digital: dict) -> list[dict]:
-    """The paper's three claims, each with standard errors and whether it holds."""
+def check_claims(acc: dict, n: int, optical_vs_digital: dict,
+                 optical_design: dict | None = None) -> list[dict]:
+    """The paper's three claims, each with standard errors and whether it holds; the third
+    (optical = image-space) covers the designed captures where ``optical_design``
+    (:func:`catadioptric.workflow.compare_design`) is given."""
     def best(method, max_images=None):
         items = [(int(k), v) for k, v in acc[method].items()
                  if max_images is None or int(k) <= max_images]
@@ -283,4 +286,8 @@ def check_claims(acc: dict, n: int, optical_vs_digital: dict) -> list[dict]:
           "optical_vs_digital": optical_vs_digital,
           "holds": bool(optical_vs_digital) and all(v["passed"]
                                                     for v in optical_vs_digital.values())}
+    if optical_design is not None:
+        c3["designed_captures"] = {k: v["passed"] for k, v in optical_design["captures"].items()}
+        c3["design_accuracy_within_1_se"] = optical_design["accuracy"]["kmeans"]["within_1_se"]
+        c3["holds"] = c3["holds"] and bool(optical_design["passed"])
     return [c1, c2, c3]

@@ -1,5 +1,7 @@
-"""``catadioptric fit`` and ``score``: patterns fitted from an illumination series (FDA,
-PCA, NMF over the basis), and score images from series rendered under them."""
+"""``catadioptric fit``: patterns fitted from an illumination series (FDA, PCA, NMF, forward
+selection over the basis), written as the weights file ``render --patterns`` takes, with
+the classifiers an inspection line deploys (fitted on the series' own pixels) and, at a
+stated ``--budget``, the capture model its captures are rendered and simulated with."""
 from __future__ import annotations
 
 import os
@@ -9,13 +11,10 @@ import numpy as np
 
 from catadioptric.simulator.errors import InputError
 
-from .outputs import versions
-from .paths import check_output_dir, check_output_file
+from .outputs import fit_lines, versions
+from .paths import check_output_file
 
 
-# ---------------------------------------------------------------------------------------
-# fit and score
-# ---------------------------------------------------------------------------------------
 def cmd_fit(args) -> int:
     """Fit FDA/PCA/NMF/FS on a rendered basis series; write the weights (k × m) as JSON
     that ``render --patterns`` takes."""
@@ -54,106 +53,61 @@ def cmd_fit(args) -> int:
     W = est.loadings_.T
     prefix = {"fda": "fda_", "pca": "pca_", "nmf": "nmf_", "fs": "fs_"}[args.method]
     names_out = [f"{prefix}{k + 1}" for k in range(W.shape[0])]
+    classes = meta.get("classes")
+    info = {"weights": W.tolist(), "names": names_out, "classes": classes}
+    capture = fit_capture_model(args, X, info, basis)
+    if capture is not None:
+        info["capture_model"] = capture
     report = None
     if labels is not None and np.unique(y).size >= 2:
         from catadioptric.features.evaluation import feature_report
-        report = feature_report(X, y, est, classes=meta.get("classes"), seed=args.seed)
-    write_json(out, {"method": args.method, "components": int(W.shape[0]),
-                     "names": names_out, "weights": W.tolist(), "m": m, "basis": basis,
-                     "series": os.path.abspath(args.series),
-                     "classes": meta.get("classes"), "evaluation": report,
-                     "parameters": est.get_params(), "versions": versions()})
+        from catadioptric.simulator.optics.patterns import BasisPatterns
+
+        from .inspection import recorded_classifier
+        report = feature_report(X, y, est, classes=classes, seed=args.seed)
+        info["classifier"] = recorded_classifier(X, y, info, BasisPatterns.from_dict(basis),
+                                                 classes=classes, seed=args.seed)
+    write_json(out, {"method": args.method, "components": int(W.shape[0]), **info,
+                     "m": m, "basis": basis, "series": os.path.abspath(args.series),
+                     "evaluation": report, "parameters": est.get_params(),
+                     "seed": args.seed, "versions": versions()})
     if not args.quiet:
-        print(f"wrote {out}: {W.shape[0]} {args.method.upper()} pattern(s) over m = {m}",
+        print(f"wrote {out}: {W.shape[0]} {args.method.upper()} pattern(s) over m = {m}"
+              + (f", {len(capture['captures'])} captures at {args.budget:g} t_FW (frames "
+                 f"{[c['frames'] for c in capture['captures']]})" if capture else ""),
               file=sys.stderr)
         print(fit_lines(report, names_out), file=sys.stderr)
     return 0
 
 
-def fit_lines(report, names) -> str:
-    """The console's account of a fit: accuracy and recall, and each pattern's sides."""
-    if report is None:
-        return "no labelled classes in the series: no accuracy to report"
-    from .outputs import table
-    acc, rec = report["accuracy"], report["recall"]
-    classes = list(rec["kmeans"])
-    rows = [[clf, f"{acc[clf]:.4f}", *(f"{rec[clf][c]:.4f}" for c in classes)]
-            for clf in acc]
-    lines = [table(["classifier", "accuracy", *(f"recall {c}" for c in classes)], rows,
-                   f"cross-validated ({report['protocol']})")]
-    for n, sd in zip(names, report["sides"]):
-        lines.append(f"{n}: + side {sd['positive']}, − side {sd['negative']} (class means "
-                     + ", ".join(f"{c} {v:.4g}" for c, v in sd["class_means"].items()) + ")")
-    return "\n".join(lines)
-
-
-def score_images(images, names, meta) -> tuple[np.ndarray, list[str]]:
-    """Score images of a rendered weights file: s·g(L) for a non-negative row, s⁺g(L⁺) −
-    s⁻g(L⁻) for a ± pair (eqs. 14–16)."""
-    info = meta.get("patterns") or {}
-    if info.get("kind") != "weights" or not info.get("rows"):
-        raise InputError("not a rendered weights file (render it with --patterns w.json)")
-    by_name = dict(zip(names, images))
-    scores, out_names = [], []
-    for row in info["rows"]:
-        missing = [p for p in row["parts"] if p not in by_name]
-        if missing:
-            raise InputError(f"channels {missing} of pattern {row['name']!r} are missing")
-        if row["kind"] == "single":
-            s = row["scale"] * by_name[row["parts"][0]]
-        else:
-            s = 0.0
-            for part in row["parts"]:
-                sign, scale = ((1.0, row["scale_pos"]) if part.endswith("+")
-                               else (-1.0, row["scale_neg"]))
-                s = s + sign * scale * by_name[part]
-        scores.append(np.asarray(s, np.float32))
-        out_names.append(row["name"])
-    return np.stack(scores), out_names
-
-
-def cmd_score(args) -> int:
-    """A rendered pattern file → score images: ``DIR/scores.exr`` and one PNG per score."""
-    from catadioptric.simulator.files.exr import read_series, write_series
-
-    from . import figures
-    out = check_output_dir(args.out, what="--out")
-    images, names, labels, meta = read_series(args.series)
-    scores, score_names = score_images(images, names, meta)
-    field = meta.get("scene", {}).get("field_mm", 18.0)
-    write_series(os.path.join(out, "scores.exr"), scores, score_names, labels=labels,
-                 metadata={"format": "catadioptric score images 1", "source": os.path.abspath(
-                     args.series), "rows": meta["patterns"]["rows"], "units":
-                     "score [W/(sr·m²)], relative", "versions": versions()})
-    classes = meta.get("classes")
-    for s, n in zip(scores, score_names):
-        figures.labelled_score(os.path.join(out, f"{n}.png"), s, labels, classes,
-                               field_mm=field, title=f"score {n}")
-    report = score_report(scores, labels, classes)
-    if report is not None:
-        from catadioptric.simulator.files.io import write_json
-        write_json(os.path.join(out, "scores.json"), report)
-    if not args.quiet:
-        print(f"wrote {os.path.join(out, 'scores.exr')} and {len(scores)} PNGs"
-              + (" and scores.json" if report is not None else ""), file=sys.stderr)
-        if report is not None:
-            print(fit_lines(report, score_names), file=sys.stderr)
-    return 0
-
-
-def score_report(scores, labels, classes):
-    """With the series' label channel: how well the captured scores separate the classes
-    (cross-validated k-means and linear classifier on the score images themselves, and the
-    class means of each score); None without labels."""
-    if labels is None:
+def fit_capture_model(args, X, info: dict, basis: dict):
+    """``--budget``: the capture model of the weights' captures (each ± part, or each
+    non-negative row scaled to the projector's full output, one capture; the budget split
+    equally over them), for the camera and projector of the flags or ``--scene``
+    (:mod:`.capture_settings`); None without ``--budget`` (ideal captures)."""
+    given = [f for f in ("full_well", "read_noise", "adc_bits", "projector_bits",
+                         "projector_gamma", "scene") if getattr(args, f, None) is not None]
+    if args.budget is None:
+        if given:
+            raise InputError(f"--{given[0].replace('_', '-')}: the camera of a capture model; "
+                             "give its total exposure with --budget")
         return None
-    from catadioptric.features.evaluation import feature_report
-    lab = np.asarray(labels).ravel()
-    keep = lab >= 0
-    if np.unique(lab[keep]).size < 2:
-        return None
-    Z = np.stack([s.ravel() for s in scores], 1)[keep]
-    return feature_report(Z, lab[keep], None, classes=classes)
+    from catadioptric.features.design import CaptureNoise, reference_radiance
+    from catadioptric.simulator.capture.budget import Sensor
+    from catadioptric.simulator.optics.patterns import BasisPatterns
+
+    from .capture_settings import capture_camera, capture_projector
+    from .inspection import file_plan
+    from .pattern_files import capture_model_record
+    cam, cam_source = capture_camera(args)
+    projector, projector_source = capture_projector(args)
+    sensor = Sensor(**cam)
+    P, _, parts = file_plan(info, BasisPatterns.from_dict(basis))
+    r_ref = reference_radiance(X)
+    CaptureNoise.at_budget(sensor, budget=args.budget, captures=len(parts), r_ref=r_ref)
+    return capture_model_record(P, parts, X, sensor=sensor, budget=args.budget, r_ref=r_ref,
+                                projector=projector,
+                                sources={"sensor": cam_source, "projector": projector_source})
 
 
-__all__ = ["cmd_fit", "cmd_score"]
+__all__ = ["cmd_fit"]

@@ -39,8 +39,10 @@ def versions() -> dict:
 
 
 def se(acc: float, n: int) -> float:
-    """Binomial standard error of an accuracy over n pixels."""
-    return math.sqrt(max(acc * (1 - acc), 1e-12) / max(n, 1))
+    """Standard error of an accuracy over n pixels (binomial, Agresti–Coull:
+    :func:`catadioptric.features.evaluation.binomial_se`)."""
+    from catadioptric.features.evaluation import binomial_se
+    return binomial_se(acc, n)
 
 
 def fmt_deg(x: float) -> str:
@@ -68,17 +70,38 @@ def table(header: list[str], rows: list[list], title: str = "") -> str:
     return (title + "\n" if title else "") + "\n".join(lines)
 
 
-def budget_rows(study: dict, classes) -> list[list[str]]:
+def fit_lines(report, names) -> str:
+    """The console's account of a fit: accuracy and recall, and each pattern's sides."""
+    if report is None:
+        return "no labelled classes in the series: no accuracy to report"
+    acc, rec = report["accuracy"], report["recall"]
+    classes = list(rec["kmeans"])
+    rows = [[clf, f"{acc[clf]:.4f}", *(f"{rec[clf][c]:.4f}" for c in classes)]
+            for clf in acc]
+    lines = [table(["classifier", "accuracy", *(f"recall {c}" for c in classes)], rows,
+                   f"cross-validated ({report['protocol']})")]
+    for n, sd in zip(names, report["sides"]):
+        lines.append(f"{n}: + side {sd['positive']}, − side {sd['negative']} (class means "
+                     + ", ".join(f"{c} {v:.4g}" for c, v in sd["class_means"].items()) + ")")
+    return "\n".join(lines)
+
+
+def budget_rows(study: dict, classes, pixels: int | None = None) -> list[list[str]]:
     """Rows (captures allowed, method, captured, k-means, linear, recall per class) of a
     budget study (:func:`catadioptric.experiment.budget_study`; ``{"accuracy": {k: {method:
-    budget_accuracy's result}}}``); ``classes`` None: the labels' numbers."""
+    budget_accuracy's result}}}``); ``classes`` None: the labels' numbers; recall keyed by
+    label or by class name. ``pixels``: the accuracies' ± 1 SE over that many pixels."""
+    def name(c):
+        return classes[int(c)] if classes and str(c).lstrip("-").isdigit() else c
+
+    def acc(a):
+        return f"{a:.4f}" + (f" ± {se(a, pixels):.4f}" if pixels else "")
     rows = []
     for k, by_method in study["accuracy"].items():
         for meth, r in by_method.items():
-            rec = ", ".join(f"{classes[int(c)] if classes else c} {v:.3f}"
-                            for c, v in r["recall"].items())
-            rows.append([k, meth, str(r["captures"]), f"{r['kmeans']:.4f}",
-                         f"{r['linear']:.4f}", rec])
+            rec = ", ".join(f"{name(c)} {v:.3f}" for c, v in r["recall"].items())
+            rows.append([k, meth, str(r["captures"]), acc(r["kmeans"]), acc(r["linear"]),
+                         rec])
     return rows
 
 
@@ -116,11 +139,38 @@ def recall_table(recall: dict, pixels: dict) -> str:
                  "per-class recall (k-means, cross-validated)")
 
 
-def optical_table(check: dict) -> str:
+def optical_table(check: dict, design: dict | None = None) -> str:
+    """Optical against image-space, per feature (FDA, PCA) and, with ``design``
+    (:func:`catadioptric.workflow.compare_design`), per designed capture (captured with its
+    capture model) and the recorded classifiers' accuracy through the device."""
     rows = [[k, f"{v['relative_rms']:.4f}", f"{v['bound']:.4f}",
              "yes" if v["passed"] else "NO"] for k, v in check.items()]
-    return table(["feature", "relative RMS", "noise bound", "within noise"], rows,
-                 "optical vs image-space scores")
+    if design:
+        rows += [[f"{k} (capture)", f"{v['relative_rms']:.4f}", f"{v['bound']:.4f}",
+                  "yes" if v["passed"] else "NO"] for k, v in design["captures"].items()]
+    out = table(["feature", "relative RMS", "noise bound", "within noise"], rows,
+                "optical vs image-space scores")
+    if design:
+        lines = []
+        for clf, a in design["accuracy"].items():
+            m = a["matched"]
+            lines.append(
+                f"design, {clf}: through the device {m['optical']['value']:.4f}, from G·p "
+                f"{m['digital']['value']:.4f} at the same noise (difference "
+                f"{m['difference']:+.4f} ± {m['difference_se']:.4f}: "
+                + ("within" if m["within_2_se"] else "NOT within") + " 2 SE)"
+                + f"; the renders alone {a['optical']['value']:.4f}, its evaluation "
+                f"{a['evaluation']['value']:.4f} ± {a['evaluation']['se']:.4f} ("
+                + ("within" if a["within_1_se"] else "not within") + " 1 SE)")
+        out += "\n" + "\n".join(lines)
+    return out
+
+
+def write_weights(path: str, info: dict, *, basis, note: str) -> None:
+    """A weights file (as ``design`` writes it) of a design's content ``info``
+    (:func:`catadioptric.inspection.design_weights`) over ``basis``."""
+    write_json(path, {"method": "design", **info, "m": int(basis.m), "basis": basis.to_dict(),
+                      "note": note, "versions": versions()})
 
 
 def write_demo(out: str, summary: dict, *, series, labels, fda_optical, pca_optical) -> None:

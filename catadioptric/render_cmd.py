@@ -51,6 +51,58 @@ def choose_method(args, setup, patterns) -> str:
     return "per-pattern"
 
 
+def capture_setup(args, cfg, patterns, pattern_info):
+    """(cfg, cameras, capture): the camera that captures each pattern and the projector
+    that shows it. A weights file with a capture model (``design``, ``fit --budget``) is
+    captured as it recorded (:func:`catadioptric.pattern_files.replay_capture_model`: each
+    capture its exposure and frames, the sensor, and the projector, which replaces the
+    scene's), the flags over it; ``capture`` records the values used and their sources.
+    Otherwise every pattern is captured by the scene's ``[camera]`` (flags over it) and
+    ``capture`` is None. Checked before anything renders."""
+    from .pattern_files import REPLAY_FLAGS, replay_capture_model
+    names = [p.name for p in patterns]
+    replay = (replay_capture_model(pattern_info, names,
+                                   {k: getattr(args, k, None) for k in REPLAY_FLAGS})
+              if pattern_info.get("kind") == "weights" else None)
+    if replay is None:
+        if getattr(args, "budget", None) is not None:
+            raise InputError("--budget: the patterns record no capture model (a weights file "
+                             "from 'design', or from 'fit --budget', does)")
+        camera = cfg.camera.model().check()  # validated now: it is applied after rendering
+        return cfg, {n: camera for n in names}, None
+    for flag in ("exposure", "hdr"):
+        if getattr(args, flag, None) is not None:
+            raise InputError(f"--{flag}: {pattern_info['file']} records each capture's "
+                             "exposure and frames (its capture model); change the total "
+                             "with --budget")
+    cameras, projector, used = replay
+    for cam in cameras.values():
+        cam.check()
+    if getattr(args, "method", "auto") in ("auto", "one-pass") and cfg.projector.is_ideal:
+        # the captures from the basis images of one pass, each Σ_j shown(p)_j·g_j (eq. 9:
+        # the series' own estimator, each cap's light sampled on its own), the file's
+        # projector applied cap-level to the weights as the design models it
+        used["rendered_as"] = ("the basis images in one pass, each capture Σ_j p_j·g_j of "
+                               "the weights as the projector shows them (cap-level)")
+    else:
+        # each projector image through the device, shown by the file's projector
+        cfg = cfg.replace(where=f"the capture model of {pattern_info['file']}",
+                          projector={"bits": projector.bits, "gamma": projector.gamma})
+        used["rendered_as"] = "each capture's projector image through the device"
+    used["projector_model"] = projector
+    if not getattr(args, "quiet", False):
+        print("capturing as recorded in the weights file: " + ", ".join(
+            f"{k} {v:g} ({used['sources'][k]})" for k, v in (
+                ("full_well_e", used["sensor"]["full_well_e"]),
+                ("read_noise_e", used["sensor"]["read_noise_e"]),
+                ("adc_bits", used["sensor"]["adc_bits"]),
+                ("budget_t_fw", used["budget_t_fw"]), ("bits", projector.bits),
+                ("gamma", projector.gamma)))
+            + "; frames " + ", ".join(f"{n} {c['frames']}" for n, c in used["captures"].items()),
+            file=sys.stderr)
+    return cfg, cameras, used
+
+
 def render_images(method, renderer, patterns, parts, *, quiet: bool,
                   rows_per_part: int | None = None) -> np.ndarray:
     """All pattern images (k, H, W), resumable from ``parts``."""
@@ -76,7 +128,6 @@ def cmd_render(args) -> int:
     out = check_output_file(args.out, suffix=".exr", what="--out")
     remove_stale_temps(out)  # what a killed earlier run of this output left
     cfg = scene_config(args)
-    camera = cfg.camera.model().check()  # validated now: it is applied after rendering
     images_requested = (cfg.basis.m if args.patterns.startswith("basis:") else None)
     check_request(cfg, images=images_requested or 8, spp=cfg.render.spp,
                   one_pass=args.patterns.startswith("basis:"), force=args.force,
@@ -84,10 +135,17 @@ def cmd_render(args) -> int:
     # the patterns are checked against the basis before the scene is built (a bad weights
     # file is reported at once), and before rung auto sizes the object
     patterns, pattern_info = parse_patterns(args.patterns, basis_of(cfg))
+    cfg, cameras, capture = capture_setup(args, cfg, patterns, pattern_info)
+    combined = capture is not None and capture["rendered_as"].startswith("the basis images")
+    projector = capture.pop("projector_model") if capture is not None else None
     cfg, rung_choice = resolve_rung(cfg, table_path=args.rung_table, quiet=args.quiet)
     with collected_warnings(quiet=args.quiet):
         setup = build_setup(cfg)
-        method = choose_method(args, setup, patterns)
+        rendered = patterns
+        if combined:
+            from catadioptric.simulator.optics.patterns import basis_series
+            rendered = basis_series(setup.basis)
+        method = choose_method(args, setup, rendered)
         renderer = make_renderer(setup, DemoSettings.from_scene(cfg), method=method,
                                  seed=args.seed)
         # the job: everything that changes the rendered pixels (not the camera model)
@@ -95,10 +153,10 @@ def cmd_render(args) -> int:
         job = {"scene": {k: v for k, v in cfg.to_dict().items()
                          if k not in ("camera", "given", "set_keys", "scene_file_keys")},
                "resolution": cfg.camera.resolution, "field_mm": cfg.camera.field_mm,
-               "patterns": [p.to_dict() for p in patterns], "method": method,
+               "patterns": [p.to_dict() for p in rendered], "method": method,
                "seed": args.seed, **versions()}
         parts = SeriesParts(out + ".parts", job)
-        total = (len(patterns) if method != "one-pass" else
+        total = (len(rendered) if method != "one-pass" else
                  len(renderer.chunks(args.rows_per_part)))
         unit = "patterns" if method != "one-pass" else "blocks of rows"
         resumed = parts.count()
@@ -106,11 +164,16 @@ def cmd_render(args) -> int:
             print(f"resuming: {resumed} of {total} {unit} on disk in {parts.folder}",
                   file=sys.stderr)
         with resumable(lambda: f"{parts.count()} of {total} {unit} saved in {parts.folder}"):
-            images = render_images(method, renderer, patterns, parts, quiet=args.quiet,
+            images = render_images(method, renderer, rendered, parts, quiet=args.quiet,
                                    rows_per_part=args.rows_per_part)
-    if not camera.is_ideal:
-        rng = np.random.default_rng([args.seed, 0xCA3E7A])
-        images = np.stack([camera.capture(img, rng) for img in images])
+    if combined:
+        from catadioptric.features.design import shown
+        S = shown(np.stack([p.weights for p in patterns], 1), projector)  # m × k
+        images = np.tensordot(S.T, np.asarray(images, np.float64), axes=1).astype(np.float32)
+    rng = np.random.default_rng([args.seed, 0xCA3E7A])
+    if any(not cameras[p.name].is_ideal for p in patterns):
+        images = np.stack([cameras[p.name].capture(img, rng)
+                           for p, img in zip(patterns, images)])
     if not np.all(np.isfinite(images)):
         bad = int(np.sum(~np.isfinite(images)))
         raise InputError(f"the render produced {bad} non-finite values; nothing written "
@@ -123,7 +186,8 @@ def cmd_render(args) -> int:
         "scene_config": cfg.to_dict(), "scene_file": cfg.scene_file,
         "scene": setup.scene.describe(), "object": setup.obj.describe(),
         "render": renderer.describe(), "classes": list(setup.classes),
-        "camera_model": dataclasses.asdict(camera),
+        "camera_model": capture if capture is not None else dataclasses.asdict(
+            cameras[patterns[0].name]),
         "projector_model": dataclasses.asdict(cfg.projector),
         "labels": {"-2": "background", "-1": "mixed",
                    **{str(k): c for k, c in enumerate(setup.classes)}},

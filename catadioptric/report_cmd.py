@@ -89,7 +89,7 @@ def run_report(out: str, *, scene: str | None = None, cfg: ReportConfig = Report
                               design=budget["designs"]["2"], log=log)
     log(outputs.accuracy_table(cross["accuracy"], n=cross["pixels"],
                                title="second object, inspected with the first one's patterns"))
-    claims = check_claims(acc, n, summary["optical_vs_digital"])
+    claims = check_claims(acc, n, summary["optical_vs_digital"], summary.get("optical_design"))
     with timings.stage("figures"):
         figs = report_figures(out, setup, acc, cross, settings, n=n)
         figs["designed"] = figures.designed_patterns(

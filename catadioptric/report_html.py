@@ -200,14 +200,41 @@ def optical_section(r) -> str:
     rows = [[esc(k), f"{v['relative_rms']:.4f}", f"{v['bound']:.4f}",
              f"{v['noise_optical']:.4f}", f"{v['noise_digital']:.4f}", passfail(v["passed"])]
             for k, v in r["optical_vs_digital"].items()]
-    return ("<h2>Optical vs image-space scores</h2><p>Each feature's optical score "
+    des = r.get("optical_design")
+    if des:
+        rows += [[esc(f"{k} (designed capture)"), f"{v['relative_rms']:.4f}",
+                  f"{v['bound']:.4f}", f"{v['noise_optical']:.4f}",
+                  f"{v['noise_digital']:.4f}", passfail(v["passed"])]
+                 for k, v in des["captures"].items()]
+    html = ("<h2>Optical vs image-space scores</h2><p>Each feature's optical score "
             "s⁺g(L⁺) − s⁻g(L⁻), rendered twice with independent seeds, against G·w from the "
             "two halves of the series: the relative RMS difference (over the std of G·w) and "
             "the bound from the two renders of each side: the mean squared difference may "
             "exceed σ²<sub>optical</sub> + σ²<sub>image-space</sub> (per pixel, from the "
-            "two renders) by at most 4 standard errors of its mean over the pixels.</p>" + table(
+            "two renders) by at most 4 standard errors of its mean over the pixels. The "
+            "designed captures (the budget study's 2-capture design) are compared the same "
+            "way, each render and each half of the series captured with its own noise by the "
+            "design's capture model.</p>" + table(
                 ["feature", "relative RMS", "noise bound", "noise (optical)",
                  "noise (image space)", "within noise"], rows))
+    if des:
+        arows = [[esc(clf), f"{a['matched']['optical']['value']:.4f}",
+                  f"{a['matched']['digital']['value']:.4f}",
+                  f"{a['matched']['difference']:+.4f} ± {a['matched']['difference_se']:.4f}",
+                  passfail(a["matched"]["within_2_se"]), f"{a['optical']['value']:.4f}",
+                  f"{a['evaluation']['value']:.4f} ± {a['evaluation']['se']:.4f}",
+                  passfail(a["within_1_se"])]
+                 for clf, a in des["accuracy"].items()]
+        html += ("<p>The design's accuracy through the device: its recorded classifiers "
+                 "(fitted on this object's pixels, no refitting) on the captured renders "
+                 "and on G·p, both at the same Monte Carlo noise (each the truth plus one "
+                 "draw of the renders' and the series' noise), their difference with its SE "
+                 "on the same pixels; and the renders alone against the design's "
+                 "cross-validated evaluation at the budget.</p>" + table(
+                     ["classifier", "device (matched)", "G·p (matched)", "difference ± SE",
+                      "within 2 SE", "device alone", "evaluation ± SE", "within 1 SE"],
+                     arows))
+    return html
 
 
 def budget_section(r) -> str:

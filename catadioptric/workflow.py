@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from catadioptric.features import FDA, PCA
+from catadioptric.simulator.errors import InputError
 from catadioptric.simulator.optics.geometry import DeviceGeometry
 from catadioptric.simulator.optics.patterns import BasisPatterns, uniform_pattern
 
@@ -324,6 +325,152 @@ def compare_optical(pairs, opt_a, opt_b, series: Series, loadings: dict, mask) -
         out[pair.name] = {key: (round(v, 5) if isinstance(v, float) else v)
                           for key, v in r.items()}
     return out
+
+
+#: The design the demo checks optically: the report's budget study's 2-capture design (its
+#: camera: full well 10⁴ e⁻, read noise 8 e⁻, 12-bit ADC, 60 t_FW; the budget studies'
+#: 8-bit projector linearised for γ 2.2; R_ref the 99th percentile of the uniform image).
+DESIGN_CHECK = {"captures": 2, "full_well": 1e4, "read_noise": 8.0, "adc_bits": 12,
+                "budget": 60.0}
+
+
+def check_design(X, y, uniform_scored, setup: Setup, s: DemoSettings) -> tuple[dict, dict]:
+    """The weights file (:func:`catadioptric.inspection.design_weights`) of the design of
+    :data:`DESIGN_CHECK` on the scored pixels, and its digital evaluation: the budget
+    study's protocol (:func:`catadioptric.features.budget.budget_accuracy`: designed on the
+    training folds, captured at the budget from G·p) — the same design and the same numbers
+    as the report's budget study gives for it."""
+    from catadioptric.features.budget import PROJECTOR, budget_accuracy
+    from catadioptric.simulator.capture.budget import Sensor
+
+    from .inspection import design_weights
+    c = DESIGN_CHECK
+    sensor = Sensor(full_well=c["full_well"], read_noise=c["read_noise"],
+                    adc_bits=c["adc_bits"])
+    r_ref = float(np.percentile(uniform_scored, 99))
+    src = "the demo's design check (the report's budget study's camera and projector)"
+    info = design_weights(X, y, setup.basis, captures=c["captures"], sensor=sensor,
+                          budget=c["budget"], r_ref=r_ref, projector=PROJECTOR, seed=s.seed,
+                          classes=list(setup.classes),
+                          sources={"sensor": src, "projector": src})[1]
+    # folds capped by the smallest class (a tiny test scene), as the fit's report caps them
+    folds = int(min(s.n_splits, np.bincount(np.unique(y, return_inverse=True)[1]).min()))
+    if folds < 2:
+        raise InputError("the design check needs two pixels of every class")
+    evaluation = budget_accuracy(X, y, uniform_scored, "design", captures=c["captures"],
+                                 sensor=sensor, budget=c["budget"], r_ref=r_ref,
+                                 projector=PROJECTOR, n_splits=folds, seed=s.seed)
+    return info, {**evaluation, "folds": folds}
+
+
+def render_design(rr: Renderers, info: dict, progress=None):
+    """A design's captures (each row as it is, through the device) from two independent
+    renders at the ± patterns' samples: (k, H, W) each, and the renderer's description."""
+    from catadioptric.simulator.optics.patterns import Pattern
+
+    from .inspection import file_plan
+    s = rr.settings
+    P, _, names = file_plan(info, rr.setup.basis)
+    pats = [Pattern(n, P[:, j]) for j, n in enumerate(names)]
+    ra, rb = rr.pattern_pair(s.optical_spp, s.optical_emitter_samples)
+    return ra.render(pats, progress=progress), rb.render(pats, progress=progress), ra.describe()
+
+
+#: The optical check of a design passes when the k-means accuracies through the device and
+#: from G·p, at the same noise, differ by at most this many SE of their paired difference:
+#: a two-sided test at ≈ 5 % (1 SE would fail a third of the agreeing seeds).
+Z_DESIGN = 2.0
+
+
+def compare_design(info: dict, opt_a, opt_b, series: Series, setup: Setup, *,
+                   evaluation: dict, seed: int) -> dict:
+    """The optical check of a design.
+
+    Per capture: rendered through the device twice (``opt_a``, ``opt_b``: each projector
+    image, per pattern), each render captured with its own noise by the capture model the
+    file records, against G·p of the two halves of the series captured the same way, within
+    the noise-derived bound of :func:`catadioptric.features.optical.optical_check`.
+
+    Accuracy of the recorded classifiers (no refitting), optical against digital at the
+    same noise: the optical captures are the renders' mean plus the series halves'
+    half-difference, the digital ones G·p of the series' mean plus the renders'
+    half-difference — each is the truth plus one draw of both Monte Carlo noises (the
+    half-difference of two independent renders of equal samples has the noise of their
+    mean), then captured at the budget. The check passes when every capture is within its
+    bound and the k-means accuracies (the paper's protocol) differ by at most
+    :data:`Z_DESIGN` standard errors of their difference on the same pixels (McNemar's: from
+    the pixels one path classifies right and the other wrong).
+    Beside it: the optical captures alone (the renders' mean, captured) against the design's
+    cross-validated ``evaluation`` (G·p of the series, whose noise may be lower than the
+    renders' at their samples), and G·p of the series captured once more."""
+    from catadioptric.features.design import shown
+    from catadioptric.features.optical import optical_check
+
+    from .inspection import classify, file_plan
+    from .outputs import se
+    from .pattern_files import replay_capture_model
+    P, M, names = file_plan(info, setup.basis)
+    cameras, projector, used = replay_capture_model(info, names, {})
+    S = shown(P, projector)
+    rng = np.random.default_rng([seed, 0x0D7C])
+    shape = opt_a.shape[1:]
+    mask = setup.mask.reshape(shape)
+
+    def cap(img, n):
+        return cameras[n].capture(np.clip(img, 0.0, None), rng).astype(np.float64)
+    dig = [[np.tensordot(S[:, j], half, axes=1) for half in (series.a, series.b)]
+           for j in range(len(names))]
+    captures = {}
+    for j, n in enumerate(names):
+        r = optical_check(cap(opt_a[j], n), cap(opt_b[j], n), cap(dig[j][0], n),
+                          cap(dig[j][1], n), mask)
+        captures[n] = {k: (round(v, 5) if isinstance(v, float) else v) for k, v in r.items()}
+
+    y = setup.y
+
+    def accuracy_of(images):
+        C = np.stack([cap(img, n) for img, n in zip(images, names)])
+        Z = np.stack([f[mask] for f in np.tensordot(M.T, C, axes=1)], 1)
+        return classify(info, Z, y, list(setup.classes))
+    half = [(0.5 * (a + b), 0.5 * (a - b)) for a, b in zip(opt_a, opt_b)]
+    dhalf = [(0.5 * (a + b), 0.5 * (a - b)) for a, b in dig]
+    matched_opt = accuracy_of([o + dd for (o, _), (_, dd) in zip(half, dhalf)])
+    matched_dig = accuracy_of([d + od for (_, od), (d, _) in zip(half, dhalf)])
+    optical = accuracy_of([o for o, _ in half])
+    digital = accuracy_of([d for d, _ in dhalf])
+    n = optical["pixels"]
+    accuracy = {}
+    for clf in optical["accuracy"]:
+        mo, md = matched_opt["accuracy"][clf], matched_dig["accuracy"][clf]
+        ev = float(evaluation[clf])
+        a = optical["accuracy"][clf]
+        # the two on the same pixels: the difference's SE from the pixels one path gets
+        # right and the other wrong (McNemar), not the binomial SE of either
+        ro = matched_opt["predictions"][clf] == y
+        rd = matched_dig["predictions"][clf] == y
+        b, c = int(np.sum(ro & ~rd)), int(np.sum(~ro & rd))
+        diff = (b - c) / n
+        se_diff = float(np.sqrt(max(b + c - (b - c) ** 2 / n, 0.0))) / n
+        accuracy[clf] = {
+            "matched": {"optical": mo, "digital": md, "difference": round(diff, 5),
+                        "difference_se": round(se_diff, 5),
+                        "only_optical_right": b, "only_digital_right": c,
+                        "within_2_se": bool(abs(diff) <= Z_DESIGN * se_diff)},
+            "optical": a, "digital": digital["accuracy"][clf],
+            "evaluation": {"value": round(ev, 4), "se": round(se(ev, n), 4)},
+            "within_1_se": bool(abs(a["value"] - ev) <= se(ev, n))}
+    return {"captures": captures, "accuracy": accuracy, "recall_optical": optical["recall"],
+            "pixels": n, "capture_model": used,
+            "passed": bool(all(c["passed"] for c in captures.values())
+                           and accuracy["kmeans"]["matched"]["within_2_se"]),
+            "protocol": ("each capture rendered twice through the device (per pattern, the ± "
+                         "patterns' samples), each render and each half of the series "
+                         "captured with its own noise by the recorded capture model; "
+                         "accuracy: the recorded classifiers (no refitting), optical against "
+                         "digital at the same Monte Carlo noise on the same pixels ('matched': "
+                         f"the difference within {Z_DESIGN:g} of its paired SE, McNemar's; "
+                         "k-means decides), and the optical captures against the design's "
+                         "cross-validated evaluation ('evaluation', ± its binomial SE)")}
 
 
 # ---------------------------------------------------------------------------------------

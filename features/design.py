@@ -29,7 +29,7 @@ term with n_j relaxed to max(1, peak_j·t/(0.95·R_ref)) (the ceiling's steps ha
 gradient; J is reported with them). It is maximised over the box
 [0, 1]^{m×k} with SciPy's L-BFGS-B from several starts (uniform light, the FDA and PCA
 directions split into their ± parts, random patterns from ``seed``): deterministic for a
-seed. Without noise (a = b = 0) and with ± pairs, J's maximum is FDA's: the direction
+seed, on one BLAS thread whatever the machine's count. Without noise (a = b = 0) and with ± pairs, J's maximum is FDA's: the direction
 S_W⁻¹(μ₁ − μ₀) for two classes (the Bayes-optimal projection for two Gaussian classes of
 equal covariance), which the tests check.
 
@@ -400,11 +400,15 @@ class PatternDesign(_Linear):
         self.restarts = restarts
 
     def fit(self, X, y):
+        from threadpoolctl import threadpool_limits
         X, y = check_X_y(X, y, dtype=np.float64)
         self.noise_, self.r_ref_ = _camera_noise(self, X, self.captures)
-        d = design(X, y, captures=self.captures, noise=self.noise_, signed=self.signed,
-                   class_weight=self.class_weight, projector=self.projector, seed=self.seed,
-                   restarts=self.restarts)
+        # one BLAS thread: L-BFGS-B's path depends on the last bits of the products, so a
+        # design is the same for a seed whatever the machine's thread count
+        with threadpool_limits(1):
+            d = design(X, y, captures=self.captures, noise=self.noise_, signed=self.signed,
+                       class_weight=self.class_weight, projector=self.projector,
+                       seed=self.seed, restarts=self.restarts)
         self.patterns_, self.combination_ = d["patterns"], d["combination"]
         self.objective_, self.starts_ = d["objective"], d["starts"]
         self.loadings_ = self.patterns_ @ self.combination_

@@ -227,12 +227,107 @@ def feature_report(X: np.ndarray, y: np.ndarray, estimator, *, classes=None,
         out["accuracy"][clf] = round(float(np.mean(pred == y)), 4)
         out["recall"][clf] = {n: round(float(np.mean(pred[y == c] == c)), 4)
                               for n, c in zip(names, labels)}
-    Z = X if estimator is None else X @ estimator.loadings_
+    out["sides"] = feature_sides(X if estimator is None else X @ estimator.loadings_, y,
+                                 classes=classes)
+    return out
+
+
+def feature_sides(Z, y, *, classes=None) -> list[dict]:
+    """Per feature (column of Z), the class means of its score, with the class of the
+    highest on the positive side (the L⁺ image outweighs L⁻ there) and the lowest on the
+    negative."""
+    y = np.asarray(y)
+    labels = np.unique(y)
+    names = [str(classes[int(c)]) if classes is not None else str(int(c)) for c in labels]
     sides = []
     for k in range(Z.shape[1]):
         means = {n: float(Z[y == c, k].mean()) for n, c in zip(names, labels)}
         order = sorted(means, key=means.get)
         sides.append({"positive": order[-1], "negative": order[0],
                       "class_means": {n: round(v, 6) for n, v in means.items()}})
-    out["sides"] = sides
-    return out
+    return sides
+
+
+# ---------------------------------------------------------------------------------------
+# the classifier a design or fit records, and applies again to another capture
+# ---------------------------------------------------------------------------------------
+def record_classifiers(F, y, *, classes=None, seed: int = 0) -> dict:
+    """The two classifiers of this module fitted on features F (n × l) of labelled pixels,
+    as plain values that :func:`recorded_predict` applies to another capture without
+    refitting (what an inspection line does): ``kmeans`` (k = classes: the centres in the
+    features' own coordinates and the class of each, matched by the Hungarian algorithm on
+    these pixels) and ``linear`` (standardisation, then multinomial logistic regression:
+    mean, scale, coefficients, intercepts). Labels are recorded as class names where
+    ``classes`` (label → name) is given."""
+    F = np.asarray(F, dtype=np.float64)
+    y = np.asarray(y)
+    labels = np.unique(y)
+    km = KMeansClassifier(labels.size, seed=seed).fit(F, y)
+    centre_labels = [int(km.classes_[c]) if c < km.classes_.size else -1
+                     for c in km.mapping_]
+    lin = _linear_classifier(seed).fit(F, y)
+    scaler, logreg = lin.steps[0][1], lin.steps[1][1]
+
+    def name(label):
+        return str(classes[int(label)]) if classes is not None and label >= 0 else int(label)
+    return {"features": int(F.shape[1]), "fitted_on_pixels": int(F.shape[0]),
+            "labels": [int(c) for c in labels], "class_names": [name(c) for c in labels],
+            "kmeans": {"centres": km.km_.cluster_centers_.tolist(),
+                       "centre_labels": centre_labels},
+            "linear": {"mean": scaler.mean_.tolist(), "scale": scaler.scale_.tolist(),
+                       "coef": logreg.coef_.tolist(), "intercept": logreg.intercept_.tolist(),
+                       "labels": [int(c) for c in logreg.classes_]}}
+
+
+def recorded_predict(record: dict, F, classifier: str) -> np.ndarray:
+    """Labels of the rows of F (n × l) by a classifier of :func:`record_classifiers`:
+    ``"kmeans"`` (the nearest recorded centre's class; −1 for a centre no class got) or
+    ``"linear"`` (the class of the largest decision value). The same predictions as the
+    scikit-learn objects it was recorded from (a test compares them)."""
+    F = np.asarray(F, dtype=np.float64)
+    if F.ndim != 2 or F.shape[1] != record["features"]:
+        raise InputError(f"the classifier was recorded for {record['features']} feature(s); "
+                         f"got {F.shape[1] if F.ndim == 2 else F.shape}")
+    if classifier == "kmeans":
+        c = np.asarray(record["kmeans"]["centres"], dtype=np.float64)
+        d = ((F[:, None, :] - c[None, :, :]) ** 2).sum(-1)
+        return np.asarray(record["kmeans"]["centre_labels"])[np.argmin(d, axis=1)]
+    if classifier == "linear":
+        r = record["linear"]
+        Z = (F - np.asarray(r["mean"])) / np.asarray(r["scale"])
+        dec = Z @ np.asarray(r["coef"]).T + np.asarray(r["intercept"])
+        labels = np.asarray(r["labels"])
+        if dec.shape[1] == 1:  # two classes: one decision value, the second class above 0
+            return labels[(dec[:, 0] > 0).astype(int)]
+        return labels[np.argmax(dec, axis=1)]
+    raise InputError(f"classifier must be one of {CLASSIFIERS}, got {classifier!r}")
+
+
+def binomial_se(p: float, n: int) -> float:
+    """The standard error of a share p of n pixels, with the Agresti–Coull adjustment (two
+    hits and two misses added: p̃ = (pn + 2)/(n + 4), SE = √(p̃(1 − p̃)/(n + 4))): the
+    binomial √(p(1 − p)/n) away from 0 and 1, and not zero at them, where a share of 1 over
+    n pixels says the error rate is below ≈ 1/n, not that it is exactly 0."""
+    n = max(int(n), 0)
+    q = (p * n + 2.0) / (n + 4.0)
+    return float(np.sqrt(q * (1.0 - q) / (n + 4.0)))
+
+
+def accuracy_report(y, predictions: dict, *, classes=None) -> dict:
+    """Accuracy and per-class recall of labelled pixels, each with its standard error
+    (:func:`binomial_se`, n the pixels it is a share of), and the pixels per class:
+    ``{"pixels", "pixels_per_class", "accuracy": {clf: {"value", "se"}}, "recall": {clf:
+    {class: {"value", "se"}}}}``, classes named where ``classes`` (label → name) is given.
+    ``predictions``: classifier name → predicted labels."""
+    y = np.asarray(y)
+    labels = np.unique(y)
+    names = [str(classes[int(c)]) if classes is not None else str(int(c)) for c in labels]
+
+    def share(hit):
+        p, n = float(np.mean(hit)), int(hit.size)
+        return {"value": round(p, 4), "se": round(binomial_se(p, n), 4)}
+    return {"pixels": int(y.size),
+            "pixels_per_class": {n: int(np.sum(y == c)) for n, c in zip(names, labels)},
+            "accuracy": {k: share(p == y) for k, p in predictions.items()},
+            "recall": {k: {n: share(p[y == c] == c) for n, c in zip(names, labels)}
+                       for k, p in predictions.items()}}

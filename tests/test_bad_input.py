@@ -53,6 +53,41 @@ def _files(tmp):
                  metadata={"patterns": {"kind": "uniform"}})
     write_series(tmp / "basis.exr", np.ones((3, 4, 4), np.float32), ["a", "b", "c"],
                  labels=np.zeros((4, 4)), metadata={"patterns": {"kind": "basis"}})
+    _inspect_files(tmp)
+
+
+def _inspect_files(tmp):
+    """Weights files with and without a classifier or capture model, over a 3-cap basis
+    (hand-written: inspect's and render's checks come before the classifier is applied,
+    so no design has to run), basis series of that basis (ideal and noisy), and a scene
+    file with the old [camera] read_noise key."""
+    import json
+
+    from catadioptric.simulator.files.exr import write_series
+    from catadioptric.simulator.optics.geometry import DeviceGeometry
+    from catadioptric.simulator.optics.patterns import BasisPatterns
+    b3 = BasisPatterns.regular(DeviceGeometry(), m=3, delta_deg=10.0).to_dict()
+    w3 = {"weights": [[1.0, 0.5, 0.0]], "names": ["w"], "basis": b3}
+    (tmp / "unclassified.json").write_text(json.dumps(w3))
+    (tmp / "classified.json").write_text(json.dumps(
+        {**w3, "classes": ["a"], "classifier": {"features": 1, "labels": [0]}}))
+    series = {"patterns": {"kind": "basis", "basis": b3}}
+    write_series(tmp / "b3.exr", np.ones((3, 4, 4), np.float32), ["a", "b", "c"],
+                 labels=np.zeros((4, 4)), metadata=series)
+    write_series(tmp / "noisy3.exr", np.ones((3, 4, 4), np.float32), ["a", "b", "c"],
+                 labels=np.zeros((4, 4)),
+                 metadata={**series, "camera_model": {"full_well": 1000.0}})
+    model = {"sensor": {"full_well_e": 1e4, "read_noise_e": 8.0, "adc_bits": 12},
+             "projector": {"bits": 8, "gamma": 2.2}, "r_ref": 1.0, "budget_t_fw": 10.0,
+             "captures": [{"name": "w", "exposure_t_fw": 10.0, "peak": 1.0, "frames": 11}]}
+    (tmp / "modelled.json").write_text(json.dumps(
+        {"weights": [[1.0] * 60], "names": ["w"], "capture_model": model}))
+    (tmp / "wrongcaps.json").write_text(json.dumps(
+        {"weights": [[1.0] * 60], "names": ["w"],
+         "capture_model": {**model, "captures": [{**model["captures"][0], "name": "x"}]}}))
+    (tmp / "badcomb.json").write_text(json.dumps(
+        {"weights": [[1.0] * 60], "combination": [[1.0], [2.0]]}))
+    (tmp / "oldnoise.toml").write_text("[camera]\nread_noise = 0.01\n")
 
 
 def _no_channels(path):
@@ -159,6 +194,37 @@ CASES = [
       "--out", "{t}/w.json"], "--class-weight", None),
     (["score", "--series", "{t}/basis.exr", "--out", "{t}/sc"], "weights", None),
     (["score", "--series", "{t}/nochan.exr", "--out", "{t}/sc"], "weights", None),
+    # inspect
+    (["inspect", "--weights", "{t}/noweights.json", "--series", "{t}/basis.exr", "--out",
+      "{t}/ins"], "noweights.json", None),
+    (["inspect", "--weights", "{t}/missing.json", "--series", "{t}/b3.exr", "--out",
+      "{t}/ins"], "--weights", None),
+    (["inspect", "--weights", "{t}/unclassified.json", "--series", "{t}/b3.exr", "--out",
+      "{t}/ins"], "records no classifier", None),
+    (["inspect", "--weights", "{t}/classified.json", "--captures", "{t}/uniform.exr",
+      "--out", "{t}/ins"], "no label channel", None),
+    (["inspect", "--weights", "{t}/classified.json", "--series", "{t}/missing.exr",
+      "--out", "{t}/ins"], "missing.exr", None),
+    (["inspect", "--weights", "{t}/classified.json", "--series", "{t}/basis.exr", "--out",
+      "{t}/ins"], "no basis recorded", None),
+    (["inspect", "--weights", "{t}/classified.json", "--captures", "{t}/b3.exr", "--out",
+      "{t}/ins"], "not rendered from a weights file", None),
+    (["inspect", "--weights", "{t}/classified.json", "--series", "{t}/noisy3.exr", "--out",
+      "{t}/ins"], "noisy camera", None),
+    (["inspect", "--weights", "{t}/classified.json", "--series", "{t}/b3.exr", "--out",
+      "{t}/afile"], "existing file", "afile"),
+    # render: the capture model and read noise in e⁻
+    (["render", "--budget", "10", "--out", "{t}/s.exr"], "no capture model", None),
+    (["render", "--patterns", "{t}/wrongcaps.json", "--out", "{t}/s.exr"],
+     "capture model's captures", None),
+    (["render", "--patterns", "{t}/modelled.json", "--exposure", "2", "--out",
+      "{t}/previous.exr"], "--exposure", "previous.exr"),
+    (["render", "--patterns", "{t}/modelled.json", "--hdr", "1,2", "--out", "{t}/s.exr"],
+     "--hdr", None),
+    (["render", "--patterns", "{t}/badcomb.json", "--out", "{t}/s.exr"], "combination",
+     None),
+    (["render", "--scene", "{t}/oldnoise.toml", "--out", "{t}/s.exr"], "read_noise_e", None),
+    (["render", "--read-noise", "5", "--out", "{t}/s.exr"], "full well", None),
     # stability and sweep
     (["stability", "--bits", "0,8", "--out", "{t}/st"], "bits", None),
     (["stability", "--maps", "z", "--out", "{t}/st"], "maps", None),

@@ -253,15 +253,19 @@ def test_design_command_writes_weights_that_render_takes(tmp_path):
     assert "design_signed" in r.stderr and "fda_noise" in r.stderr
     d = json.loads(w.read_text())
     assert d["names"] == ["design_1", "design_2"] and d["signed"] and d["captures"] == 2
-    assert d["camera"]["full_well_e"] == 1e4 and d["camera"]["read_noise_e"] == 8
+    sensor = d["capture_model"]["sensor"]
+    assert sensor["full_well_e"] == 1e4 and sensor["read_noise_e"] == 8
     P = np.array(d["weights"])  # one row per capture: what the projector shows
     assert P.shape == (2, 12) and P.min() >= 0 and P.max() <= 1
     # no scene: the budget studies' projector, 8 bits linearised for γ 2.2; the weights are
     # its levels, and each capture's frames are recorded
-    assert (d["projector"]["bits"], d["projector"]["gamma"]) == (8, 2.2)
+    assert (d["capture_model"]["projector"]["bits"],
+            d["capture_model"]["projector"]["gamma"]) == (8, 2.2)
     levels = (np.arange(256) / 255) ** 2.2
     assert np.abs(P[..., None] - levels).min(axis=-1).max() < 1e-6
-    assert len(d["camera"]["noise_per_capture"]["frames"]) == 2
+    assert [c["name"] for c in d["capture_model"]["captures"]] == d["names"]
+    assert all(c["exposure_t_fw"] == 30.0 and c["frames"] >= 1
+               for c in d["capture_model"]["captures"])
     C = np.array(d["combination"])  # a ± pair: the feature is c₁ − c₂, rescaled
     assert C.shape == (2, 1) and C[0, 0] == pytest.approx(-C[1, 0])
     ev = d["evaluation"]["methods"]
@@ -274,25 +278,27 @@ def test_design_command_writes_weights_that_render_takes(tmp_path):
     from catadioptric.simulator.files.exr import read_series
     images, names, _, meta = read_series(out)
     assert names == ["design_1", "design_2"]  # each row one capture (non-negative)
-    # the camera from a scene file's [camera] (read noise in full-scale units there)
+    # the camera from a scene file's [camera] (read noise in e⁻ there too)
     cam_toml = tmp_path / "cam.toml"
     cam_toml.write_text(toml.read_text().replace(
-        "[camera]", "[camera]\nfull_well = 2000.0\nread_noise = 0.004\nbit_depth = 10"))
+        "[camera]", "[camera]\nfull_well = 2000.0\nread_noise_e = 8.0\nbit_depth = 10"))
     w3 = tmp_path / "w3.json"
     r = run_cli("design", "--series", series, "--captures", "2", "--scene", cam_toml,
                 "--no-evaluation", "--out", w3, "--quiet")
     assert r.returncode == 0, r.stderr
     d3 = json.loads(w3.read_text())
-    cam = d3["camera"]
+    cam = d3["capture_model"]["sensor"]
     assert (cam["full_well_e"], cam["adc_bits"]) == (2000.0, 10) and "cam.toml" in cam["source"]
     # the scene's [projector] (ideal: bits 0) unless the flags say otherwise
-    assert d3["projector"]["bits"] == 0 and "cam.toml" in d3["projector"]["source"]
+    proj = d3["capture_model"]["projector"]
+    assert proj["bits"] == 0 and "cam.toml" in proj["source"]
     w4 = tmp_path / "w4.json"
     r = run_cli("design", "--series", series, "--captures", "2", "--scene", cam_toml,
                 "--projector-bits", "3", "--no-evaluation", "--out", w4, "--quiet")
     assert r.returncode == 0, r.stderr
     d4 = json.loads(w4.read_text())
-    assert d4["projector"]["bits"] == 3 and d4["projector"]["source"].startswith("the flags")
+    proj = d4["capture_model"]["projector"]
+    assert proj["bits"] == 3 and proj["source"].startswith("the flags")
     P4 = np.array(d4["weights"])
     assert np.unique(np.round(P4, 6)).size <= 8  # at most the 3-bit projector's 8 levels
     assert cam["read_noise_e"] == pytest.approx(8.0)

@@ -306,7 +306,9 @@ def test_fit_and_score_round_trip(tmp_path):
         assert grey.mean() > 0.05, grey.mean()
         sj = json.loads((out / "scores.json").read_text())
         assert sj["sides"][0]["positive"] == side["positive"], sj
-        assert sj["accuracy"]["linear"] > 0.9
+        # the recorded classifiers (fitted by fit on the series, not refitted here)
+        assert sj["accuracy"]["linear"]["value"] > 0.9, sj
+        assert sj["accuracy"]["kmeans"]["value"] > 0.9, sj
         from catadioptric.simulator.files.exr import read_series
         img, names, _, _ = read_series(out / "scores.exr")
         assert names == ["fda_1"]

@@ -168,6 +168,17 @@ class BasisPatterns:
         ph = np.concatenate([ph, self.phi])
         return float(self.evaluate(w, th, ph).max(initial=0.0))
 
+    @classmethod
+    def from_dict(cls, d: dict) -> "BasisPatterns":
+        """The basis :meth:`to_dict` recorded (in a series' or a weights file's metadata)."""
+        try:
+            return cls(np.radians(d["theta_deg"]), np.radians(d["phi_deg"]),
+                       math.radians(d["delta_deg"]), math.radians(d["theta_min_deg"]),
+                       math.radians(d["theta_max_deg"]))
+        except (KeyError, TypeError, ValueError):
+            raise InputError("not a recorded basis (theta_deg, phi_deg, delta_deg, "
+                             "theta_min_deg, theta_max_deg)") from None
+
     def to_dict(self) -> dict:
         return dict(theta_deg=np.degrees(self.theta).round(9).tolist(),
                     phi_deg=np.degrees(self.phi).round(9).tolist(),
