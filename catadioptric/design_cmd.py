@@ -122,7 +122,7 @@ def cmd_design(args) -> int:
                                    seed=args.seed, quiet=args.quiet)
     write_json(out, {
         "method": "design", **info, "optical_check": optical, "m": int(X.shape[1]), "basis": basis.to_dict(),
-        "series": os.path.abspath(args.series),
+        "series": os.path.abspath(args.series), "series_render": series_render(meta),
         "captures": args.captures, "signed": bool(args.signed),
         "class_weight": args.class_weight,
         "design_noise": {"shot": est.noise_.shot, "read_per_frame": est.noise_.read,
@@ -214,6 +214,13 @@ def optical_check_of(path: str, meta: dict, info: dict, *, evaluation, seed: int
                                            "seed": int(meta.get("seed", 0)) + SECOND_SEED},
                     "captures": desc}
     return r
+
+
+def series_render(meta: dict) -> dict:
+    """How the series was rendered (rung, method, samples per pixel, seed): ``render``
+    renders the captures of these weights with more samples than the series had
+    (:data:`catadioptric.render_cmd.CAPTURE_SPP_FACTOR`)."""
+    return {k: meta.get(k) for k in ("rung", "method", "spp", "seed")}
 
 
 def named_recall(recall: dict, classes) -> dict:

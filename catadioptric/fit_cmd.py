@@ -69,6 +69,8 @@ def cmd_fit(args) -> int:
                                                  classes=classes, seed=args.seed)
     write_json(out, {"method": args.method, "components": int(W.shape[0]), **info,
                      "m": m, "basis": basis, "series": os.path.abspath(args.series),
+                     "series_render": {k: meta.get(k) for k in ("rung", "method", "spp",
+                                                                "seed")},
                      "evaluation": report, "parameters": est.get_params(),
                      "seed": args.seed, "versions": versions()})
     if not args.quiet:

@@ -51,6 +51,27 @@ def choose_method(args, setup, patterns) -> str:
     return "per-pattern"
 
 
+#: A weights file's captures are rendered, unless --spp or the scene file says otherwise,
+#: with this many times the samples of the series it was made on: the design's evaluation
+#: takes the series (its Monte Carlo noise counted as the part's variation) for the part,
+#: and captures with half its noise (in std) cost none of the accuracy it reported.
+CAPTURE_SPP_FACTOR = 4
+
+
+def capture_spp(args, cfg, pattern_info) -> tuple:
+    """(cfg, (spp, source)) of the captures of a weights file with a capture model: --spp,
+    else the scene file's [render] spp, else :data:`CAPTURE_SPP_FACTOR` × the series' spp
+    it records (at least the default)."""
+    if getattr(args, "spp", None) is not None or cfg.source("render", "spp") != "default":
+        return cfg, (cfg.render.spp, "flag" if args.spp is not None else "scene file")
+    series = (pattern_info.get("series_render") or {}).get("spp")
+    if not isinstance(series, int) or series < 1:
+        return cfg, (cfg.render.spp, "default (the weights record no series spp)")
+    spp = max(cfg.render.spp, CAPTURE_SPP_FACTOR * series)
+    return cfg.replace(where="the weights' series", render={"spp": spp}), (
+        spp, f"{CAPTURE_SPP_FACTOR} × the series' spp {series}")
+
+
 def capture_setup(args, cfg, patterns, pattern_info):
     """(cfg, cameras, capture): the camera that captures each pattern and the projector
     that shows it. A weights file with a capture model (``design``, ``fit --budget``) is
@@ -78,6 +99,8 @@ def capture_setup(args, cfg, patterns, pattern_info):
     cameras, projector, used = replay
     for cam in cameras.values():
         cam.check()
+    cfg, (spp, spp_source) = capture_spp(args, cfg, pattern_info)
+    used["spp"] = {"value": spp, "source": spp_source}
     if getattr(args, "method", "auto") in ("auto", "one-pass") and cfg.projector.is_ideal:
         # the captures from the basis images of one pass, each Σ_j shown(p)_j·g_j (eq. 9:
         # the series' own estimator, each cap's light sampled on its own), the file's
@@ -98,8 +121,8 @@ def capture_setup(args, cfg, patterns, pattern_info):
                 ("adc_bits", used["sensor"]["adc_bits"]),
                 ("budget_t_fw", used["budget_t_fw"]), ("bits", projector.bits),
                 ("gamma", projector.gamma)))
-            + "; frames " + ", ".join(f"{n} {c['frames']}" for n, c in used["captures"].items()),
-            file=sys.stderr)
+            + "; frames " + ", ".join(f"{n} {c['frames']}" for n, c in used["captures"].items())
+            + f"; spp {spp} ({spp_source})", file=sys.stderr)
     return cfg, cameras, used
 
 
