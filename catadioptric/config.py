@@ -303,7 +303,7 @@ class SceneConfig:
         """The configuration :meth:`to_dict` recorded (e.g. in a demo's summary), validated
         again."""
         try:
-            given = d.get("given") or {s: d[s] for s in SECTIONS}
+            given = _recorded(d.get("given") or {s: d[s] for s in SECTIONS}, where)
             return cls(**{s: _section(s, given.get(s, {}), where) for s in SECTIONS},
                        object=d["object"], description=d.get("description", ""),
                        scene_file=d.get("scene_file"), values=given,
@@ -311,6 +311,21 @@ class SceneConfig:
                        set_keys={k: tuple(v) for k, v in d.get("set_keys", {}).items()})
         except (KeyError, TypeError, AttributeError):
             raise ConfigError(f"{where}: not a scene configuration") from None
+
+
+def _recorded(given: dict, where: str) -> dict:
+    """A configuration recorded by an earlier version, in today's keys: ``[camera]
+    read_noise`` (units of signal 1) becomes ``read_noise_e`` = read_noise × full_well (what
+    it meant); a file's keys are refused instead (:data:`RENAMED`)."""
+    cam = dict(given.get("camera") or {})
+    if "read_noise" not in cam:
+        return given
+    old = float(cam.pop("read_noise"))
+    if old > 0 and not float(cam.get("full_well", 0.0)) > 0:
+        raise ConfigError(f"{where}: [camera] read_noise = {old:g} without a full well: not "
+                          "expressible in e⁻")
+    cam["read_noise_e"] = old * float(cam.get("full_well", 0.0))
+    return {**given, "camera": cam}
 
 
 def _default(field):

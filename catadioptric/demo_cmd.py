@@ -88,11 +88,15 @@ def run_demo(out: str, cfg: SceneConfig, settings: DemoSettings = DemoSettings()
     with timings.stage("design_optical"):
         _log("designing 2 captures at the budget for the optical check of designs …", quiet)
         design, design_eval = check_design(X, y, series.uniform.ravel()[setup.mask], setup, s)
-        with Progress(2 * len(design["names"]), "rendering the design's captures (2 seeds)",
-                      unit="render", quiet=quiet) as bar:
-            des_a, des_b, _ = render_design(rr, design, progress=bar.update)
-        design_check = compare_design(design, des_a, des_b, series, setup,
-                                      evaluation=design_eval, seed=s.seed)
+        design_check = None
+        if design is None:
+            _log("the design leaves a capture dark on this scene: no design to check", quiet)
+        else:
+            with Progress(2 * len(design["names"]), "rendering the design's captures "
+                          "(2 seeds)", unit="render", quiet=quiet) as bar:
+                des_a, des_b, _ = render_design(rr, design, progress=bar.update)
+            design_check = compare_design(design, des_a, des_b, series, setup,
+                                          evaluation=design_eval, seed=s.seed)
     _log(outputs.optical_table(check, design_check), quiet)
 
     with timings.stage("cross_validation"):
@@ -120,7 +124,7 @@ def run_demo(out: str, cfg: SceneConfig, settings: DemoSettings = DemoSettings()
         **setup.describe(),
         "optical_vs_digital": check,
         "optical_check_passed": all(v["passed"] for v in check.values())
-        and design_check["passed"],
+        and (design_check is None or design_check["passed"]),
         "optical_design": design_check,
         "accuracy": accuracy,
         "recall": recall,
@@ -138,9 +142,12 @@ def run_demo(out: str, cfg: SceneConfig, settings: DemoSettings = DemoSettings()
         "figures": figs,
         "versions": outputs.versions(),
     }
-    outputs.write_weights(os.path.join(out, "design.json"), design, basis=setup.basis,
-                          note="the demo's design check: 'render --patterns' and 'inspect "
-                               "--weights' take it")
+    if design is None and os.path.isfile(os.path.join(out, "design.json")):
+        os.remove(os.path.join(out, "design.json"))  # an earlier run's, not this one's
+    if design is not None:
+        outputs.write_weights(os.path.join(out, "design.json"), design, basis=setup.basis,
+                              note="the demo's design check: 'render --patterns' and "
+                                   "'inspect --weights' take it")
     outputs.write_demo(out, summary, series=series, labels=setup.labels,
                        fda_optical=optical[:len(patterns.fda_pairs)],
                        pca_optical=optical[len(patterns.fda_pairs):])

@@ -88,6 +88,7 @@ def cmd_design(args) -> int:
         f"{cam['full_well']:g} e⁻, read noise {cam['read_noise']:g} e⁻, {cam['adc_bits']}-bit "
         f"ADC ({cam_source}), a {projector.bits}-bit projector (γ {projector.gamma:g}, "
         f"{projector_source}), {args.budget:g} t_FW in all …")
+    check = optical_check_wanted(args, meta)  # decided (and refused) before the work
     est, info = design_weights(X, y, basis, captures=args.captures, signed=args.signed,
                                class_weight=args.class_weight, sensor=sensor,
                                budget=args.budget, r_ref=r_ref, projector=projector,
@@ -114,7 +115,7 @@ def cmd_design(args) -> int:
             r["recall"] = named_recall(r["recall"], classes)
             evaluation["methods"][meth] = r
     optical = None
-    if optical_check_wanted(args, meta):
+    if check:
         say("the optical check: the designed captures rendered through the device …")
         ev = (evaluation or {}).get("methods", {}).get(
             "design_signed" if args.signed else "design")
@@ -170,8 +171,14 @@ def optical_check_wanted(args, meta) -> bool:
         problem = f"the series was rendered {meta.get('method')!r}, not in one pass"
     elif any(cam.get(k) for k in ("full_well", "read_noise_e", "bit_depth", "hdr_exposures")):
         problem = "the series was captured by a noisy camera"
-    elif "scene_config" not in meta:
+    elif "scene_config" not in meta or "rung" not in meta:
         problem = "the series records no scene"
+    else:
+        from .config import SceneConfig
+        try:
+            SceneConfig.from_dict(meta["scene_config"], "the series' scene")
+        except InputError as e:
+            problem = f"its recorded scene cannot be rebuilt ({e})"
     if mode == "on" and problem:
         raise InputError(f"--check-optical: {problem}; the check renders the series again "
                          "(one pass, ideal camera)")

@@ -116,7 +116,8 @@ def check_same_basis(weights: str, basis: dict | None, meta: dict, source: str) 
     same = (len(basis["theta_deg"]) == len(theirs["theta_deg"])
             and np.allclose(basis["theta_deg"], theirs["theta_deg"], atol=1e-6)
             and np.allclose(basis["phi_deg"], theirs["phi_deg"], atol=1e-6)
-            and np.isclose(basis["delta_deg"], theirs["delta_deg"]))
+            and all(np.isclose(basis.get(k, np.nan), theirs.get(k, np.nan))
+                    for k in ("delta_deg", "theta_min_deg", "theta_max_deg")))
     if not same:
         raise InputError(f"{source} was rendered over another basis (other device or caps) "
                          f"than {weights} was made on")
@@ -137,14 +138,42 @@ def check_rendered_from(weights: str, w, extra: dict, rinfo: dict, meta: dict,
     used = meta.get("camera_model") if isinstance(meta.get("camera_model"), dict) else {}
     if cm is not None:
         flags = sorted(k for k, v in (used.get("sources") or {}).items() if v != "weights file")
-        if "sources" not in used or flags:
+        other = [] if "sources" not in used else differences(cm, used)
+        if "sources" not in used or flags or other:
+            why = (f"flags: {', '.join(flags)}" if flags else
+                   f"it differs in {', '.join(other)}" if other else "none replayed")
             raise InputError(f"--captures {source} was captured under another capture model "
-                             f"than {weights} records ("
-                             + (f"flags: {', '.join(flags)}" if flags else "none replayed")
-                             + "); render it again without those flags")
+                             f"than {weights} records ({why}); render it again from "
+                             f"{weights} without those flags")
     elif any(used.get(k) for k in ("full_well", "read_noise_e", "bit_depth")):
         raise InputError(f"--captures {source} was captured by a noisy camera, and {weights} "
                          "records no capture model for it")
+
+
+def differences(recorded: dict, used: dict) -> list[str]:
+    """The keys in which a render's replayed capture model (``used``) differs from a weights
+    file's (``recorded``): the sensor, the projector, the budget, R_ref, each capture's
+    exposure and frames."""
+    out = []
+
+    def same(a, b):
+        return a is not None and b is not None and np.isclose(float(a), float(b), rtol=1e-9)
+    for k in ("full_well_e", "read_noise_e", "adc_bits"):
+        if not same(recorded["sensor"].get(k), (used.get("sensor") or {}).get(k)):
+            out.append(k)
+    for k in ("bits", "gamma"):
+        if not same(recorded["projector"].get(k), (used.get("projector") or {}).get(k)):
+            out.append(f"projector {k}")
+    for k in ("budget_t_fw", "r_ref"):
+        if not same(recorded.get(k), used.get(k)):
+            out.append(k)
+    caps = used.get("captures") or {}
+    for c in recorded["captures"]:
+        u = caps.get(c["name"]) or {}
+        if not (same(c["exposure_t_fw"], u.get("exposure_t_fw"))
+                and same(c["frames"], u.get("frames"))):
+            out.append(f"capture {c['name']}")
+    return out
 
 
 def replayed_note(meta: dict) -> str:

@@ -25,9 +25,16 @@ def file_plan(info: dict, basis):
     """(P, M, names) of a weights file (its ``weights``/``rows``, ``names``, ``scale_rows``
     and ``combination``): P (m × k) the captures' patterns, M (k × l) the features from the
     captures (the rows' coefficients times the combination), names the captures'."""
-    w = np.asarray(info["weights"] if "weights" in info else
-                   [r["weights"] for r in info["rows"]], dtype=float)
-    names = info.get("names") or [r["name"] for r in info["rows"]]
+    try:
+        w = np.atleast_2d(np.asarray(info["weights"] if "weights" in info else
+                                     [r["weights"] for r in info["rows"]], dtype=float))
+    except (KeyError, TypeError, ValueError):
+        raise InputError(f"{info.get('file', 'the weights file')}: no table of weights") from None
+    names = info.get("names") or ([r["name"] for r in info["rows"]] if "rows" in info
+                                  else [f"w{i:03d}" for i in range(w.shape[0])])
+    if len(names) != w.shape[0]:
+        raise InputError(f"{info.get('file', 'the weights file')}: {len(names)} names for "
+                         f"{w.shape[0]} rows of weights")
     rows = row_captures(w, names, basis, scale_rows=info.get("scale_rows", True))
     P, M, parts = capture_plan(rows)
     comb = info.get("combination")
@@ -86,7 +93,7 @@ def recorded_classifier(X, y, info: dict, basis, *, classes, seed: int) -> dict:
 
 def design_weights(X, y, basis, *, captures: int, sensor, budget: float, r_ref: float,
                    projector, seed: int, classes, sources: dict, signed: bool = False,
-                   class_weight: str = "size"):
+                   class_weight: str = "size", r_ref_is: str | None = None):
     """Patterns designed for the pixels X (n × m) of a basis series at the budget
     (:class:`catadioptric.features.design.PatternDesign`) and the weights file's content:
     one row per capture (what the projector shows, projected as it is: ``scale_rows``
@@ -102,9 +109,10 @@ def design_weights(X, y, basis, *, captures: int, sensor, budget: float, r_ref: 
     names = [f"design_{i + 1}" for i in range(est.patterns_.shape[1])]
     info = {"weights": est.patterns_.T.tolist(), "names": names, "scale_rows": False,
             "combination": est.combination_.tolist(), "classes": classes,
-            "capture_model": capture_model_record(est.patterns_, names, X, sensor=sensor,
-                                                  budget=budget, r_ref=r_ref,
-                                                  projector=projector, sources=sources)}
+            "capture_model": capture_model_record(
+                est.patterns_, names, X, sensor=sensor, budget=budget, r_ref=r_ref,
+                projector=projector, sources=sources,
+                **({"r_ref_is": r_ref_is} if r_ref_is else {}))}
     if est.patterns_.max(axis=0).min() > 0:  # a dark capture: the command refuses it
         info["classifier"] = recorded_classifier(X, y, info, basis, classes=classes, seed=seed)
     return est, info

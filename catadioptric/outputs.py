@@ -157,8 +157,8 @@ def optical_table(check: dict, design: dict | None = None) -> str:
             lines.append(
                 f"design, {clf}: through the device {m['optical']['value']:.4f}, from G·p "
                 f"{m['digital']['value']:.4f} at the same noise (difference "
-                f"{m['difference']:+.4f} ± {m['difference_se']:.4f}: "
-                + ("within" if m["within_2_se"] else "NOT within") + " 2 SE)"
+                f"{m['difference']:+.4f} ± {m['difference_se']:.4f}, McNemar p "
+                f"{m['p_value']:.3g}: " + ("agree" if m["agree"] else "DIFFER") + ")"
                 + f"; the renders alone {a['optical']['value']:.4f}, its evaluation "
                 f"{a['evaluation']['value']:.4f} ± {a['evaluation']['se']:.4f} ("
                 + ("within" if a["within_1_se"] else "not within") + " 1 SE)")

@@ -82,10 +82,10 @@ def row_captures(w, names, basis, *, scale_rows: bool = True) -> list[dict]:
             if not (math.isfinite(scale) and scale > 0):
                 raise InputError(f"row {name!r} cannot be scaled into the projector range")
             if not scale_rows:
-                if scale > 1 + 1e-9:
-                    raise InputError(f"row {name!r} peaks at {scale:.4g} > 1: above the "
-                                     "projector's full output")
-                scale = 1.0
+                # a designed row is shown as it is, unless its caps overlap into more than
+                # the projector's full output: then it is scaled down to it (the design's
+                # model, G·p, has no such limit), its coefficient the scale
+                scale = max(scale, 1.0)
             out.append({"name": name, "kind": "single",
                         "parts": [(name, row / scale, scale)]})
         else:
@@ -152,6 +152,10 @@ def parse_patterns(spec: str, basis):
         captured = row_captures(w, names, basis, scale_rows=scale_rows)
     except InputError as e:
         raise InputError(f"--patterns: {spec}: {e}") from None
+    parts = [n for r in captured for n, _, _ in r["parts"]]
+    if len(set(parts)) != len(parts):
+        raise InputError(f"--patterns: {spec}: the rows' captures {parts} are not uniquely "
+                         "named (a row 'a' of ± parts 'a+', 'a-' beside a row 'a+'?)")
     patterns, rows = [], []
     for r, row in zip(captured, w):
         patterns += [Pattern(n, p) for n, p, _ in r["parts"]]
@@ -199,7 +203,8 @@ CAPTURE_MODEL_IS = (
 
 
 def capture_model_record(P, names, X, *, sensor, budget: float, r_ref: float, projector,
-                         sources: dict) -> dict:
+                         sources: dict, r_ref_is: str = "99th percentile of the scored "
+                         "pixels under every cap at full output") -> dict:
     """The capture model of patterns P (m × k, the captures' weights in [0, 1]) over the
     scored pixels X (n × m) at ``budget`` [t_FW] split equally over the k captures, for the
     weights file (:data:`CAPTURE_MODEL_IS`): each capture's exposure, peak and frames as the
@@ -215,7 +220,7 @@ def capture_model_record(P, names, X, *, sensor, budget: float, r_ref: float, pr
             "projector": {"bits": int(projector.bits), "gamma": float(projector.gamma),
                           "source": sources["projector"]},
             "budget_t_fw": float(budget), "r_ref": float(r_ref),
-            "r_ref_is": "99th percentile of the scored pixels under every cap at full output",
+            "r_ref_is": r_ref_is,
             "captures": [{"name": n, "exposure_t_fw": t, "peak": float(pk),
                           "frames": frames_needed(float(pk), t, sensor, r_ref)}
                          for n, pk in zip(names, peaks)],
@@ -235,6 +240,7 @@ def replay_capture_model(info: dict, parts: list[str], overrides: dict):
     frames from its recorded peak). Returns ({part: CameraModel}, ProjectorModel, what was
     used: every value with its source, "weights file" or "flag"); None without a recorded
     capture model."""
+    from catadioptric.features.design import MAX_FRAMES  # design's limit, render's too
     from catadioptric.simulator.capture.budget import Sensor, frames_needed
     from catadioptric.simulator.capture.camera import CameraModel, ProjectorModel
     cm = info.get("capture_model")
@@ -242,12 +248,28 @@ def replay_capture_model(info: dict, parts: list[str], overrides: dict):
         return None
     where = info.get("file", "the weights file")
     try:
-        sensor_rec, proj_rec = dict(cm["sensor"]), dict(cm["projector"])
-        caps = {c["name"]: c for c in cm["captures"]}
+        sensor_rec = {k: float(cm["sensor"][k]) for k in ("full_well_e", "read_noise_e",
+                                                          "adc_bits")}
+        proj_rec = {"bits": float(cm["projector"]["bits"]),
+                    "gamma": float(cm["projector"]["gamma"])}
+        caps = {str(c["name"]): {"exposure_t_fw": float(c["exposure_t_fw"]),
+                                 "peak": float(c["peak"]), "frames": c["frames"]}
+                for c in cm["captures"]}
         r_ref, budget = float(cm["r_ref"]), float(cm["budget_t_fw"])
-    except (KeyError, TypeError, ValueError):
-        raise InputError(f"{where}: 'capture_model' lacks sensor, projector, captures, r_ref "
-                         "or budget_t_fw") from None
+    except (KeyError, TypeError, ValueError, AttributeError):
+        raise InputError(f"{where}: its 'capture_model' lacks or mistypes a key (sensor "
+                         "full_well_e, read_noise_e, adc_bits; projector bits, gamma; "
+                         "captures with name, exposure_t_fw, peak, frames; r_ref; "
+                         "budget_t_fw)") from None
+    bad = [n for n, c in caps.items() if not (
+        math.isfinite(c["exposure_t_fw"]) and c["exposure_t_fw"] > 0 and math.isfinite(
+            c["peak"]) and c["peak"] >= 0 and isinstance(c["frames"], int)
+        and not isinstance(c["frames"], bool) and 1 <= c["frames"] <= MAX_FRAMES)]
+    if bad or not (math.isfinite(r_ref) and r_ref > 0 and math.isfinite(budget) and budget > 0):
+        raise InputError(f"{where}: its capture model holds impossible values ("
+                         + (f"captures {bad}: exposure > 0, peak >= 0, frames an integer in "
+                            f"[1, {MAX_FRAMES}]" if bad else "r_ref and budget_t_fw > 0")
+                         + ")")
     if sorted(caps) != sorted(parts):
         raise InputError(f"{where}: its capture model's captures {sorted(caps)} are not its "
                          f"rows' parts {sorted(parts)}")
@@ -258,6 +280,7 @@ def replay_capture_model(info: dict, parts: list[str], overrides: dict):
         used[key], source[key] = (rec[key], "weights file") if v is None else (v, "flag")
     sensor = Sensor(full_well=float(used["full_well_e"]), read_noise=float(used["read_noise_e"]),
                     adc_bits=int(used["adc_bits"]))
+    used["adc_bits"], used["bits"] = int(used["adc_bits"]), int(used["bits"])
     projector = ProjectorModel(gamma=float(used["gamma"]), bits=int(used["bits"]))
     t = float(used["budget_t_fw"]) / len(parts)
     cameras, per = {}, {}
@@ -266,6 +289,10 @@ def replay_capture_model(info: dict, parts: list[str], overrides: dict):
         exposure = t if source["budget_t_fw"] == "flag" else float(c["exposure_t_fw"])
         frames = (frames_needed(float(c["peak"]), exposure, sensor, r_ref)
                   if source["budget_t_fw"] == "flag" else int(c["frames"]))
+        if frames > MAX_FRAMES:
+            raise InputError(f"--budget {used['budget_t_fw']:g}: capture {name!r} would "
+                             f"fill the well {frames} times (each a frame of its own): at "
+                             f"most {MAX_FRAMES}; lower the budget")
         cameras[name] = CameraModel.at_budget(sensor, t=exposure, r_ref=r_ref, frames=frames)
         per[name] = {"exposure_t_fw": exposure, "frames": frames, "peak": float(c["peak"])}
     record = {"sensor": {k: used[k] for k in ("full_well_e", "read_noise_e", "adc_bits")},

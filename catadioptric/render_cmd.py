@@ -101,7 +101,14 @@ def capture_setup(args, cfg, patterns, pattern_info):
         cam.check()
     cfg, (spp, spp_source) = capture_spp(args, cfg, pattern_info)
     used["spp"] = {"value": spp, "source": spp_source}
-    if getattr(args, "method", "auto") in ("auto", "one-pass") and cfg.projector.is_ideal:
+    # the scene's own projector (the file's, before the flags, which override the weights
+    # file's projector here)
+    from .config import load_scene_config
+    scene_projector = load_scene_config(getattr(args, "scene", None)).projector
+    if getattr(args, "method", "auto") in ("auto", "one-pass") and scene_projector.is_ideal:
+        if not cfg.projector.is_ideal:  # set by the flags: they are the weights' projector
+            cfg = cfg.replace(where="the capture model", projector={
+                "bits": 0, "gamma": cfg.projector.gamma, "true_gamma": cfg.projector.gamma})
         # the captures from the basis images of one pass, each Σ_j shown(p)_j·g_j (eq. 9:
         # the series' own estimator, each cap's light sampled on its own), the file's
         # projector applied cap-level to the weights as the design models it
@@ -110,7 +117,8 @@ def capture_setup(args, cfg, patterns, pattern_info):
     else:
         # each projector image through the device, shown by the file's projector
         cfg = cfg.replace(where=f"the capture model of {pattern_info['file']}",
-                          projector={"bits": projector.bits, "gamma": projector.gamma})
+                          projector={"bits": projector.bits, "gamma": projector.gamma,
+                                     "true_gamma": projector.gamma})
         used["rendered_as"] = "each capture's projector image through the device"
     used["projector_model"] = projector
     if not getattr(args, "quiet", False):
@@ -161,6 +169,9 @@ def cmd_render(args) -> int:
     cfg, cameras, capture = capture_setup(args, cfg, patterns, pattern_info)
     combined = capture is not None and capture["rendered_as"].startswith("the basis images")
     projector = capture.pop("projector_model") if capture is not None else None
+    if combined:  # the size of what is rendered: the basis in one pass
+        check_request(cfg, images=cfg.basis.m, spp=cfg.render.spp, one_pass=True,
+                      force=args.force, quiet=args.quiet)
     cfg, rung_choice = resolve_rung(cfg, table_path=args.rung_table, quiet=args.quiet)
     with collected_warnings(quiet=args.quiet):
         setup = build_setup(cfg)
@@ -211,7 +222,7 @@ def cmd_render(args) -> int:
         "render": renderer.describe(), "classes": list(setup.classes),
         "camera_model": capture if capture is not None else dataclasses.asdict(
             cameras[patterns[0].name]),
-        "projector_model": dataclasses.asdict(cfg.projector),
+        "projector_model": dataclasses.asdict(projector if combined else cfg.projector),
         "labels": {"-2": "background", "-1": "mixed",
                    **{str(k): c for k, c in enumerate(setup.classes)}},
         "units": "radiance [W/(sr·m²)], relative (pattern value 1 = full projector output)",

@@ -221,7 +221,8 @@ def optical_section(r) -> str:
         arows = [[esc(clf), f"{a['matched']['optical']['value']:.4f}",
                   f"{a['matched']['digital']['value']:.4f}",
                   f"{a['matched']['difference']:+.4f} ± {a['matched']['difference_se']:.4f}",
-                  passfail(a["matched"]["within_2_se"]), f"{a['optical']['value']:.4f}",
+                  f"{a['matched']['p_value']:.3g}",
+                  passfail(a["matched"]["agree"]), f"{a['optical']['value']:.4f}",
                   f"{a['evaluation']['value']:.4f} ± {a['evaluation']['se']:.4f}",
                   passfail(a["within_1_se"])]
                  for clf, a in des["accuracy"].items()]
@@ -229,10 +230,12 @@ def optical_section(r) -> str:
                  "(fitted on this object's pixels, no refitting) on the captured renders "
                  "and on G·p, both at the same Monte Carlo noise (each the truth plus one "
                  "draw of the renders' and the series' noise), their difference with its SE "
-                 "on the same pixels; and the renders alone against the design's "
+                 "on the same pixels and McNemar's exact test of it; and the renders alone "
+                 "against the design's "
                  "cross-validated evaluation at the budget.</p>" + table(
                      ["classifier", "device (matched)", "G·p (matched)", "difference ± SE",
-                      "within 2 SE", "device alone", "evaluation ± SE", "within 1 SE"],
+                      "McNemar p", "agree (p ≥ 0.05)", "device alone", "evaluation ± SE",
+                      "within 1 SE"],
                      arows))
     return html
 

@@ -352,7 +352,11 @@ def check_design(X, y, uniform_scored, setup: Setup, s: DemoSettings) -> tuple[d
     info = design_weights(X, y, setup.basis, captures=c["captures"], sensor=sensor,
                           budget=c["budget"], r_ref=r_ref, projector=PROJECTOR, seed=s.seed,
                           classes=list(setup.classes),
-                          sources={"sensor": src, "projector": src})[1]
+                          sources={"sensor": src, "projector": src},
+                          r_ref_is="99th percentile of the scored pixels under uniform "
+                                   "light (the budget studies')")[1]
+    if "classifier" not in info:  # a dark capture: nothing to project, nothing to check
+        return None, None
     # folds capped by the smallest class (a tiny test scene), as the fit's report caps them
     folds = int(min(s.n_splits, np.bincount(np.unique(y, return_inverse=True)[1]).min()))
     if folds < 2:
@@ -376,10 +380,11 @@ def render_design(rr: Renderers, info: dict, progress=None):
     return ra.render(pats, progress=progress), rb.render(pats, progress=progress), ra.describe()
 
 
-#: The optical check of a design passes when the k-means accuracies through the device and
-#: from G·p, at the same noise, differ by at most this many SE of their paired difference:
-#: a two-sided test at ≈ 5 % (1 SE would fail a third of the agreeing seeds).
-Z_DESIGN = 2.0
+#: The optical check of a design passes when McNemar's exact test does not reject, at this
+#: level, that the k-means accuracies through the device and from G·p (at the same noise,
+#: on the same pixels) agree: two-sided, 5 % (a bound of 1 SE would fail a third of the
+#: agreeing seeds; a normal 2-SE bound is loose for the few discordant pixels seen here).
+P_DESIGN = 0.05
 
 
 def compare_design(info: dict, opt_a, opt_b, series: Series, setup: Setup, *,
@@ -397,12 +402,14 @@ def compare_design(info: dict, opt_a, opt_b, series: Series, setup: Setup, *,
     half-difference — each is the truth plus one draw of both Monte Carlo noises (the
     half-difference of two independent renders of equal samples has the noise of their
     mean), then captured at the budget. The check passes when every capture is within its
-    bound and the k-means accuracies (the paper's protocol) differ by at most
-    :data:`Z_DESIGN` standard errors of their difference on the same pixels (McNemar's: from
-    the pixels one path classifies right and the other wrong).
+    bound and McNemar's exact test on the pixels one path classifies right and the other
+    wrong does not reject their agreement at :data:`P_DESIGN` (k-means, the paper's
+    protocol).
     Beside it: the optical captures alone (the renders' mean, captured) against the design's
     cross-validated ``evaluation`` (G·p of the series, whose noise may be lower than the
     renders' at their samples), and G·p of the series captured once more."""
+    from scipy.stats import binomtest
+
     from catadioptric.features.design import shown
     from catadioptric.features.optical import optical_check
 
@@ -451,25 +458,27 @@ def compare_design(info: dict, opt_a, opt_b, series: Series, setup: Setup, *,
         b, c = int(np.sum(ro & ~rd)), int(np.sum(~ro & rd))
         diff = (b - c) / n
         se_diff = float(np.sqrt(max(b + c - (b - c) ** 2 / n, 0.0))) / n
+        # McNemar's exact test: under agreement each discordant pixel is as likely either way
+        p = 1.0 if b + c == 0 else float(binomtest(b, b + c, 0.5).pvalue)
         accuracy[clf] = {
             "matched": {"optical": mo, "digital": md, "difference": round(diff, 5),
                         "difference_se": round(se_diff, 5),
                         "only_optical_right": b, "only_digital_right": c,
-                        "within_2_se": bool(abs(diff) <= Z_DESIGN * se_diff)},
+                        "p_value": round(p, 4), "agree": bool(p >= P_DESIGN)},
             "optical": a, "digital": digital["accuracy"][clf],
             "evaluation": {"value": round(ev, 4), "se": round(se(ev, n), 4)},
             "within_1_se": bool(abs(a["value"] - ev) <= se(ev, n))}
     return {"captures": captures, "accuracy": accuracy, "recall_optical": optical["recall"],
             "pixels": n, "capture_model": used,
             "passed": bool(all(c["passed"] for c in captures.values())
-                           and accuracy["kmeans"]["matched"]["within_2_se"]),
+                           and accuracy["kmeans"]["matched"]["agree"]),
             "protocol": ("each capture rendered twice through the device (per pattern, the ± "
                          "patterns' samples), each render and each half of the series "
                          "captured with its own noise by the recorded capture model; "
                          "accuracy: the recorded classifiers (no refitting), optical against "
                          "digital at the same Monte Carlo noise on the same pixels ('matched': "
-                         f"the difference within {Z_DESIGN:g} of its paired SE, McNemar's; "
-                         "k-means decides), and the optical captures against the design's "
+                         f"McNemar's exact test at {P_DESIGN:g}; k-means decides), and the "
+                         "optical captures against the design's "
                          "cross-validated evaluation ('evaluation', ± its binomial SE)")}
 
 

@@ -74,6 +74,11 @@ def _inspect_files(tmp):
     series = {"patterns": {"kind": "basis", "basis": b3}}
     write_series(tmp / "b3.exr", np.ones((3, 4, 4), np.float32), ["a", "b", "c"],
                  labels=np.zeros((4, 4)), metadata=series)
+    b4 = BasisPatterns.regular(DeviceGeometry(), m=4, delta_deg=10.0).to_dict()
+    write_series(tmp / "b4.exr", np.ones((4, 4, 4), np.float32), ["a", "b", "c", "d"],
+                 labels=np.zeros((4, 4)), metadata={"patterns": {"kind": "basis", "basis": b4}})
+    write_series(tmp / "other3.exr", np.ones((3, 4, 4), np.float32), ["a", "b", "c"],
+                 labels=np.zeros((4, 4)), metadata={**series, "classes": ["z"]})
     write_series(tmp / "noisy3.exr", np.ones((3, 4, 4), np.float32), ["a", "b", "c"],
                  labels=np.zeros((4, 4)),
                  metadata={**series, "camera_model": {"full_well": 1000.0}})
@@ -88,6 +93,8 @@ def _inspect_files(tmp):
     (tmp / "badcomb.json").write_text(json.dumps(
         {"weights": [[1.0] * 60], "combination": [[1.0], [2.0]]}))
     (tmp / "oldnoise.toml").write_text("[camera]\nread_noise = 0.01\n")
+    (tmp / "clash.json").write_text(json.dumps(
+        {"weights": [[1.0, -1.0] * 30, [1.0] * 60], "names": ["a", "a+"]}))
 
 
 def _no_channels(path):
@@ -211,6 +218,10 @@ CASES = [
       "{t}/ins"], "not rendered from a weights file", None),
     (["inspect", "--weights", "{t}/classified.json", "--series", "{t}/noisy3.exr", "--out",
       "{t}/ins"], "noisy camera", None),
+    (["inspect", "--weights", "{t}/classified.json", "--series", "{t}/b4.exr", "--out",
+      "{t}/ins"], "another basis", None),
+    (["inspect", "--weights", "{t}/classified.json", "--series", "{t}/other3.exr", "--out",
+      "{t}/ins"], "not those the weights were made for", None),
     (["inspect", "--weights", "{t}/classified.json", "--series", "{t}/b3.exr", "--out",
       "{t}/afile"], "existing file", "afile"),
     # render: the capture model and read noise in e⁻
@@ -223,6 +234,10 @@ CASES = [
      "--hdr", None),
     (["render", "--patterns", "{t}/badcomb.json", "--out", "{t}/s.exr"], "combination",
      None),
+    (["render", "--patterns", "{t}/clash.json", "--out", "{t}/s.exr"], "uniquely named",
+     None),
+    (["render", "--patterns", "{t}/modelled.json", "--budget", "1e9", "--out", "{t}/s.exr"],
+     "at most 10000", None),
     (["render", "--scene", "{t}/oldnoise.toml", "--out", "{t}/s.exr"], "read_noise_e", None),
     (["render", "--read-noise", "5", "--out", "{t}/s.exr"], "full well", None),
     # stability and sweep

@@ -544,3 +544,78 @@ def test_inspect_series_reproduces_the_recorded_training_accuracy(tmp_path, basi
     assert got["accuracy"] == training["accuracy"]
     assert got["recall"] == training["recall"]
     assert set(got["recall"]["linear"]) == {"a", "b", "c"}
+
+
+# ---------------------------------------------------------------------------------------
+# 7. the review's cases: overlapping caps, old recorded scenes, another capture model
+# ---------------------------------------------------------------------------------------
+def test_a_designed_row_brighter_than_the_projector_where_caps_overlap_is_scaled():
+    """Caps that overlap add up: a designed row whose radiance exceeds the projector's full
+    output there is shown scaled down to it (max_radiance, evaluated by the basis), its
+    coefficient that scale, so that coefficient × capture is still the row's image; a row
+    within the range is shown as it is."""
+    from catadioptric.pattern_files import row_captures
+    b = BasisPatterns.regular(DeviceGeometry(), m=12, delta_deg=40.0)
+    assert b.overlapping
+    bright, dim = np.full(12, 0.9), np.full(12, 0.2) * (np.arange(12) % 2)
+    peak = b.max_radiance(bright)
+    assert peak > 1.0
+    (r1, r2) = row_captures(np.stack([bright, dim]), ["a", "b"], b, scale_rows=False)
+    (_, w1, c1), = r1["parts"]
+    assert c1 == pytest.approx(peak) and np.allclose(c1 * w1, bright)
+    assert b.max_radiance(w1) == pytest.approx(1.0)
+    (_, w2, c2), = r2["parts"]
+    if b.max_radiance(dim) <= 1.0:
+        assert c2 == 1.0 and np.array_equal(w2, dim)
+
+
+def test_a_scene_recorded_with_the_old_read_noise_is_read_in_electrons():
+    """A series written before read noise was in e⁻ records [camera] read_noise in units of
+    signal 1: rebuilding its scene (design --check-optical, report) reads it as
+    read_noise_e = read_noise × full_well, what it meant; a scene file's old key is still
+    refused."""
+    from catadioptric.config import SceneConfig, load_scene_config
+    d = load_scene_config(None).to_dict()
+    d["camera"] = {k: v for k, v in d["camera"].items() if k not in ("read_noise_e",
+                                                                      "frames")}
+    d["camera"]["read_noise"] = 0.0
+    d["given"] = {"camera": {"full_well": 2000.0, "read_noise": 0.004}}
+    cam = SceneConfig.from_dict(d).camera
+    assert (cam.full_well, cam.read_noise_e) == (2000.0, pytest.approx(8.0))
+    d["given"] = {}
+    assert SceneConfig.from_dict(d).camera.read_noise_e == 0.0
+    d["given"] = {"camera": {"read_noise": 0.004}}  # no full well: no unit to convert into
+    with pytest.raises(InputError, match="not expressible in e⁻"):
+        SceneConfig.from_dict(d)
+
+
+def test_captures_of_another_budget_differ_from_the_weights_capture_model(modelled, basis):
+    """Two weights files of the same patterns at other budgets (fit --budget 10 and 60 give
+    the same FDA weights): a render replaying one is not the other's capture model, and
+    inspect names what differs."""
+    from catadioptric.inspect_cmd import differences
+    est, info, record, r_ref = modelled
+    names = file_plan(info, basis)[2]
+    used = replay_capture_model(info, names, {})[2]
+    assert differences(record, used) == []
+    other = replay_capture_model(info, names, {"budget": 10.0})[2]
+    diff = differences(record, other)
+    assert "budget_t_fw" in diff and all(f"capture {n}" in diff for n in names)
+    noisier = replay_capture_model(info, names, {"read_noise": 2.0})[2]
+    assert differences(record, noisier) == ["read_noise_e"]
+
+
+def test_replay_refuses_a_budget_of_too_many_frames_and_a_malformed_model(modelled, basis):
+    """--budget that would split a capture into more than design's 10 000 frames, and a
+    capture model without a key or with impossible values: one-line errors, not a hang or a
+    traceback."""
+    est, info, record, r_ref = modelled
+    names = file_plan(info, basis)[2]
+    with pytest.raises(InputError, match="at most 10000"):
+        replay_capture_model(info, names, {"budget": 1e9})
+    broken = {**info, "capture_model": {**record, "sensor": {"full_well_e": 1e4}}}
+    with pytest.raises(InputError, match="lacks or mistypes"):
+        replay_capture_model(broken, names, {})
+    for bad in ({"r_ref": 0.0}, {"captures": [{**c, "frames": 2.7} for c in record["captures"]]}):
+        with pytest.raises(InputError, match="impossible values"):
+            replay_capture_model({**info, "capture_model": {**record, **bad}}, names, {})
