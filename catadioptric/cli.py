@@ -36,6 +36,8 @@ class _Parser(argparse.ArgumentParser):
 
     def __init__(self, *args, **kw):
         kw.setdefault("formatter_class", _Formatter)
+        # no abbreviations: `render --m 30` must not be read as `--method 30`
+        kw.setdefault("allow_abbrev", False)
         super().__init__(*args, **kw)
 
     def error(self, message):
@@ -86,7 +88,7 @@ def _scene(p):
 
 def _quiet(p):
     p.add_argument("--quiet", action="store_true",
-                   help="no progress output (errors and the final line still print)")
+                   help="nothing on stderr but errors (no progress, no tables)")
 
 
 def _capture_flags(p, *, what: str):
@@ -236,6 +238,9 @@ def build_parser() -> argparse.ArgumentParser:
                                     "scene's object, classes and basis")
     i.add_argument("file", nargs="?", default=None, help="a series .exr")
     _scene(i)
+    i.add_argument("--res", type=_positive_int, default=None,
+                   help="--scene: the image size [px] the pixel counts are for (default: "
+                        "the scene file's [camera] resolution, 96)")
     i.add_argument("--caps", action="store_true", help="--scene: also the table of the caps")
 
     f = sub.add_parser("fit", help="fit FDA/PCA/NMF/forward selection on a basis series; "
@@ -447,6 +452,10 @@ def main(argv=None) -> int:
     except InputError as e:
         print(f"catadioptric: error: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `… | head`: the reader has gone; say nothing more
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # Python's flush at exit would fail again
+        return 141  # 128 + SIGPIPE, as a shell reports a process a pipe stopped
     except OSError as e:  # the file system: permissions, full disk, missing folders …
         where = f" ({e.filename})" if getattr(e, "filename", None) else ""
         print(f"catadioptric: error: {e.strerror or e}{where}", file=sys.stderr)

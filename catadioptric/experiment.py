@@ -286,8 +286,16 @@ def check_claims(acc: dict, n: int, optical_vs_digital: dict,
           "optical_vs_digital": optical_vs_digital,
           "holds": bool(optical_vs_digital) and all(v["passed"]
                                                     for v in optical_vs_digital.values())}
+    for c in (c1, c2):
+        # a claim that fails by less than the noise is not refuted: its two sides are
+        # within 2 SE (c1's margin against its two_se; c2: PCA within 2 SE of the winner)
+        noise = (c.get("pca_within_two_se_of_winner", False) if c is c2
+                 else abs(c["margin"]) <= c["two_se"])
+        c["verdict"] = ("holds" if c["holds"] else "within noise" if noise
+                        else "does NOT hold")
     if optical_design is not None:
         c3["designed_captures"] = {k: v["passed"] for k, v in optical_design["captures"].items()}
         c3["design_accuracy_within_1_se"] = optical_design["accuracy"]["kmeans"]["within_1_se"]
         c3["holds"] = c3["holds"] and bool(optical_design["passed"])
+    c3["verdict"] = "holds" if c3["holds"] else "does NOT hold"
     return [c1, c2, c3]

@@ -90,7 +90,8 @@ def cmd_inspect(args) -> int:
         F = np.zeros((Fk.shape[1], G.shape[0]))
         F[:, keep] = Fk.T
         F = F.reshape((Fk.shape[1],) + labels.shape)
-        fnames = ([r for r in extra.get("names", [])] if extra.get("combination") is None
+        rows = extra.get("names") or [f"w{i:03d}" for i in range(w.shape[0])]
+        fnames = (list(rows) if extra.get("combination") is None
                   else [f"feature_{i + 1}" for i in range(Fk.shape[1])])
         how = ("captures simulated from the basis series with the weights' capture model "
                f"(noise seed {args.seed})" if used else "ideal captures simulated from the "

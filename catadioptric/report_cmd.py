@@ -123,7 +123,7 @@ def run_report(out: str, *, scene: str | None = None, cfg: ReportConfig = Report
     size = os.path.getsize(os.path.join(out, "report.html")) / 1e6
     log(f"wrote {out}/report.html ({size:.1f} MB)")
     for c in claims:
-        log(f"  claim: {c['claim']}: {'holds' if c['holds'] else 'does NOT hold'}")
+        log(f"  claim: {c['claim']}: {c['verdict']}")
     return result
 
 

@@ -170,7 +170,10 @@ def claims_section(r) -> str:
             worst = max(c["optical_vs_digital"].values(), key=lambda v: v["relative_rms"] / v["bound"])
             ours = (f"every feature within its noise bound: {c['holds']}; closest: relative RMS "
                     f"{worst['relative_rms']:.4f} against {worst['bound']:.4f}")
-        rows.append([esc(c["claim"]), esc(c["paper"]), ours, passfail(c["holds"])])
+        verdict = c.get("verdict", "holds" if c["holds"] else "does NOT hold")
+        rows.append([esc(c["claim"]), esc(c["paper"]), ours,
+                     '<span class="pass">within noise</span>' if verdict == "within noise"
+                     else passfail(c["holds"])])
     return "<h2>The paper's claims, checked</h2>" + table(
         ["claim", "paper", "here (accuracy ± SE in the tables below)", ""], rows)
 
