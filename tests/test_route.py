@@ -135,6 +135,32 @@ def test_render_replays_the_capture_model_and_flags_override_it(tmp_path):
                     c["peak"] * u["exposure_t_fw"] / (0.95 * d["capture_model"]["r_ref"])))
         assert used["sources"]["budget_t_fw"] == ("weights file" if budget is None else "flag")
         assert used["sources"]["full_well_e"] == "weights file"
+    # per pattern (each projector image through the device, the file's projector in the
+    # scene): the same capture model, so inspect takes it; its captures agree with the
+    # one-pass ones within their noise (the per-pattern render's own, from two seeds)
+    from catadioptric.simulator.files.exr import read_series as rs
+    pp = []
+    for seed in ("1", "2"):
+        r = run_cli("render", "--patterns", w, "--method", "per-pattern", "--spp", "16",
+                    "--seed", seed, "--out", tmp_path / f"p{seed}.exr", *common)
+        assert r.returncode == 0, r.stderr
+        meta = rs(tmp_path / f"p{seed}.exr")[3]
+        assert meta["method"] == "per-pattern"
+        assert meta["camera_model"]["rendered_as"].startswith("each capture's projector")
+        assert (meta["projector_model"]["bits"], meta["projector_model"]["gamma"]) == (8, 2.2)
+        pp.append(rs(tmp_path / f"p{seed}.exr")[0].astype(float))
+    one = rs(tmp_path / "a.exr")[0].astype(float)
+    lab = rs(tmp_path / "a.exr")[2] >= 0
+    # the class-pooled means over the scored pixels: within 4× the two seeds' difference
+    # (≈ 2.8 standard errors of each seed's mean, the noise estimate of the two renders)
+    # plus 5 % for what the estimators do differently (the projector raster's partial cells
+    # at the caps' edges, quantised by the 8-bit projector, against cap-exact weights)
+    for j in range(one.shape[0]):
+        a, b, o = (x[j][lab].mean() for x in (pp[0], pp[1], one))
+        assert abs(0.5 * (a + b) - o) < 0.05 * o + 4 * abs(a - b), (j, a, b, o)
+    r = run_cli("inspect", "--weights", w, "--captures", tmp_path / "p1.exr", "--out",
+                tmp_path / "insp", "--quiet")
+    assert r.returncode == 0, r.stderr
     r = run_cli("inspect", "--weights", w, "--captures", tmp_path / "b.exr", "--out",
                 tmp_path / "ins")
     assert r.returncode == 2 and "another capture model" in r.stderr
