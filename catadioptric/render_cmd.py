@@ -159,6 +159,11 @@ def cmd_render(args) -> int:
     out = check_output_file(args.out, suffix=".exr", what="--out")
     remove_stale_temps(out)  # what a killed earlier run of this output left
     cfg = scene_config(args)
+    rn = getattr(args, "read_noise", None)
+    if rn is not None and 0 < rn < 0.1 and not args.quiet:
+        # the flag was in units of signal 1 before it was in e⁻, as everywhere
+        print(f"note: --read-noise {rn:g} is in e⁻ RMS per frame (below any sensor's); "
+              "a value in units of signal 1 is that × the full well", file=sys.stderr)
     images_requested = (cfg.basis.m if args.patterns.startswith("basis:") else None)
     check_request(cfg, images=images_requested or 8, spp=cfg.render.spp,
                   one_pass=args.patterns.startswith("basis:"), force=args.force,
