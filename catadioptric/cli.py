@@ -156,6 +156,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a stability folder to include (default: out/stability if it exists)")
     rp.add_argument("--sweeps", default=None,
                     help="a folder of sweep folders to include (default: out/sweeps)")
+    rp.add_argument("--rerun-demo", action="store_true",
+                    help="with --scene: replace a demo in --out made with other settings "
+                         "by one of the scene at its own (without it, such a demo is refused)")
     _quiet(rp)
 
     r = sub.add_parser("render", help="render an illumination series into one OpenEXR file")
@@ -404,7 +407,8 @@ def _dispatch(args) -> int:
         from .report_cmd import ReportConfig, run_report
         run_report(args.out, scene=args.scene, cfg=ReportConfig(
             pca_max=args.pca_max, nmf_max=args.nmf_max, fs_max=args.fs_max),
-            stability=args.stability, sweeps=args.sweeps, quiet=args.quiet)
+            stability=args.stability, sweeps=args.sweeps, quiet=args.quiet,
+            rerun_demo=args.rerun_demo)
     elif args.command == "render":
         from .render_cmd import cmd_render
         return cmd_render(args)

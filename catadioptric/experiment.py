@@ -60,7 +60,7 @@ def budget_camera(cfg: ReportConfig):
                   adc_bits=12)
 
 
-def budget_study(X, y, uniform, settings, cfg: ReportConfig) -> dict:
+def budget_study(X, y, uniform, settings, cfg: ReportConfig, classes=None) -> dict:
     """Every method of ``cfg.budget_methods`` at each number of captures, one camera point,
     by the paper's protocol with capture noise (:func:`catadioptric.features.budget.
     budget_accuracy`; R_ref the 99th percentile of the uniform image), the evaluations in
@@ -78,8 +78,10 @@ def budget_study(X, y, uniform, settings, cfg: ReportConfig) -> dict:
         for k, m in tasks)
     out = {}
     for (k, m), r in zip(tasks, rows):
+        # recall by class name (``classes``: label → name), as every output keys it
+        rec = {(str(classes[int(c)]) if classes else str(c)): v for c, v in r["recall"].items()}
         out.setdefault(str(k), {})[m] = {**r, "kmeans": round(r["kmeans"], 4),
-                                         "linear": round(r["linear"], 4)}
+                                         "linear": round(r["linear"], 4), "recall": rec}
     designs = {str(k): PatternDesign(captures=k, full_well=sensor.full_well,
                                      read_noise=sensor.read_noise, adc_bits=sensor.adc_bits,
                                      budget=cfg.budget_t_fw, r_ref=r_ref,

@@ -1,8 +1,10 @@
 """``catadioptric report``: the paper's experiment in full (:mod:`.experiment`) on the
 demo's series, and a self-contained HTML report.
 
-Builds on the demo: it reuses ``DIR/series.npz`` and ``DIR/demo_summary.json`` when they were
-made from the same scene, else runs the demo first (:func:`catadioptric.demo_cmd.run_demo`).
+Builds on the demo: it reuses ``DIR/series.npz`` and ``DIR/demo_summary.json`` (any demo
+without ``--scene``; with it, a demo of that scene at its own settings), runs the demo first
+where there is none (:func:`catadioptric.demo_cmd.run_demo`), and refuses to replace a demo
+made with other settings unless ``--rerun-demo``.
 """
 from __future__ import annotations
 
@@ -21,27 +23,53 @@ from .report_html import relight_data, write_report
 from .workflow import DemoSettings, Timings, build_setup
 
 
-def load_demo(out: str, scene: str | None, *, quiet: bool):
-    """(summary, arrays) of the demo in ``out``; the demo is run first when there is none,
-    or when ``scene`` (a scene file) differs from the one it was made from."""
-    from .demo_cmd import run_demo
+def load_demo(out: str, scene: str | None, *, quiet: bool, rerun: bool = False):
+    """(summary, arrays) of the demo in ``out``; the demo is run first when there is none.
+    A demo there made from other settings than ``scene`` (a scene file) at its own is
+    refused in one line naming what differs, unless ``rerun`` (``--rerun-demo``): it is
+    the user's result, and ``report`` without ``--scene`` reports on it as it is."""
     from .configure import configure
+    from .demo_cmd import run_demo
     from .rung import resolve_rung
     path_npz = os.path.join(out, "series.npz")
     path_json = os.path.join(out, "demo_summary.json")
     wanted = None
     if scene is not None:  # on the rung the demo would render it (rung auto resolved)
         wanted = resolve_rung(configure(scene), quiet=True)[0]
-    if os.path.isfile(path_npz) and os.path.isfile(path_json):
+    if os.path.isfile(path_npz) and os.path.isfile(path_json) and not rerun:
         with open(path_json, encoding="utf-8") as f:
             summary = json.load(f)
-        if "scene_config" in summary and (wanted is None or
-                                          summary["scene_config"] == json.loads(
-                                              json.dumps(wanted.to_dict()))):
-            return summary, dict(np.load(path_npz))
+        if "scene_config" in summary:
+            if wanted is None:
+                return summary, dict(np.load(path_npz))
+            diff = config_differences(summary["scene_config"],
+                                      json.loads(json.dumps(wanted.to_dict())))
+            if not diff:
+                return summary, dict(np.load(path_npz))
+            from catadioptric.simulator.errors import InputError
+            raise InputError(
+                f"--out {out} holds a demo made with other settings than --scene {scene} at "
+                f"its own ({'; '.join(diff[:4])}{' …' if len(diff) > 4 else ''}): 'report "
+                f"--out {out}' without --scene reports on that demo; --rerun-demo replaces it")
     cfg = wanted if wanted is not None else configure(None)
     summary = run_demo(out, cfg, quiet=quiet)
     return json.loads(json.dumps(summary, default=outputs_default)), dict(np.load(path_npz))
+
+
+def config_differences(have: dict, want: dict) -> list[str]:
+    """What differs between two recorded scene configurations, key by key
+    (``[camera] resolution 48 → 96``), the object and the scene file."""
+    from .config import SECTIONS
+    out = []
+    for s in SECTIONS:
+        a, b = have.get(s) or {}, want.get(s) or {}
+        out += [f"[{s}] {k} {a.get(k)!r} → {b.get(k)!r}" for k in sorted(set(a) | set(b))
+                if a.get(k) != b.get(k)]
+    if have.get("object") != want.get("object"):
+        out.append("the object")
+    if have.get("scene_file") != want.get("scene_file"):
+        out.append(f"scene file {have.get('scene_file')} → {want.get('scene_file')}")
+    return out
 
 
 def outputs_default(x):
@@ -51,7 +79,7 @@ def outputs_default(x):
 
 def run_report(out: str, *, scene: str | None = None, cfg: ReportConfig = ReportConfig(),
                stability: str | None = None, sweeps: str | None = None,
-               quiet: bool = False) -> dict:
+               quiet: bool = False, rerun_demo: bool = False) -> dict:
     """The full experiment on the demo in ``out`` (run first when missing) and
     ``out/report.html``; ``stability`` and ``sweeps``: folders of ``catadioptric stability``
     and of sweeps (``<folder>/*/results.json``) whose results the report includes."""
@@ -59,7 +87,7 @@ def run_report(out: str, *, scene: str | None = None, cfg: ReportConfig = Report
     log = (lambda *a: None) if quiet else (lambda *a: print(*a, file=sys.stderr, flush=True))
     timings = Timings()
     with timings.stage("demo_or_reuse"):
-        summary, data = load_demo(out, scene, quiet=quiet)
+        summary, data = load_demo(out, scene, quiet=quiet, rerun=rerun_demo)
     settings = DemoSettings(**summary["settings"])
     setup = build_setup(SceneConfig.from_dict(summary["scene_config"],
                                               f"{out}/demo_summary.json"), rung=summary["rung"])
@@ -81,7 +109,7 @@ def run_report(out: str, *, scene: str | None = None, cfg: ReportConfig = Report
     with timings.stage("budget_study"):
         log(f"patterns designed at a photon budget (captures "
             f"{', '.join(map(str, cfg.budget_captures))}) …")
-        budget = budget_study(X, y, uniform, settings, cfg)
+        budget = budget_study(X, y, uniform, settings, cfg, classes=list(setup.classes))
     log(outputs.budget_table(budget, setup.classes))
     with timings.stage("second_object"):
         log("a second object of the same design …")

@@ -55,3 +55,21 @@ def test_a_claim_that_fails_by_less_than_the_noise_is_within_noise():
                "uniform": {"1": 0.901}}
         c1 = check_claims(acc, 1000, optical)[0]
         assert c1["verdict"] == verdict, (fda, c1)
+
+
+def test_report_refuses_a_demo_made_with_other_settings(tmp_path):
+    """`demo --res 16 … --out D` then `report --scene S --out D`: the report does not re-run
+    the demo at the scene's own settings over the user's (it did, silently): one line
+    naming what differs, nothing written; `report --out D` reports on that demo."""
+    from test_scenes import _two_plates
+    toml = _two_plates(tmp_path, res=32)
+    out = tmp_path / "d"
+    r = run_cli("demo", "--scene", toml, "--out", out, "--res", "16", "--spp", "8",
+                "--series-spp", "32", "--optical-spp", "16", "--m", "12", "--delta", "25",
+                "--rung", "distant", "--quiet")
+    assert r.returncode == 0, r.stderr
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    r = run_cli("report", "--scene", toml, "--out", out, "--quiet")
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "[camera] resolution 16 → 32" in r.stderr and "--rerun-demo" in r.stderr
+    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
