@@ -63,7 +63,7 @@ from sklearn.utils.validation import check_X_y
 from catadioptric.simulator.capture.budget import Sensor, frames_needed
 from catadioptric.simulator.errors import InputError
 
-from .linear import FDA, PCA, _fix_signs, _Linear
+from .linear import FDA, PCA, _fix_signs, _Linear, check_classes_of
 
 CLASS_WEIGHTS = ("size", "balanced")
 #: The most frames one capture may be split into (a budget that fills the well more often
@@ -159,10 +159,8 @@ def scatter(X, y, class_weight: str = "size"):
     mean row, weighted by class size (eq. 17 over n) or every class the same."""
     if class_weight not in CLASS_WEIGHTS:
         raise InputError(f"class_weight must be one of {CLASS_WEIGHTS}, got {class_weight!r}")
-    classes, yi = np.unique(y, return_inverse=True)
+    classes, yi = check_classes_of(y, "a design")
     c = classes.size
-    if c < 2:
-        raise InputError("a design needs at least two classes")
     means = np.stack([X[yi == k].mean(axis=0) for k in range(c)])
     counts = np.bincount(yi).astype(float)
     w = counts / counts.sum() if class_weight == "size" else np.full(c, 1.0 / c)
@@ -272,7 +270,7 @@ def design(X, y, *, captures: int, noise: CaptureNoise, signed: bool = False,
     M = combination(captures, signed)
     if captures > X.shape[1] and not signed:
         raise InputError(f"captures ({captures}) must be at most the m = {X.shape[1]} basis "
-                         "images")
+                         f"images (X has n_features = {X.shape[1]})")
     m, k = X.shape[1], captures
     rng = np.random.default_rng(seed)
 
@@ -399,6 +397,11 @@ class PatternDesign(_Linear):
         self.seed = seed
         self.restarts = restarts
 
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.required = True  # designed for the classes' labels
+        return tags
+
     def fit(self, X, y):
         from threadpoolctl import threadpool_limits
         X, y = check_X_y(X, y, dtype=np.float64)
@@ -438,9 +441,14 @@ class NoiseAwareFDA(_Linear):
         self.budget = budget
         self.r_ref = r_ref
 
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.required = True  # Fisher's discriminants of the classes' labels
+        return tags
+
     def fit(self, X, y):
         X, y = check_X_y(X, y, dtype=np.float64)
-        classes = np.unique(y)
+        classes = check_classes_of(y, "NoiseAwareFDA")[0]
         l = classes.size - 1 if self.n_components is None else self.n_components
         if not (isinstance(l, (int, np.integer)) and 1 <= l <= classes.size - 1):
             raise InputError(f"n_components must be in [1, c - 1 = {classes.size - 1}], got "

@@ -26,15 +26,30 @@ def _fix_signs(w: np.ndarray) -> np.ndarray:
     return w * s
 
 
+def check_features(est, X) -> np.ndarray:
+    """X (n × m) for ``transform`` of a fitted extractor: as many features (basis images) as
+    it was fitted on (``n_features_in_``), in scikit-learn's wording."""
+    check_is_fitted(est, "loadings_")
+    X = check_array(X, dtype=np.float64)
+    if X.shape[1] != est.n_features_in_:
+        raise InputError(f"X has {X.shape[1]} features, but {type(est).__name__} is expecting "
+                         f"{est.n_features_in_} features as input")
+    return X
+
+
+def check_classes_of(y, name: str) -> tuple:
+    """(classes, codes) of the labels a supervised extractor is fitted on: at least two
+    classes (one line otherwise, in scikit-learn's wording for a single one)."""
+    classes, codes = np.unique(y, return_inverse=True)
+    if classes.size < 2:
+        raise InputError(f"{name} needs at least two classes; got {classes.size} class")
+    return classes, codes
+
+
 class _Linear(TransformerMixin, BaseEstimator):
     def transform(self, X):
         """Scores G·W [same units as G], shape (n, l)."""
-        check_is_fitted(self, "loadings_")
-        X = check_array(X, dtype=np.float64)
-        if X.shape[1] != self.loadings_.shape[0]:
-            raise InputError(f"X has {X.shape[1]} features, the {type(self).__name__} was fitted "
-                             f"with {self.loadings_.shape[0]}")
-        return X @ self.loadings_
+        return check_features(self, X) @ self.loadings_
 
     @property
     def components_(self):
@@ -63,6 +78,11 @@ class FDA(_Linear):
     pooled within-class covariance of the scores is the identity, ``eigenvalues_`` (l,).
     """
 
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.required = True  # the classes' labels: a supervised projection
+        return tags
+
     def __init__(self, n_components: int | None = None, shrinkage: float = 1e-3,
                  class_weight: str = "size"):
         self.n_components = n_components
@@ -76,10 +96,8 @@ class FDA(_Linear):
         if self.class_weight not in ("size", "balanced"):
             raise InputError(f"class_weight must be 'size' or 'balanced', got "
                              f"{self.class_weight!r}")
-        self.classes_, yi = np.unique(y, return_inverse=True)
+        self.classes_, yi = check_classes_of(y, "FDA")
         c = self.classes_.size
-        if c < 2:
-            raise InputError("FDA needs at least two classes")
         l = c - 1 if self.n_components is None else self.n_components
         if not (isinstance(l, (int, np.integer)) and 1 <= l <= c - 1):
             raise InputError(f"n_components must be in [1, c - 1 = {c - 1}], got {l!r}")
@@ -150,11 +168,17 @@ class NMF(_Linear):
         self.max_iter = max_iter
         self.random_state = random_state
 
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.positive_only = True  # radiances: a factorisation into patterns ≥ 0
+        return tags
+
     def fit(self, X, y=None):
         from sklearn.decomposition import NMF as _SkNMF
         X = check_array(X, dtype=np.float64)
         if np.any(X < 0):
-            raise InputError("NMF needs a non-negative illumination series")
+            raise InputError("Negative values in data passed to NMF: it needs a non-negative "
+                             "illumination series")
         n, m = X.shape
         l = self.n_components
         if not (isinstance(l, (int, np.integer)) and 1 <= l <= m):

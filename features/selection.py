@@ -13,11 +13,15 @@ from __future__ import annotations
 
 import numpy as np
 from sklearn.base import BaseEstimator, TransformerMixin
-from sklearn.utils.validation import check_array, check_is_fitted, check_X_y
+from sklearn.utils.validation import check_X_y
 
 from catadioptric.simulator.errors import InputError
 
 from .evaluation import match_clusters
+from .linear import check_classes_of, check_features
+
+#: Basis images selected where ``n_features`` is not given (at most m): the report's curve.
+DEFAULT_FEATURES = 50
 
 
 def _lloyd(X, k, rng, iters=50):
@@ -53,23 +57,31 @@ def _kmeans_accuracy(X, y, k, seed):
 class ForwardSelection(TransformerMixin, BaseEstimator):
     """Greedy forward selection of basis images by k-means accuracy.
 
+    ``n_features``: the images to select (None: :data:`DEFAULT_FEATURES`, at most all m).
     Fitted attributes: ``selected_`` (indices in selection order), ``scores_`` (criterion after
     each step), ``loadings_`` (m × l indicator matrix, so ``transform(G) = G·W`` like the other
     extractors).
     """
 
-    def __init__(self, n_features: int = 50, max_pixels: int = 1000, random_state: int = 0):
+    def __init__(self, n_features: int | None = None, max_pixels: int = 1000,
+                 random_state: int = 0):
         self.n_features = n_features
         self.max_pixels = max_pixels
         self.random_state = random_state
 
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.required = True  # selected by the accuracy on the labels
+        return tags
+
     def fit(self, X, y):
         X, y = check_X_y(X, y, dtype=np.float64)
         n, m = X.shape
-        l = self.n_features
+        l = min(DEFAULT_FEATURES, m) if self.n_features is None else self.n_features
         if not (isinstance(l, (int, np.integer)) and 1 <= l <= m):
-            raise InputError(f"n_features must be in [1, {m}], got {l!r}")
-        classes, yi = np.unique(y, return_inverse=True)
+            raise InputError(f"n_features must be in [1, m], got {l!r}: X has n_features = "
+                             f"{m}, {m} feature(s)")
+        classes, yi = check_classes_of(y, "ForwardSelection")
         k = classes.size
         rng = np.random.default_rng(self.random_state)
         if n > self.max_pixels:  # stratified subsample
@@ -98,6 +110,4 @@ class ForwardSelection(TransformerMixin, BaseEstimator):
         return self
 
     def transform(self, X):
-        check_is_fitted(self, "loadings_")
-        X = check_array(X, dtype=np.float64)
-        return X[:, self.selected_]
+        return check_features(self, X)[:, self.selected_]
