@@ -73,3 +73,21 @@ def test_report_refuses_a_demo_made_with_other_settings(tmp_path):
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert "[camera] resolution 16 → 32" in r.stderr and "--rerun-demo" in r.stderr
     assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
+
+
+def test_the_readme_python_example_runs_as_written(capsys):
+    """The README's Python example (scene file → series → FDA → patterns rendered through
+    the scene's rung → optical scores), executed as it stands in the README, from the
+    repository: one score image per discriminant, at the example's 32² px."""
+    text = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
+    code = re.search(r"<!-- python:begin -->\s*```python\n(.*?)```", text, re.S).group(1)
+    assert len(code.strip().splitlines()) <= 20
+    cwd = os.getcwd()
+    try:
+        os.chdir(ROOT)
+        env = {}
+        exec(compile(code, "README.md", "exec"), env)
+    finally:
+        os.chdir(cwd)
+    assert env["scores"].shape == (1, 32, 32)  # two paints: one discriminant
+    assert np.isfinite(env["scores"]).all() and env["fda"].eigenvalues_[0] > 0
