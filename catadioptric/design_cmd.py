@@ -13,7 +13,8 @@ import numpy as np
 from catadioptric.simulator.errors import InputError
 
 from .capture_settings import capture_camera, capture_projector
-from .outputs import table, versions
+from .inspection import captured_by_a_camera, series_render
+from .outputs import named_recall, table, versions
 from .paths import check_output_file
 
 
@@ -169,7 +170,7 @@ def optical_check_wanted(args, meta) -> bool:
     cam = meta.get("camera_model") or {}
     if meta.get("method") != "one-pass":
         problem = f"the series was rendered {meta.get('method')!r}, not in one pass"
-    elif any(cam.get(k) for k in ("full_well", "read_noise_e", "bit_depth", "hdr_exposures")):
+    elif captured_by_a_camera(meta):
         problem = "the series was captured by a noisy camera"
     elif "scene_config" not in meta or "rung" not in meta:
         problem = "the series records no scene"
@@ -221,18 +222,6 @@ def optical_check_of(path: str, meta: dict, info: dict, *, evaluation, seed: int
                                            "seed": int(meta.get("seed", 0)) + SECOND_SEED},
                     "captures": desc}
     return r
-
-
-def series_render(meta: dict) -> dict:
-    """How the series was rendered (rung, method, samples per pixel, seed): ``render``
-    renders the captures of these weights with more samples than the series had
-    (:data:`catadioptric.render_cmd.CAPTURE_SPP_FACTOR`)."""
-    return {k: meta.get(k) for k in ("rung", "method", "spp", "seed")}
-
-
-def named_recall(recall: dict, classes) -> dict:
-    """Per-class recall keyed by class name (the series' classes) instead of label."""
-    return {(str(classes[int(k)]) if classes else str(k)): v for k, v in recall.items()}
 
 
 def design_table(evaluation: dict, classes, captures: int) -> str:

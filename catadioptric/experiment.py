@@ -33,7 +33,7 @@ from catadioptric.features.optical import optical_scores, pattern_pairs
 from catadioptric.features.selection import ForwardSelection
 from catadioptric.simulator.optics.patterns import uniform_pattern
 
-from .outputs import se
+from .outputs import named_recall, se
 from .renderers import Renderers
 from .workflow import build_setup, image_counts
 
@@ -78,10 +78,10 @@ def budget_study(X, y, uniform, settings, cfg: ReportConfig, classes=None) -> di
         for k, m in tasks)
     out = {}
     for (k, m), r in zip(tasks, rows):
-        # recall by class name (``classes``: label → name), as every output keys it
-        rec = {(str(classes[int(c)]) if classes else str(c)): v for c, v in r["recall"].items()}
+        # recall by class name, as every output keys it
         out.setdefault(str(k), {})[m] = {**r, "kmeans": round(r["kmeans"], 4),
-                                         "linear": round(r["linear"], 4), "recall": rec}
+                                         "linear": round(r["linear"], 4),
+                                         "recall": named_recall(r["recall"], classes)}
     designs = {str(k): PatternDesign(captures=k, full_well=sensor.full_well,
                                      read_noise=sensor.read_noise, adc_bits=sensor.adc_bits,
                                      budget=cfg.budget_t_fw, r_ref=r_ref,

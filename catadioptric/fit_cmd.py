@@ -11,6 +11,7 @@ import numpy as np
 
 from catadioptric.simulator.errors import InputError
 
+from .inspection import series_render
 from .outputs import fit_lines, versions
 from .paths import check_output_file
 
@@ -69,8 +70,7 @@ def cmd_fit(args) -> int:
                                                  classes=classes, seed=args.seed)
     write_json(out, {"method": args.method, "components": int(W.shape[0]), **info,
                      "m": m, "basis": basis, "series": os.path.abspath(args.series),
-                     "series_render": {k: meta.get(k) for k in ("rung", "method", "spp",
-                                                                "seed")},
+                     "series_render": series_render(meta),
                      "evaluation": report, "parameters": est.get_params(),
                      "seed": args.seed, "versions": versions()})
     if not args.quiet:

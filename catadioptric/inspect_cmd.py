@@ -56,7 +56,7 @@ def cmd_inspect(args) -> int:
     from catadioptric.simulator.files.exr import read_series
     from catadioptric.simulator.optics.patterns import BasisPatterns
 
-    from .inspection import image_features, series_features
+    from .inspection import captured_by_a_camera, image_features, series_features
     from .pattern_files import read_weights
     out = check_output_dir(args.out, what="--out")
     w, extra = read_weights(args.weights, what="--weights")
@@ -79,8 +79,7 @@ def cmd_inspect(args) -> int:
         if (meta.get("patterns") or {}).get("kind") != "basis":
             raise InputError(f"--series {source}: not a basis series (render it with "
                              "--patterns basis:N)")
-        cam = meta.get("camera_model") or {}
-        if any(cam.get(k) for k in ("full_well", "read_noise_e", "bit_depth", "hdr_exposures")):
+        if captured_by_a_camera(meta):
             raise InputError(f"--series {source} was captured by a noisy camera: inspect "
                              "simulates the weights' captures from an ideal basis series")
         G = images.reshape(len(names), -1).T.astype(np.float64)
@@ -127,6 +126,7 @@ def check_same_basis(weights: str, basis: dict | None, meta: dict, source: str) 
 def check_rendered_from(weights: str, w, extra: dict, rinfo: dict, meta: dict,
                         source: str) -> None:
     """Captures must be those of these weights, under their capture model."""
+    from .inspection import captured_by_a_camera
     rows = rinfo.get("rows") if rinfo.get("kind") == "weights" else None
     if not rows:
         raise InputError(f"--captures {source}: not rendered from a weights file (render "
@@ -146,7 +146,7 @@ def check_rendered_from(weights: str, w, extra: dict, rinfo: dict, meta: dict,
             raise InputError(f"--captures {source} was captured under another capture model "
                              f"than {weights} records ({why}); render it again from "
                              f"{weights} without those flags")
-    elif any(used.get(k) for k in ("full_well", "read_noise_e", "bit_depth")):
+    elif captured_by_a_camera(meta):
         raise InputError(f"--captures {source} was captured by a noisy camera, and {weights} "
                          "records no capture model for it")
 

@@ -15,10 +15,28 @@ import numpy as np
 
 from catadioptric.simulator.errors import InputError
 
-from .pattern_files import capture_plan, replay_capture_model, row_captures
+from .pattern_files import capture_plan, combination_of, replay_capture_model, row_captures
 
 #: The noise stream of simulated captures: ``default_rng([seed, NOISE_STREAM])``.
 NOISE_STREAM = 0xD351
+
+
+#: The recorded camera settings that make a render's images captures rather than radiance.
+CAMERA_NOISE_KEYS = ("full_well", "read_noise_e", "bit_depth", "hdr_exposures")
+
+
+def captured_by_a_camera(meta: dict) -> bool:
+    """Whether a series file's images went through a non-ideal camera (its recorded
+    ``camera_model``): not the radiance a capture model can capture again."""
+    cam = meta.get("camera_model") or {}
+    return any(cam.get(k) for k in CAMERA_NOISE_KEYS)
+
+
+def series_render(meta: dict) -> dict:
+    """How a series was rendered (rung, method, samples per pixel, seed), as ``design`` and
+    ``fit`` record it: ``render`` renders the captures of their weights with more samples
+    than the series had (:data:`catadioptric.render_cmd.CAPTURE_SPP_FACTOR`)."""
+    return {k: meta.get(k) for k in ("rung", "method", "spp", "seed")}
 
 
 def file_plan(info: dict, basis):
@@ -37,14 +55,8 @@ def file_plan(info: dict, basis):
                          f"{w.shape[0]} rows of weights")
     rows = row_captures(w, names, basis, scale_rows=info.get("scale_rows", True))
     P, M, parts = capture_plan(rows)
-    comb = info.get("combination")
-    if comb is not None:
-        C = np.asarray(comb, dtype=float)
-        if C.ndim != 2 or C.shape[0] != M.shape[1]:
-            raise InputError(f"'combination' of shape {C.shape} does not combine the "
-                             f"{M.shape[1]} row(s) of the weights")
-        M = M @ C
-    return P, M, parts
+    C = combination_of(info, M.shape[1])
+    return P, (M if C is None else M @ C), parts
 
 
 def simulate_captures(X, P, names, cameras, projector, *, seed: int) -> np.ndarray:
@@ -142,13 +154,9 @@ def image_features(images, channel_names, info: dict) -> tuple[np.ndarray, list[
                 s = s + sign * scale * np.asarray(by_name[part], np.float64)
         scores.append(s)
     S = np.stack(scores)
-    comb = info.get("combination")
-    if comb is None:
+    C = combination_of(info, S.shape[0])
+    if C is None:
         return S, [r["name"] for r in rows]
-    C = np.asarray(comb, dtype=float)
-    if C.ndim != 2 or C.shape[0] != S.shape[0]:
-        raise InputError(f"'combination' of shape {C.shape} does not combine the "
-                         f"{S.shape[0]} captured row(s)")
     F = np.tensordot(C.T, S, axes=1)
     return F, [f"feature_{i + 1}" for i in range(F.shape[0])]
 
@@ -183,7 +191,7 @@ def check_classes(info: dict, classes, labels) -> None:
                          f"for ({sorted(known)})")
 
 
-__all__ = ["file_plan", "simulate_captures", "series_features", "recorded_classifier",
+__all__ = ["captured_by_a_camera", "series_render", "file_plan", "simulate_captures", "series_features", "recorded_classifier",
            "design_weights",
            "image_features",
            "classify", "check_classes", "NOISE_STREAM"]

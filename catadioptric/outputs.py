@@ -86,6 +86,12 @@ def fit_lines(report, names) -> str:
     return "\n".join(lines)
 
 
+def named_recall(recall: dict, classes) -> dict:
+    """Per-class recall keyed by class name (``classes``: label → name; None: the label as
+    a string) instead of label."""
+    return {(str(classes[int(k)]) if classes else str(k)): v for k, v in recall.items()}
+
+
 def budget_rows(study: dict, classes, pixels: int | None = None) -> list[list[str]]:
     """Rows (captures allowed, method, captured, k-means, linear, recall per class) of a
     budget study (:func:`catadioptric.experiment.budget_study`; ``{"accuracy": {k: {method:

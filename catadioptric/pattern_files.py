@@ -172,22 +172,27 @@ def parse_patterns(spec: str, basis):
     return patterns, info
 
 
-def check_combination(info: dict) -> None:
-    """A weights file's ``combination`` (rows × features, the features from the rows'
-    scores) must have one row per weights row and finite entries: one line otherwise."""
+def combination_of(info: dict, rows: int):
+    """A weights file's ``combination`` (rows × features: the features from the rows'
+    scores) as an array, None where it has none; one line unless it has one row per
+    weights row (``rows``) and finite entries."""
     comb = info.get("combination")
     if comb is None:
-        return
+        return None
+    where = info.get("file", "weights file")
     try:
         C = np.asarray(comb, dtype=float)
     except (ValueError, TypeError):
-        raise InputError(f"{info.get('file', 'weights file')}: 'combination' is not a table "
-                         "of numbers") from None
-    rows = len(info.get("rows") or [])
+        raise InputError(f"{where}: 'combination' is not a table of numbers") from None
     if C.ndim != 2 or C.shape[0] != rows or C.shape[1] < 1 or not np.all(np.isfinite(C)):
-        raise InputError(f"{info.get('file', 'weights file')}: 'combination' of shape "
-                         f"{C.shape} does not combine its {rows} row(s) (expected "
-                         f"({rows}, l), finite)")
+        raise InputError(f"{where}: 'combination' of shape {C.shape} does not combine its "
+                         f"{rows} row(s) (expected ({rows}, l), finite)")
+    return C
+
+
+def check_combination(info: dict) -> None:
+    """:func:`combination_of` a rendered weights file's rows, for the error alone."""
+    combination_of(info, len(info.get("rows") or []))
 
 
 # ---------------------------------------------------------------------------------------
@@ -303,5 +308,6 @@ def replay_capture_model(info: dict, parts: list[str], overrides: dict):
 
 
 __all__ = ["read_weights", "parse_patterns", "row_captures", "capture_plan",
-           "capture_model_record", "check_combination", "replay_capture_model",
+           "capture_model_record", "check_combination", "combination_of",
+           "replay_capture_model",
            "REPLAY_FLAGS"]
