@@ -34,11 +34,13 @@ def render_scene(name: str, out: str, *, delta: float | None, log) -> dict:
     if os.path.exists(path):
         d = np.load(path, allow_pickle=False)
         return {k: d[k] for k in d.files}
-    from catadioptric.configure import configure
-    from catadioptric.rung import resolve_rung
+    from catadioptric.pipeline.request import configure
+    from catadioptric.pipeline.rung import resolve_rung
     from catadioptric.simulator.files.io import write_npz
     from catadioptric.simulator.optics.patterns import uniform_pattern
-    from catadioptric.workflow import DemoSettings, Renderers, build_setup
+    from catadioptric.pipeline.series import DemoSettings
+    from catadioptric.pipeline.renderers import Renderers
+    from catadioptric.pipeline.setup import build_setup
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     cfg = configure(os.path.join(root, "scenes", "suite", f"{name}.toml"), delta=delta)
     cfg, choice = resolve_rung(cfg, quiet=True)

@@ -142,7 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--delta", type=_finite(0, open_lo=True), default=None,
                    help="cap diameter δ [deg]")
     d.add_argument("--force", action="store_true",
-                   help="run even above the size limits (catadioptric.config.LIMITS)")
+                   help="run even above the size limits (catadioptric.pipeline.settings.LIMITS)")
     _quiet(d)
 
     rp = sub.add_parser("report", help="the paper's experiment in full + report.html "
@@ -180,7 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "against the device accepted (default: [render] rung_error, 0.05)")
     r.add_argument("--rung-table", default=None,
                    help="--rung auto: the error table of `catadioptric stability` (default: "
-                        "the one shipped, catadioptric/data/rung_errors.json)")
+                        "the one shipped, catadioptric/pipeline/data/rung_errors.json)")
     r.add_argument("--method", default="auto",
                    choices=["auto", "one-pass", "per-pattern", "light-tracer"],
                    help="auto: one pass for a basis series, else per pattern (camera side on "
@@ -198,7 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="one pass: rows per resumable part (default: ≈ 4 M camera samples); "
                         "the image does not depend on it")
     r.add_argument("--force", action="store_true",
-                   help="render even above the size limits (see catadioptric.config.LIMITS)")
+                   help="render even above the size limits (see catadioptric.pipeline.settings.LIMITS)")
     _quiet(r)
     cam = r.add_argument_group("camera and projector models (override [camera]/[projector])")
     cam.add_argument("--exposure", type=_finite(0, open_lo=True),
@@ -328,7 +328,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     st = sub.add_parser("stability", help="where each method fails: stability maps a–g at a "
                                           "fixed photon budget")
-    from .stability_cmd import add_arguments
+    from catadioptric.stability.stability_cmd import add_arguments
     add_arguments(st)
 
     sw = sub.add_parser("sweep", help="a design-space sweep on Ray (grid, random or Bayesian "
@@ -368,7 +368,7 @@ def _report_interrupt(e: BaseException) -> int:
     status 128 + the signal number (130 for Ctrl-C, 143 for SIGTERM)."""
     import signal
 
-    from .progress import Terminated, interrupt_signal, saved_for_resume
+    from catadioptric.output.progress import Terminated, interrupt_signal, saved_for_resume
     sig = interrupt_signal() or (signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT)
     name = signal.Signals(sig).name
     saved = saved_for_resume()
@@ -382,65 +382,43 @@ def _report_interrupt(e: BaseException) -> int:
 
 def _dispatch(args) -> int:
     if args.command == "demo":
-        from .demo_cmd import run_demo
-        from .paths import check_output_dir
-        from .configure import check_request, configure
-        from .rung import resolve_rung
-        from .workflow import DemoSettings
-        check_output_dir(args.out, what="--out")
-        cfg = configure(args.scene, res=args.res, delta=args.delta, rung=args.rung,
-                        patterns=f"basis:{args.m}" if args.m else "")
-        flags = dict(spp=args.spp, series_spp=args.series_spp, optical_spp=args.optical_spp)
-        settings = DemoSettings.from_scene(cfg, seed=args.seed, **flags)
-        sources = DemoSettings.sources(cfg, **flags)
-        check_request(cfg, images=cfg.basis.m, spp=settings.series_spp, one_pass=True,
-                      force=args.force, quiet=args.quiet)
-        cfg, rung_choice = resolve_rung(cfg, quiet=args.quiet)
-        run_demo(args.out, cfg, settings, quiet=args.quiet, sources=sources,
-                 rung_choice=rung_choice)
+        from catadioptric.demo.demo_cmd import cmd_demo
+        return cmd_demo(args)
     elif args.command == "report":
-        from .config import load_scene_config
-        from .paths import check_output_dir
-        check_output_dir(args.out, what="--out")
-        if args.scene is not None:
-            load_scene_config(args.scene)  # a bad scene file before the heavy imports
-        from .report_cmd import ReportConfig, run_report
-        run_report(args.out, scene=args.scene, cfg=ReportConfig(
-            pca_max=args.pca_max, nmf_max=args.nmf_max, fs_max=args.fs_max),
-            stability=args.stability, sweeps=args.sweeps, quiet=args.quiet,
-            rerun_demo=args.rerun_demo)
+        from catadioptric.demo.report_cmd import cmd_report
+        return cmd_report(args)
     elif args.command == "render":
-        from .render_cmd import cmd_render
+        from catadioptric.render.render_cmd import cmd_render
         return cmd_render(args)
     elif args.command == "validate-geometry":
-        from .geometry_cmd import cmd_validate_geometry
+        from catadioptric.device.geometry_cmd import cmd_validate_geometry
         return cmd_validate_geometry(args)
     elif args.command == "export":
-        from .render_cmd import cmd_export
+        from catadioptric.render.render_cmd import cmd_export
         return cmd_export(args)
     elif args.command == "info":
-        from .render_cmd import cmd_info
+        from catadioptric.render.render_cmd import cmd_info
         return cmd_info(args)
     elif args.command == "fit":
-        from .fit_cmd import cmd_fit
+        from catadioptric.fit.fit_cmd import cmd_fit
         return cmd_fit(args)
     elif args.command == "design":
-        from .design_cmd import cmd_design
+        from catadioptric.design.design_cmd import cmd_design
         return cmd_design(args)
     elif args.command == "score":
-        from .inspect_cmd import cmd_score
+        from catadioptric.fit.score_cmd import cmd_score
         return cmd_score(args)
     elif args.command == "inspect":
-        from .inspect_cmd import cmd_inspect
+        from catadioptric.design.inspect_cmd import cmd_inspect
         return cmd_inspect(args)
     elif args.command == "stability":
-        from .stability_cmd import cmd_stability
+        from catadioptric.stability.stability_cmd import cmd_stability
         return cmd_stability(args)
     elif args.command == "sweep":
-        from .sweep_cmd import cmd_sweep
+        from catadioptric.sweep.sweep_cmd import cmd_sweep
         return cmd_sweep(args)
     elif args.command == "mitsuba":
-        from .render_cmd import cmd_mitsuba
+        from catadioptric.render.render_cmd import cmd_mitsuba
         return cmd_mitsuba(args)
     return 0
 
@@ -449,7 +427,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     if args.variant:
         os.environ["CATADIOPTRIC_VARIANT"] = args.variant  # read by catadioptric.simulator.runtime
-    from .progress import interruptible
+    from catadioptric.output.progress import interruptible
     try:
         with interruptible():
             return _dispatch(args)

@@ -330,7 +330,7 @@ class GerberBoard:
         return out
 
     def mitsuba_shapes(self) -> dict:
-        from . import mitsuba_mesh
+        from .mesh import mitsuba_mesh
         bsdfs = self.bsdfs()
         return {f"gerber_{r}": mitsuba_mesh(f"gerber_{r}", m.vertices, m.faces, bsdfs[r],
                                             uv=self._uv(m))

@@ -209,7 +209,7 @@ class MeshObjects:
         return out
 
     def mitsuba_shapes(self) -> dict:
-        from . import mitsuba_mesh
+        from .mesh import mitsuba_mesh
         return {o["name"]: mitsuba_mesh(
             o["name"], mesh.vertices, mesh.faces, bsdf,
             uv=self._uv(mesh, o["brush_direction_deg"]),

@@ -311,7 +311,7 @@ class PCB:
 
         Texture coordinates are the planar map u = (x + s/2)/s, v = (y + s/2)/s.
         """
-        from . import mitsuba_mesh
+        from .mesh import mitsuba_mesh
         bsdfs = self.bsdfs()
         s = self.params.size_mm
         out = {}

@@ -97,7 +97,7 @@ def run_cli(*args) -> subprocess.CompletedProcess:
     if os.environ.get("CATADIOPTRIC_TESTS_SUBPROCESS") == "1":
         return run_subprocess(*argv)
     _refuse_stateful(argv)
-    from catadioptric import progress
+    from catadioptric.output import progress
     from catadioptric.cli import main
     out, err = io.StringIO(), io.StringIO()
     cwd, environ, sys_argv = os.getcwd(), dict(os.environ), list(sys.argv)

@@ -353,7 +353,7 @@ def test_info_on_a_series_without_channels(tmp_path):
 
 def test_a_bug_shows_its_traceback(monkeypatch, capsys):
     """Unexpected exceptions are not disguised as input errors."""
-    import catadioptric.render_cmd as sc
+    import catadioptric.render.render_cmd as sc
     monkeypatch.setattr(sc, "cmd_info", lambda args: 1 / 0)
     assert main(["info", "x.exr"]) == 1
     err = capsys.readouterr().err

@@ -105,7 +105,7 @@ def test_claims_with_two_classes_are_checked_at_fdas_own_image_count():
     """With c = 2 classes FDA has one discriminant (2 images): the paper's "FDA with 4
     images is best" is checked at 2 images, not failed for want of a 4-image entry; the
     margin is tested against 2 SE of the difference (binomial SE at n pixels)."""
-    from catadioptric.experiment import check_claims
+    from catadioptric.demo.studies import check_claims
     ok = {"passed": True, "relative_rms": 0.01, "bound": 0.02}
     acc = {"uniform": {"1": 0.53}, "fda": {"2": 0.97}, "pca": {"1": 0.53, "3": 0.531}}
     c1 = check_claims(acc, 8000, {"fda_1": ok})[0]

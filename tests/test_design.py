@@ -313,7 +313,7 @@ def test_a_dark_capture_a_small_class_and_non_finite_values_are_refused():
     """Classes that differ in brightness only: the ± design leaves its − capture dark (the
     criterion gains nothing from it), which no projector can show — the command says so in
     one line. A class with fewer pixels than folds, and non-finite values, are refused."""
-    from catadioptric.design_cmd import check_no_dark
+    from catadioptric.design.design_cmd import check_no_dark
     rng = np.random.default_rng(0)
     n = 2000
     y = np.arange(n) % 2

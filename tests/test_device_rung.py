@@ -21,12 +21,7 @@ from catadioptric.simulator.optics.patterns import BasisPatterns, Pattern, basis
 from catadioptric.simulator.rendering.render import OnePassRenderer, Renderer
 from catadioptric.simulator.runtime import mi
 from catadioptric.simulator.rendering.scene import DeviceScene
-from catadioptric.device_checks import (
-    calibration_check,
-    lit_side,
-    probe_shapes,
-    trace_projector_rays,
-)
+from catadioptric.device.checks import calibration_check, lit_side, probe_shapes, trace_projector_rays
 
 GEOM = DeviceGeometry()
 OPTICS = DeviceOptics()

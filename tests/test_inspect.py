@@ -1,5 +1,5 @@
-"""A weights file applied as an inspection line applies it (catadioptric.inspection, the
-capture model recorded and replayed in catadioptric.pattern_files, the recorded
+"""A weights file applied as an inspection line applies it (catadioptric.pipeline.inspection, the
+capture model recorded and replayed in catadioptric.pipeline.pattern_files, the recorded
 classifiers of features.evaluation), against independent oracles: the scikit-learn
 objects the classifiers were recorded from, the design estimator's own ``transform``,
 direct linear algebra on the weights, the closed forms of the projector's levels, of the
@@ -18,16 +18,8 @@ from catadioptric.features.evaluation import (
     record_classifiers,
     recorded_predict,
 )
-from catadioptric.inspection import (
-    check_classes,
-    classify,
-    file_plan,
-    image_features,
-    recorded_classifier,
-    series_features,
-    simulate_captures,
-)
-from catadioptric.pattern_files import capture_model_record, replay_capture_model
+from catadioptric.pipeline.inspection import check_classes, classify, file_plan, image_features, recorded_classifier, series_features, simulate_captures
+from catadioptric.pipeline.pattern_files import capture_model_record, replay_capture_model
 from catadioptric.simulator.capture.budget import Sensor, capture, frames_needed
 from catadioptric.simulator.capture.camera import CameraModel, ProjectorModel
 from catadioptric.simulator.errors import InputError
@@ -231,7 +223,7 @@ def test_read_noise_needs_a_full_well():
 
 
 def test_scene_file_old_read_noise_key_is_refused(tmp_path):
-    from catadioptric.config import load_scene_config
+    from catadioptric.pipeline.settings import load_scene_config
     old = tmp_path / "old.toml"
     old.write_text("[camera]\nread_noise = 0.001\n")
     with pytest.raises(InputError, match="read_noise_e"):
@@ -554,7 +546,7 @@ def test_a_designed_row_brighter_than_the_projector_where_caps_overlap_is_scaled
     output there is shown scaled down to it (max_radiance, evaluated by the basis), its
     coefficient that scale, so that coefficient × capture is still the row's image; a row
     within the range is shown as it is."""
-    from catadioptric.pattern_files import row_captures
+    from catadioptric.pipeline.pattern_files import row_captures
     b = BasisPatterns.regular(DeviceGeometry(), m=12, delta_deg=40.0)
     assert b.overlapping
     bright, dim = np.full(12, 0.9), np.full(12, 0.2) * (np.arange(12) % 2)
@@ -574,7 +566,7 @@ def test_a_scene_recorded_with_the_old_read_noise_is_read_in_electrons():
     signal 1: rebuilding its scene (design --check-optical, report) reads it as
     read_noise_e = read_noise × full_well, what it meant; a scene file's old key is still
     refused."""
-    from catadioptric.config import SceneConfig, load_scene_config
+    from catadioptric.pipeline.settings import SceneConfig, load_scene_config
     d = load_scene_config(None).to_dict()
     d["camera"] = {k: v for k, v in d["camera"].items() if k not in ("read_noise_e",
                                                                       "frames")}
@@ -593,7 +585,7 @@ def test_captures_of_another_budget_differ_from_the_weights_capture_model(modell
     """Two weights files of the same patterns at other budgets (fit --budget 10 and 60 give
     the same FDA weights): a render replaying one is not the other's capture model, and
     inspect names what differs."""
-    from catadioptric.inspect_cmd import differences
+    from catadioptric.design.inspect_cmd import differences
     est, info, record, r_ref = modelled
     names = file_plan(info, basis)[2]
     used = replay_capture_model(info, names, {})[2]

@@ -3,7 +3,7 @@ data flows one way — ``simulator`` → ``scenes`` → ``features`` → the app
 (``catadioptric``) — so no module imports one of a higher layer, and no two modules import
 each other, directly or through others (a package's ``__init__`` re-exporting its modules
 is not a cycle). The renderer factory is one: every command's renders come from
-``catadioptric.renderers.make_renderer``."""
+``catadioptric.pipeline.renderers.make_renderer``."""
 import ast
 import os
 
@@ -50,8 +50,10 @@ def _imports(name: str) -> set:
                 base = base.rsplit(".", 1)[0]
             mod = (base + ("." + node.module if node.module else "")) if node.level \
                 else node.module
-            found.add(mod)
-            found.update(f"{mod}.{a.name}" for a in node.names)
+            subs = {f"{mod}.{a.name}" for a in node.names}
+            found.update(subs)
+            if not subs <= set(MODULES):  # `from pkg import module` uses the module only
+                found.add(mod)
     return {m for m in found if m in MODULES and m != name}
 
 
@@ -66,9 +68,11 @@ def _layer(name: str) -> int:
 
 def test_the_scan_sees_the_packages():
     """The oracle for the scan itself: modules known to import each other are found."""
-    assert "catadioptric.workflow" in GRAPH["catadioptric.demo_cmd"]
-    assert "catadioptric.simulator.rendering.render" in GRAPH["catadioptric.renderers"]
+    assert "catadioptric.pipeline.setup" in GRAPH["catadioptric.demo.study"]
+    assert "catadioptric.simulator.rendering.render" in GRAPH["catadioptric.pipeline.renderers"]
     assert "catadioptric.simulator.optics.geometry" in GRAPH["catadioptric.simulator.optics.device"]
+    assert "catadioptric.fit.score_cmd" in GRAPH["catadioptric.cli"]  # inside a function
+    assert "catadioptric.sweep.engine" in GRAPH["catadioptric.sweep"]  # an __init__
     assert len(MODULES) > 60
     assert _layer("catadioptric.simulator.rendering.render") == 0 and _layer("catadioptric.cli") == 3
 
@@ -79,8 +83,7 @@ def test_no_module_imports_a_higher_layer():
 
 
 def test_no_import_cycles():
-    packages = {m for m, (_, is_pkg) in MODULES.items() if is_pkg}
-    graph = {m: ys - packages for m, ys in GRAPH.items() if m not in packages}
+    graph = GRAPH
 
     def reaches(a):
         seen, stack = set(), [a]
@@ -97,7 +100,7 @@ def test_no_import_cycles():
 
 def test_one_renderer_factory():
     """In the application layer only the factory constructs renderers from settings; the
-    one other module that builds them is ``device_checks``, the device checks (moved there
+    one other module that builds them is ``device.checks``, the device checks (moved there
     from the simulator, where this test did not look): they render probe scenes that no
     scene file describes, each with the renderer and sample count its measurement needs."""
     makers = []
@@ -110,7 +113,7 @@ def test_one_renderer_factory():
             if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
                     and node.func.id in ("Renderer", "OnePassRenderer")):
                 makers.append(m)
-    assert set(makers) == {"catadioptric.renderers", "catadioptric.device_checks"}, makers
+    assert set(makers) == {"catadioptric.pipeline.renderers", "catadioptric.device.checks"}, makers
 
 
 def test_the_simulator_subpackages_show_its_layers():
@@ -130,3 +133,47 @@ def test_the_simulator_subpackages_show_its_layers():
            if sub(y) and sub(y) != sub(m) and sub(y) not in allowed[sub(m)]]
     assert not bad, bad
     assert {sub(m) for m in MODULES if m.startswith(sim)} == set(subs) | {None}
+
+
+APP = "catadioptric."
+
+
+def _app_package(name: str) -> str | None:
+    """The application package a module is in (``pipeline``, ``output``, ``demo``, …; None
+    for ``cli`` and the top ``__init__``)."""
+    if _layer(name) < 3 or not name.startswith(APP):
+        return None
+    rest = name[len(APP):].split(".")
+    return rest[0] if len(rest) > 1 or MODULES[name][1] else None
+
+
+def _is_command(name: str) -> bool:
+    with open(MODULES[name][0], encoding="utf-8") as f:
+        tree = ast.parse(f.read())
+    return any(isinstance(n, ast.FunctionDef) and n.name.startswith("cmd_") for n in tree.body)
+
+
+COMMANDS = {m for m in MODULES if _layer(m) == 3 and _is_command(m)}
+
+
+def test_the_application_is_packages_and_cli():
+    """Every application module lives in a package, except the command line itself."""
+    top = [m for m in MODULES if _layer(m) == 3 and _app_package(m) is None]
+    assert sorted(top) == ["catadioptric", "catadioptric.cli"], top
+    assert {"pipeline", "output", "render", "demo", "design", "fit", "device", "stability",
+            "sweep"} == {_app_package(m) for m in MODULES if _app_package(m)}
+    assert len(COMMANDS) >= 10, COMMANDS  # the oracle: the scan finds the commands
+
+
+def test_output_and_pipeline_sit_under_the_commands_and_studies():
+    allowed = {"output": {"output"}, "pipeline": {"output", "pipeline"}}
+    bad = [(m, y) for m, ys in GRAPH.items() if _app_package(m) in allowed for y in ys
+           if _layer(y) == 3 and _app_package(y) not in allowed[_app_package(m)]]
+    assert not bad, bad
+
+
+def test_no_command_imports_another_and_only_the_cli_dispatches():
+    bad = [(m, y) for m, ys in GRAPH.items() for y in ys
+           if y in COMMANDS and m != "catadioptric.cli"]
+    assert not bad, bad
+    assert COMMANDS <= GRAPH["catadioptric.cli"], COMMANDS - GRAPH["catadioptric.cli"]

@@ -63,9 +63,15 @@ def test_the_wheel_adds_one_top_level_package(wheel, tmp_path):
         "assert u.find_spec('simulator') is None and u.find_spec('scenes') is None\n"
         "import catadioptric.scenes as s, os\n"
         "assert os.path.isfile(os.path.join(os.path.dirname(s.__file__), 'pcb.toml'))\n"
-        "import catadioptric, os\n"
-        "assert os.path.isfile(os.path.join(os.path.dirname(catadioptric.__file__), "
-        "'assets', 'relight.js'))\n"
+        "import catadioptric.demo as d, catadioptric.pipeline as q\n"
+        "assert os.path.isfile(os.path.join(os.path.dirname(d.__file__), 'assets', 'relight.js'))\n"
+        "assert os.path.isfile(os.path.join(os.path.dirname(q.__file__), 'data', "
+        "'rung_errors.json'))\n"
         "print('ok')\n")
     r = run(py, "-c", code, cwd=str(tmp_path))
     assert r.stdout.strip() == "ok"
+    # every package of the source tree is in the wheel (pyproject lists them by name)
+    def packages(top):
+        return {os.path.relpath(d, top) for d, _, fs in os.walk(top) if "__init__.py" in fs}
+    source = packages(os.path.join(ROOT, "catadioptric"))
+    assert source <= packages(os.path.join(site, "catadioptric")), source

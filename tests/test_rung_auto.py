@@ -7,9 +7,9 @@ import math
 
 import pytest
 
-from catadioptric.config import ConfigError
-from catadioptric.configure import configure
-from catadioptric.rung import choose_rung, resolve_rung
+from catadioptric.pipeline.settings import ConfigError
+from catadioptric.pipeline.request import configure
+from catadioptric.pipeline.rung import choose_rung, resolve_rung
 from catadioptric.simulator.errors import InputError
 
 

@@ -3,7 +3,7 @@
 Each value of each shipped scene file (scenes/pcb.toml and the suite) is replaced in turn
 by values no key accepts — non-finite, huge, of the wrong type, and (where the key has a
 sign or a name) negative or unknown — and the file must be refused by
-:func:`catadioptric.config.load_scene_config` with one line that names the key, before
+:func:`catadioptric.pipeline.settings.load_scene_config` with one line that names the key, before
 anything is built. Through the command line the same is one line on stderr, exit 2, no
 traceback, nothing written. Empty and truncated weight files are bad input too.
 """
@@ -14,7 +14,7 @@ import os
 import numpy as np
 import pytest
 
-from catadioptric import config
+from catadioptric.pipeline import settings as config
 from catadioptric.cli import main
 from catadioptric.simulator.errors import InputError
 
@@ -150,7 +150,7 @@ def _weights(tmp_path):
 
 
 def test_empty_and_truncated_weight_files(tmp_path, capsys):
-    from catadioptric.pattern_files import read_weights
+    from catadioptric.pipeline.pattern_files import read_weights
     out = tmp_path / "out"
     out.mkdir()
     for path in _weights(tmp_path):

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from catadioptric.config import ConfigError, load_scene_config
-from catadioptric.workflow import build_setup, check_classes
+from catadioptric.pipeline.settings import ConfigError, load_scene_config
+from catadioptric.pipeline.setup import build_setup, check_classes
 from catadioptric.scenes import gerber, materials
 from catadioptric.scenes.pcb import PCB, PCBParams
 from catadioptric.simulator.runtime import mi

@@ -207,8 +207,8 @@ def test_channel_count_mismatch(tmp_path):
 
 def test_export_opens_in_plain_mitsuba(tmp_path):
     """The exported XML loads with mi.load_file and renders what the in-memory scene renders."""
-    from catadioptric.config import load_scene_config
-    from catadioptric.workflow import build_setup
+    from catadioptric.pipeline.settings import load_scene_config
+    from catadioptric.pipeline.setup import build_setup
     from catadioptric.simulator.optics.patterns import uniform_pattern
     from catadioptric.simulator.rendering.render import Renderer
     from catadioptric.simulator.runtime import mi

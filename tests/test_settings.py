@@ -7,8 +7,8 @@ import os
 import pytest
 import tomllib
 
-from catadioptric.config import DEFAULTS, ConfigError, load_scene_config
-from catadioptric.workflow import RENDER_KEYS, DemoSettings
+from catadioptric.pipeline.settings import DEFAULTS, ConfigError, load_scene_config
+from catadioptric.pipeline.series import RENDER_KEYS, DemoSettings
 from clirun import run_cli
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -120,7 +120,7 @@ def test_scene_config_is_typed_and_changed_only_by_validated_copies(tmp_path):
     same configuration."""
     import dataclasses
 
-    from catadioptric.config import RenderSettings, SceneConfig
+    from catadioptric.pipeline.settings import RenderSettings, SceneConfig
     from catadioptric.simulator.optics.geometry import DeviceGeometry
     p = tmp_path / "s.toml"
     p.write_text("[device]\nfocal_length_mm = 40.0\n[render]\nspp = 8\n")

@@ -44,7 +44,7 @@ def test_crossing_interpolates_in_log_x():
 
 @pytest.fixture(scope="module")
 def rendered():
-    from catadioptric.config import load_scene_config
+    from catadioptric.pipeline.settings import load_scene_config
     sc = StabilityConfig.quick(resolution=32, series_spp=128)
     # the maps' own logic, pinned on the distant rung (the command's default, the device
     # rung, is test_stability_quick_command's)

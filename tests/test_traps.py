@@ -47,7 +47,7 @@ def test_a_claim_that_fails_by_less_than_the_noise_is_within_noise():
     """The paper's first claim (FDA with 4 images best): FDA 0.001 below another method
     over 1000 pixels (2 SE of the difference ≈ 0.018) is "within noise", not refuted; 0.1
     below is "does NOT hold"; above, "holds"."""
-    from catadioptric.experiment import check_claims
+    from catadioptric.demo.studies import check_claims
     optical = {"fda_1": {"passed": True, "relative_rms": 0.01, "bound": 0.02}}
     for fda, verdict in ((0.90, "within noise"), (0.80, "does NOT hold"),
                          (0.95, "holds")):

@@ -25,9 +25,9 @@ whose difference gives the render noise, stated and checked against the camera n
 ≥ 20 independent camera-noise draws give the error bars. Accuracy everywhere is k-means
 (k = classes) on a fixed stratified half of the scored pixels, evaluated on the other half.
 
-Modules: :mod:`.config` (the grids, validated; light to import), :mod:`.rendered` (the scene
+Modules: :mod:`catadioptric.pipeline.settings` (the grids, validated; light to import), :mod:`.rendered` (the scene
 rendered once and the shared statistics), one module per map (:mod:`.camera`,
 :mod:`.projector`, :mod:`.device`, :mod:`.fda`, :mod:`.basis`), :mod:`.runner`
-(:func:`.runner.run_stability`: every requested map) and :mod:`.figures` (their charts).
+(:func:`.runner.run_stability`: every requested map) and :mod:`catadioptric.output.figures` (their charts).
 Nothing is imported here, so reading the settings does not load the renderer.
 """

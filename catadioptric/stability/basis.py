@@ -37,8 +37,10 @@ def truncation_error(basis, pattern, n: int = 20000) -> float:
 def map_basis(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
     """(f): per (m, δ), band coverage, truncation error of smooth patterns, accuracy of
     uniform, FDA, PCA (3), the first 4 forward-selected images, all basis images."""
-    from ..renderers import Renderers
-    from ..workflow import DemoSettings, build_setup, method_accuracies
+    from catadioptric.pipeline.renderers import Renderers
+    from catadioptric.pipeline.series import DemoSettings
+    from catadioptric.pipeline.setup import build_setup
+    from catadioptric.pipeline.accuracy import method_accuracies
     rows = []
     s = DemoSettings.from_scene(cfg_scene, seed=sc.seed, fda_shrinkage=sc.fda_shrinkage)
     U = None

@@ -18,8 +18,9 @@ def map_device(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> dict:
     """(c): per f and α, the device series against the distant one on disks of radius r at
     displacement d from F (the field is rendered once; a small object at d sees what the
     pixels at d see)."""
-    from ..renderers import Renderers
-    from ..workflow import DemoSettings, build_setup
+    from catadioptric.pipeline.renderers import Renderers
+    from catadioptric.pipeline.series import DemoSettings
+    from catadioptric.pipeline.setup import build_setup
     from catadioptric.simulator.optics.device import scaled_optics
     res = sc.device_resolution
     base = cfg_scene.replace(where="stability map c", camera={"resolution": res})

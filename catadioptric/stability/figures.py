@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import os
 
-from ..figures import _save, plt
+from catadioptric.output.figures import save_figure, plt
 
 
 def _boundary_line(ax, b, axis="x"):
@@ -44,7 +44,7 @@ def chart_a(path, r):
                 ylabel="SNR optical / SNR image-space (fda_1)",
                 title="multiplexing gain (Schechner et al. 2007)")
     axes[1].legend(fontsize=7)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def chart_b(path, r):
@@ -67,7 +67,7 @@ def chart_b(path, r):
     axes[1].set(xlabel="true γ − assumed γ [%]", ylabel="relative RMS score error",
                 title="linearisation error")
     axes[1].legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def chart_c(path, r):
@@ -91,7 +91,7 @@ def chart_c(path, r):
                 ylabel="FDA accuracy on the device (dashed: learned on it)",
                 title="patterns learned on the distant rung, through the device")
     axes[1].legend(fontsize=6)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def chart_d(path, r):
@@ -117,7 +117,7 @@ def chart_d(path, r):
     axes[1].set(xscale="log", xlabel="shrinkage γ (0 drawn at 1e-4)", ylabel="FDA accuracy",
                 title="shrinkage")
     axes[1].legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def chart_e(path, r):
@@ -133,7 +133,7 @@ def chart_e(path, r):
            ylabel="measured score SNR (20 draws)",
            title="(e) ± patterns: noise of s⁺L⁺ − s⁻L⁻")
     ax.legend()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def chart_f(path, r):
@@ -152,7 +152,7 @@ def chart_f(path, r):
     axes[1].set(xlabel="band coverage", ylabel="relative RMS truncation error",
                 title="smooth patterns in the span of the caps")
     axes[1].legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def chart_g(path, r):
@@ -174,7 +174,7 @@ def chart_g(path, r):
     axes[1].set(xscale="log", xlabel="class-size ratio (others : minority)",
                 title="unequal class sizes")
     axes[1].legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 CHARTS = {"a": chart_a, "b": chart_b, "c": chart_c, "d": chart_d, "e": chart_e, "f": chart_f,

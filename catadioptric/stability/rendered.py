@@ -33,8 +33,9 @@ class Rendered:
 def render_scene(cfg_scene, sc: StabilityConfig, *, log=lambda *a: None) -> Rendered:
     """The scene's series (one pass, two seeds), uniform image and FDA/PCA ± part images
     (per pattern, two seeds) at the map resolution."""
-    from ..renderers import Renderers
-    from ..workflow import DemoSettings, build_setup
+    from catadioptric.pipeline.renderers import Renderers
+    from catadioptric.pipeline.series import DemoSettings
+    from catadioptric.pipeline.setup import build_setup
     cfg = cfg_scene.replace(where="stability", camera={"resolution": sc.resolution})
     setup = build_setup(cfg)  # the scene's rung (the command resolved auto)
     s = DemoSettings.from_scene(cfg_scene, series_spp=sc.series_spp,

@@ -18,7 +18,7 @@ def _short(key: str) -> str:
 def _pareto_chart(path, spec, ok, a, b, colour):
     """Objective b against a (colour: a third), ± 1 SE bars where measured, the Pareto
     front in red with its points labelled by their configuration."""
-    from ..figures import _save, plt
+    from catadioptric.output.figures import save_figure, plt
     keys = list(spec["axes"])
     fig, ax = plt.subplots(figsize=(7, 5))
     pts = [(r[a], r[b]) for r in ok]
@@ -42,11 +42,11 @@ def _pareto_chart(path, spec, ok, a, b, colour):
            ylabel=f"{b} ({DIRECTIONS.get(b, 'minimize')})", title=spec["name"])
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def charts(out, spec, rows) -> list[str]:
-    from ..figures import _save, plt
+    from catadioptric.output.figures import save_figure, plt
     ok = [r for r in rows if r["status"] == "ok"]
     files = []
     if not ok:
@@ -82,7 +82,7 @@ def charts(out, spec, rows) -> list[str]:
                 ax.legend(fontsize=6, title="lines: " + ", ".join(_short(x) for x in others),
                           title_fontsize=6)
     fig.tight_layout()
-    files.append(_save(fig, os.path.join(out, "slices.png")))
+    files.append(save_figure(fig, os.path.join(out, "slices.png")))
     # Pareto fronts: the first two objectives (the third as colour), and time against
     # the first error or accuracy objective where the sweep measures time
     if len(objs) >= 2:

@@ -211,7 +211,7 @@ def run_sweep(spec, out: str, *, address: str | None = None, workers: int | None
               serial: bool = False, log=lambda *a: None, progress=True) -> dict:
     """All points of the sweep: cached ones loaded, the others computed on Ray (or in this
     process with ``serial``); returns the table (list of rows) and the run's facts."""
-    from ..progress import Progress
+    from catadioptric.output.progress import Progress
     cache = os.path.join(out, "points")
     os.makedirs(cache, exist_ok=True)
     t_start = time.perf_counter()

@@ -52,7 +52,7 @@ def _geometry_optics(cfg):
 def obj_field(cfg, s):
     """Field homogeneity (irradiance at the object's edge over the centre) and the share of
     the projector's power on the object: the mean over ``seeds`` renders, with its SE."""
-    from catadioptric.device_checks import field_profile
+    from catadioptric.device.checks import field_profile
     g, optics = _geometry_optics(cfg)
     runs = [field_profile(g, optics, resolution=s.field_resolution, spp=s.spp,
                           samples=2, object_radius_mm=min(s.radius_mm, g.hole_radius_mm),
@@ -67,7 +67,7 @@ def obj_field(cfg, s):
 
 
 def obj_crosstalk(cfg, s):
-    from catadioptric.device_checks import calibration_check
+    from catadioptric.device.checks import calibration_check
     g, optics = _geometry_optics(cfg)
     basis = cfg.basis.patterns(g)
     outer = [int(np.argmax(basis.theta))]
@@ -83,7 +83,7 @@ def obj_crosstalk(cfg, s):
 
 
 def obj_parallax(cfg, s):
-    from catadioptric.device_checks import parallax
+    from catadioptric.device.checks import parallax
     g, _ = _geometry_optics(cfg)
     p = parallax(g, radii_mm=(s.radius_mm,))
     return {"parallax_deg": p["max_deg"][0], "parallax_rms_deg": p["rms_deg"][0]}
@@ -111,10 +111,12 @@ def obj_accuracy(cfg, s):
     and collimated render the distant rung)."""
     from catadioptric.simulator.optics.patterns import uniform_pattern
 
-    from ..outputs import se
-    from ..renderers import Renderers
-    from ..workflow import DemoSettings, build_setup, method_accuracies
-    from ..rung import resolve_rung
+    from catadioptric.output.results import se
+    from catadioptric.pipeline.renderers import Renderers
+    from catadioptric.pipeline.series import DemoSettings
+    from catadioptric.pipeline.setup import build_setup
+    from catadioptric.pipeline.accuracy import method_accuracies
+    from catadioptric.pipeline.rung import resolve_rung
     c = resolve_rung(accuracy_config(cfg, s), quiet=True)[0]  # auto: for this point's device
     rung = c.render.rung if c.render.rung in ("distant", "device") else "distant"
     setup = build_setup(c, rung=rung)

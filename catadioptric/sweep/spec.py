@@ -14,7 +14,7 @@ import numpy as np
 
 from catadioptric.simulator.errors import InputError
 
-from ..config import DEFAULTS
+from catadioptric.pipeline.settings import DEFAULTS
 from .objectives import DIRECTIONS, OBJECTIVES, OBJECTIVE_DEFAULTS, ObjectiveSettings
 
 
@@ -29,7 +29,7 @@ def _fail(path, msg):
 def load_sweep(path: str) -> dict:
     """Read and validate a sweep file; every error is one line naming the file and key, and
     comes before anything runs."""
-    from ..config import ConfigError, load_scene_config
+    from catadioptric.pipeline.settings import ConfigError, load_scene_config
     if not os.path.isfile(path):
         raise InputError(f"sweep file not found: {path}")
     try:
@@ -132,7 +132,7 @@ def _check_key(path, cfg, key):
 
 def point_config(spec, values: dict):
     """The scene configuration of one point (fixed keys, then the point's), validated
-    (:class:`catadioptric.config.SceneConfig`). The lens follows the mirror — radius 1.05 ×
+    (:class:`catadioptric.pipeline.settings.SceneConfig`). The lens follows the mirror — radius 1.05 ×
     rim, focal length 3 × rim, the default's ratios (as ``validate-geometry`` does for
     other f) — unless the lens keys are given."""
     from catadioptric.simulator.optics.device import scaled_optics
