@@ -21,6 +21,7 @@ from catadioptric.output import results as outputs
 from catadioptric.pipeline.settings import SceneConfig
 from catadioptric.demo.studies import ReportConfig, accuracy_curves, budget_study, check_claims, second_object
 from catadioptric.demo.report_html import relight_data, write_report
+from catadioptric.pipeline.optical_check import fit_patterns
 from catadioptric.pipeline.series import DemoSettings
 from catadioptric.output.progress import Timings
 from catadioptric.pipeline.setup import build_setup
@@ -121,8 +122,9 @@ def run_report(out: str, *, scene: str | None = None, cfg: ReportConfig = Report
     log(outputs.accuracy_table(cross["accuracy"], n=cross["pixels"],
                                title="second object, inspected with the first one's patterns"))
     claims = check_claims(acc, n, summary["optical_vs_digital"], summary.get("optical_design"))
+    demo_pairs = fit_patterns(X, y, setup.basis, settings).pairs  # the demo's FDA and PCA
     with timings.stage("figures"):
-        figs = report_figures(out, setup, acc, cross, settings, n=n)
+        figs = report_figures(out, setup, acc, cross, demo_pairs, n=n)
         figs["designed"] = figures.designed_patterns(
             os.path.join(out, "designed_patterns.png"),
             {k: np.array(d["patterns"]).T for k, d in budget["designs"].items()},
@@ -146,7 +148,7 @@ def run_report(out: str, *, scene: str | None = None, cfg: ReportConfig = Report
             f"on a {cfg.fs_pixels}-pixel stratified subsample of the training fold). PCA and FS "
             "curves at l = 1..10, then every 5th feature."),
         report_figures=figs)
-    extras = report_extras(out, setup, series, settings, stability, sweeps)
+    extras = report_extras(out, setup, series, demo_pairs, stability, sweeps)
     result["report_sections"] = {k: bool(v) for k, v in extras.items() if k != "device_png"}
     result["relight_bytes"] = extras["relight"]["bytes_series"]
     write_json(os.path.join(out, "summary.json"), result)
@@ -158,18 +160,10 @@ def run_report(out: str, *, scene: str | None = None, cfg: ReportConfig = Report
     return result
 
 
-def report_extras(out, setup, series, settings, stability, sweeps) -> dict:
-    """The relighting data, the device drawing, and the stability and sweep results that
-    exist."""
-    from catadioptric.features import FDA, PCA
-    from catadioptric.features.optical import pattern_pairs
-
+def report_extras(out, setup, series, pairs, stability, sweeps) -> dict:
+    """The relighting data (under the demo's pattern ``pairs``), the device drawing, and the
+    stability and sweep results that exist."""
     from catadioptric.device.figures import device_drawing
-    G = series.reshape(series.shape[0], -1).T[setup.mask]
-    fda = FDA(shrinkage=settings.fda_shrinkage).fit(G, setup.y)
-    pca = PCA(n_components=min(settings.pca_components, G.shape[1])).fit(G)
-    pairs = (pattern_pairs(fda.loadings_, setup.basis, prefix="fda_")
-             + pattern_pairs(pca.loadings_, setup.basis, prefix="pca_"))
     relight = relight_data(setup, series, pairs)
     device_png = os.path.join(out, "device.png")
     device_drawing(device_png, setup.geometry,
@@ -198,9 +192,9 @@ def _raster(setup):
     return ProjectorRaster(setup.basis, setup.geometry, resolution=128, supersample=4)
 
 
-def report_figures(out, setup, acc, cross, settings, *, n) -> dict:
-    from catadioptric.features import FDA, PCA
-    from catadioptric.features.optical import pattern_pairs
+def report_figures(out, setup, acc, cross, shown, *, n) -> dict:
+    """The accuracy charts and the gallery of the demo's pattern pairs ``shown`` as
+    projector images."""
     paths = {}
     fig, axes = figures.plt.subplots(1, 2, figsize=(13, 4.4))
     figures.accuracy_chart(None, acc, n=n, title="cross-validated, one object", ax=axes[0])
@@ -208,16 +202,7 @@ def report_figures(out, setup, acc, cross, settings, *, n) -> dict:
                            title="trained on the first object, inspecting a second (optical)",
                            ax=axes[1])
     paths["accuracy"] = figures.save_figure(fig, os.path.join(out, "accuracy_all.png"))
-    # pattern gallery: the projector images that would be shown (the demo's patterns)
-    X, y = None, None
-    del X, y
     raster = _raster(setup)
-    data = np.load(os.path.join(out, "series.npz"))
-    G = data["series"].reshape(data["series"].shape[0], -1).T[setup.mask]
-    fda = FDA(shrinkage=settings.fda_shrinkage).fit(G, setup.y)
-    pca = PCA(n_components=min(settings.pca_components, G.shape[1])).fit(G)
-    shown = (pattern_pairs(fda.loadings_, setup.basis, prefix="fda_")
-             + pattern_pairs(pca.loadings_, setup.basis, prefix="pca_"))
     fig, axes = figures.plt.subplots(1, len(shown), figsize=(2.6 * len(shown), 3.1),
                                      squeeze=False)
     for ax, pair in zip(axes[0], shown):

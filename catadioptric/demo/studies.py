@@ -36,7 +36,7 @@ from catadioptric.simulator.optics.patterns import uniform_pattern
 from catadioptric.output.results import named_recall, se
 from catadioptric.pipeline.renderers import Renderers
 from catadioptric.pipeline.setup import build_setup
-from catadioptric.pipeline.accuracy import image_counts
+from catadioptric.pipeline.accuracy import fda_curve, identity_accuracy, image_counts, pca_curve
 
 
 @dataclasses.dataclass(frozen=True)
@@ -132,26 +132,15 @@ def accuracy_curves(X, y, uniform, basis, settings, cfg: ReportConfig, *,
     s = settings
     m = X.shape[1]
     cv = dict(n_splits=s.n_splits, seed=s.seed)
-    c = np.unique(y).size
     fda_pairs = pattern_pairs(FDA(shrinkage=s.fda_shrinkage).fit(X, y).loadings_, basis,
                               prefix="fda_")
     pca_max = min(cfg.pca_max, m)
     pca_pairs = pattern_pairs(PCA(n_components=pca_max).fit(X).loadings_, basis,
                               prefix="pca_")
-    acc = {"uniform": {"1": cross_validated_accuracy(uniform[:, None], y,
-                                                     lambda A, b: (lambda Z: Z), **cv)}}
-    lf = list(range(1, c))
-    curve = cross_validated_curve(
-        X, y, lambda A, b: (lambda Z, l, f=FDA(shrinkage=s.fda_shrinkage).fit(A, b):
-                            f.transform(Z)[:, :l]), lf, **cv)
-    acc["fda"] = {str(k): curve[l] for l, k in zip(lf, image_counts(fda_pairs))}
+    acc = {"uniform": {"1": identity_accuracy(uniform[:, None], y, cv=cv)},
+           "fda": fda_curve(X, y, fda_pairs, shrinkage=s.fda_shrinkage, cv=cv)}
     log()
-    lp = levels(pca_max)
-    curve = cross_validated_curve(
-        X, y, lambda A, b: (lambda Z, l, p=PCA(n_components=pca_max).fit(A):
-                            p.transform(Z)[:, :l]), lp, **cv)
-    counts = dict(zip(range(1, pca_max + 1), image_counts(pca_pairs)))
-    acc["pca"] = {str(counts[l]): curve[l] for l in lp}
+    acc["pca"] = pca_curve(X, y, pca_pairs, levels(pca_max), cv=cv)
     log()
     # NMF is not nested: one fit per level and fold, on a stratified subsample of the
     # training fold to bound the time; each component is one non-negative pattern
@@ -169,8 +158,7 @@ def accuracy_curves(X, y, uniform, basis, settings, cfg: ReportConfig, *,
     curve = cross_validated_curve(X, y, fs_features, levels(fs_max), **cv)
     acc["fs"] = {str(l): float(a) for l, a in curve.items()}
     log()
-    acc["basis_all"] = {str(m): cross_validated_accuracy(X, y, lambda A, b: (lambda Z: Z),
-                                                         **cv)}
+    acc["basis_all"] = {str(m): identity_accuracy(X, y, cv=cv)}
     log()
     return {k: {i: round(a, 4) for i, a in v.items()} for k, v in acc.items()}
 

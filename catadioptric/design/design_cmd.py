@@ -96,7 +96,7 @@ def cmd_design(args) -> int:
                                seed=args.seed, classes=meta.get("classes"),
                                sources={"sensor": cam_source, "projector": projector_source})
     check_no_dark(est)
-    W, names, classes = est.patterns_.T, info["names"], info["classes"]
+    names, classes = info["names"], info["classes"]
     record = info["capture_model"]
     evaluation = None
     if not args.no_evaluation:
@@ -167,7 +167,6 @@ def optical_check_wanted(args, meta) -> bool:
     if mode == "off":
         return False
     problem = None
-    cam = meta.get("camera_model") or {}
     if meta.get("method") != "one-pass":
         problem = f"the series was rendered {meta.get('method')!r}, not in one pass"
     elif captured_by_a_camera(meta):

@@ -15,27 +15,47 @@ def image_counts(pairs) -> list[int]:
     return [int(v) for v in np.cumsum([p.n_images for p in pairs])]
 
 
+def identity_accuracy(Z, y, *, cv: dict) -> float:
+    """k-means accuracy on the images Z themselves (no feature fitted), by cross-validation."""
+    from catadioptric.features.evaluation import cross_validated_accuracy
+    return cross_validated_accuracy(Z, y, lambda A, b: (lambda Z: Z), **cv)
+
+
+def fda_curve(X, y, fda_pairs, *, shrinkage: float, cv: dict) -> dict:
+    """k-means accuracy on the first l FDA features, l = 1 … c − 1, FDA fitted on each
+    training fold only; keyed by the images the l features' ± pairs capture."""
+    from catadioptric.features import FDA
+    from catadioptric.features.evaluation import cross_validated_curve
+    levels = list(range(1, np.unique(y).size))
+    curve = cross_validated_curve(
+        X, y, lambda A, b: (lambda Z, l, f=FDA(shrinkage=shrinkage).fit(A, b):
+                            f.transform(Z)[:, :l]), levels, **cv)
+    return {str(n): curve[l] for l, n in zip(levels, image_counts(fda_pairs))}
+
+
+def pca_curve(X, y, pca_pairs, levels, *, cv: dict) -> dict:
+    """k-means accuracy on the first l PCA components for each l of ``levels``, PCA (as
+    many components as ``pca_pairs``) fitted on each training fold only; keyed by the
+    images the l components' ± pairs capture."""
+    from catadioptric.features import PCA
+    from catadioptric.features.evaluation import cross_validated_curve
+    k = len(pca_pairs)
+    curve = cross_validated_curve(
+        X, y, lambda A, b: (lambda Z, l, p=PCA(n_components=k).fit(A):
+                            p.transform(Z)[:, :l]), list(levels), **cv)
+    counts = image_counts(pca_pairs)
+    return {str(counts[l - 1]): curve[l] for l in levels}
+
+
 def demo_accuracy(X, y, uniform_scored, patterns: Patterns, s: DemoSettings) -> dict:
     """k-means accuracy (k = classes) by cross-validation, patterns fitted on the training
     folds only; keys are numbers of captured images."""
-    from catadioptric.features import FDA, PCA
-    from catadioptric.features.evaluation import cross_validated_accuracy, cross_validated_curve
     cv = dict(n_splits=s.n_splits, seed=s.seed)
-    c = np.unique(y).size
-    acc = {"uniform": {"1": cross_validated_accuracy(uniform_scored[:, None], y,
-                                                     lambda A, b: (lambda Z: Z), **cv)}}
-    levels = list(range(1, c))
-    curve = cross_validated_curve(
-        X, y, lambda A, b: (lambda Z, l, f=FDA(shrinkage=s.fda_shrinkage).fit(A, b):
-                            f.transform(Z)[:, :l]), levels, **cv)
-    acc["fda"] = {str(n): curve[l] for l, n in zip(levels, image_counts(patterns.fda_pairs))}
-    lp = list(range(1, patterns.pca.loadings_.shape[1] + 1))
-    curve = cross_validated_curve(
-        X, y, lambda A, b: (lambda Z, l, p=PCA(n_components=len(lp)).fit(A):
-                            p.transform(Z)[:, :l]), lp, **cv)
-    acc["pca"] = {str(n): curve[l] for l, n in zip(lp, image_counts(patterns.pca_pairs))}
-    acc["basis_all"] = {str(X.shape[1]): cross_validated_accuracy(
-        X, y, lambda A, b: (lambda Z: Z), **cv)}
+    acc = {"uniform": {"1": identity_accuracy(uniform_scored[:, None], y, cv=cv)},
+           "fda": fda_curve(X, y, patterns.fda_pairs, shrinkage=s.fda_shrinkage, cv=cv),
+           "pca": pca_curve(X, y, patterns.pca_pairs,
+                            range(1, len(patterns.pca_pairs) + 1), cv=cv),
+           "basis_all": {str(X.shape[1]): identity_accuracy(X, y, cv=cv)}}
     return {k: {n: round(a, 4) for n, a in v.items()} for k, v in acc.items()}
 
 

@@ -100,6 +100,18 @@ class _SceneWrapper:
     def sensor(self):
         return self.scene.sensors()[0]
 
+    def set_pattern(self, pattern: Pattern) -> None:
+        """Show ``pattern``: its emitter texture (the subclass's :meth:`texture`) written into
+        the scene through ``mi.traverse``, no rebuild; a pattern dark everywhere is refused."""
+        if not isinstance(pattern, Pattern):
+            raise TypeError(f"expected a Pattern, got {type(pattern).__name__}")
+        data = self.texture(pattern)
+        if not np.any(data > 0):
+            raise InputError(f"pattern {pattern.name!r} is zero everywhere: nothing to render")
+        self.params[self._key] = mi.TensorXf(data)
+        self.params.update()
+        self.pattern = pattern
+
     def _subsample_rays(self, supersample: int):
         n, s = self.resolution, supersample
         if not (isinstance(s, int) and s >= 1):
@@ -259,16 +271,9 @@ class DistantScene(_SceneWrapper):
         padded = np.concatenate([img[:, -1:], img, img[:, :1]], axis=1)
         return np.ascontiguousarray(np.repeat(padded[..., None], 3, axis=2), dtype=np.float32)
 
-    def set_pattern(self, pattern: Pattern) -> None:
-        """Show ``pattern`` (update the envmap through ``mi.traverse``; no rebuild)."""
-        if not isinstance(pattern, Pattern):
-            raise TypeError(f"expected a Pattern, got {type(pattern).__name__}")
-        data = self._envmap_data(pattern)
-        if not np.any(data > 0):
-            raise InputError(f"pattern {pattern.name!r} is zero everywhere: nothing to render")
-        self.params[self._key] = mi.TensorXf(data)
-        self.params.update()
-        self.pattern = pattern
+    def texture(self, pattern: Pattern) -> np.ndarray:
+        """The envmap of ``pattern`` as :meth:`set_pattern` writes it [W/(sr·m²)]."""
+        return self._envmap_data(pattern)
 
     def export_dict(self, shapes: dict) -> dict:
         """The scene as a plain dictionary (for :func:`catadioptric.simulator.files.export.write_scene_xml`):
@@ -453,18 +458,13 @@ class DeviceScene(_SceneWrapper):
             img = self.projector.emitted(img)
         return np.asarray(img, dtype=np.float32)
 
-    def set_pattern(self, pattern: Pattern) -> None:
-        """Show ``pattern`` (update the emitter texture through ``mi.traverse``; no rebuild)."""
-        if not isinstance(pattern, Pattern):
-            raise TypeError(f"expected a Pattern, got {type(pattern).__name__}")
+    def texture(self, pattern: Pattern) -> np.ndarray:
+        """The emitter texture of ``pattern`` as :meth:`set_pattern` writes it: the projector
+        image, on the collimated rung scaled to the beam's radiance."""
         img = self.projector_image(pattern)
-        if not np.any(img > 0):
-            raise InputError(f"pattern {pattern.name!r} is zero everywhere: nothing to render")
         if self.rung == "collimated":
             img = img * np.float32(self._beam_scale)
-        self.params[self._key] = mi.TensorXf(np.ascontiguousarray(img[..., None]))
-        self.params.update()
-        self.pattern = pattern
+        return np.ascontiguousarray(img[..., None])
 
     def describe(self) -> dict:
         return {"rung": self.rung, "resolution": self.resolution, "field_mm": self.field_mm,
