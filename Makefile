@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench install browser clean
+.PHONY: demo test bench bench-docs install browser clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -29,8 +29,8 @@ browser:
 	  else echo "no chromium and not root: the browser test will be skipped"; fi; \
 	fi
 
-# two workers, each test file on one (its module fixtures computed once): 28 % less time
-# than one process on a 2-core AMD EPYC, measured back to back (README)
+# two workers, each test file on one (its module fixtures computed once), slowest files
+# first (tests/conftest.py); docs/testing.md says why
 test: $(STAMP) browser
 	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
 
@@ -41,6 +41,11 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.variance --out out/bench
 	$(PY) -m benchmarks.device_sampler --out out/bench
 	$(PY) -m benchmarks.design_budget --out out/bench
+	$(PY) -m benchmarks.render_rates --out out/bench
+
+# docs/benchmarks.md from the benchmark JSON kept in benchmarks/results/
+bench-docs: $(STAMP)
+	$(PY) -m benchmarks.docs
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

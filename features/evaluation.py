@@ -28,8 +28,8 @@ from catadioptric.simulator.errors import InputError
 
 #: Below this many pixels, cross-validation runs its k-means (and the features' BLAS) on one
 #: thread: the problems are small, and the threads' overhead made the report's
-#: cross-validation 1.45× slower on 2 cores (7678 pixels: 79 s against 55 s, the same
-#: accuracies to every digit).
+#: cross-validation slower on 2 cores, at the same accuracies to every digit
+#: (docs/benchmarks.md, "Measurements behind the code's defaults").
 ONE_THREAD_BELOW = 50_000
 
 

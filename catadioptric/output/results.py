@@ -1,5 +1,6 @@
-"""What the commands write and print: summaries, tables for the console, the demo's files
-and figures. Computation lives in :mod:`catadioptric.pipeline`; this module only formats and writes."""
+"""What the commands write and print: summaries, tables for the console, the weights
+files and the demo's files. Computation lives in :mod:`catadioptric.pipeline`; this module
+only formats and writes."""
 from __future__ import annotations
 
 import math

@@ -8,8 +8,8 @@ import dataclasses
 
 from catadioptric.pipeline.settings import ConfigError
 
-# the setup and the settings are catadioptric.pipeline's Setup and DemoSettings (named, not
-# imported: workflow imports this module)
+# the setup and the settings are pipeline.setup's Setup and pipeline.series' DemoSettings
+# (named, not imported: pipeline.series imports this module)
 
 
 #: What :func:`make_renderer` builds: one renderer per pattern, the basis series in one pass,

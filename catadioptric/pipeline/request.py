@@ -11,7 +11,8 @@ import sys
 
 from catadioptric.simulator.errors import InputError
 
-from catadioptric.pipeline.settings import LIMITS, ConfigError, SceneConfig, estimate, load_scene_config
+from catadioptric.pipeline.settings import (LIMITS, ConfigError, SceneConfig, estimate,
+                                           load_scene_config, render_rates)
 from catadioptric.pipeline.pattern_files import read_weights
 
 
@@ -93,14 +94,22 @@ def check_request(cfg, *, images: int, spp: int, one_pass: bool, force: bool, qu
         over.append(f"≈ {est['seconds'] / 3600:.1f} h > {LIMITS['seconds'] / 3600:g} h")
     if est["memory_gb"] > LIMITS["memory_gb"]:
         over.append(f"≈ {est['memory_gb']:.1f} GB > {LIMITS['memory_gb']:g} GB of memory")
+    where = rates_machine()
     if over and not force:
         raise InputError("request too large (" + "; ".join(over) + f"; estimated "
-                         f"{est['seconds'] / 60:.0f} min, {est['memory_gb']:.1f} GB on 2 cores)"
+                         f"{est['seconds'] / 60:.0f} min, {est['memory_gb']:.1f} GB on {where})"
                          "; reduce it, or pass --force")
     if not quiet and est["seconds"] > 30:
         print(f"estimate: ≈ {est['seconds'] / 60:.1f} min, {est['memory_gb']:.1f} GB "
-              f"(2 CPU cores)", file=sys.stderr)
+              f"(on {where})", file=sys.stderr)
     return est
+
+
+def rates_machine() -> str:
+    """The machine the estimate's rates were measured on, in words."""
+    m = render_rates()["machine"]
+    isa = "AVX-512"  # machine record: the words of the table's machine, not a log
+    return f"{m['cpu']}, {m['cores']} cores, {'with' if m['avx512'] else 'without'} {isa}"
 
 
 __all__ = ["SCENE_OVERRIDES", "configure", "scene_config", "check_request"]

@@ -31,9 +31,8 @@ class DemoSettings:
     #: optical_emitter_samples light samples. Few light samples over many camera samples: on
     #: the distant rung ``direct`` unrolls its light samples into one kernel (128 → 56 000
     #: operations, traced and generated anew for every pattern), and the pixel footprint
-    #: needs camera samples too. Measured on the default board at 32² (Intel Xeon 2.0 GHz,
-    #: 2 cores, per ± pattern): light × camera samples 128 × 32 → noise 1.53 % in 2.0 s,
-    #: 8 × 128 → 1.48 % in 0.31 s.
+    #: needs camera samples too: at equal noise few light samples take a fraction of the
+    #: time (docs/benchmarks.md, "Measurements behind the code's defaults").
     optical_spp: int = _R.optical_spp
     optical_emitter_samples: int = _R.optical_emitter_samples
     fda_shrinkage: float = 0.3

@@ -22,6 +22,8 @@ it.
 """
 from __future__ import annotations
 
+import functools
+
 import copy
 import dataclasses
 import os
@@ -401,25 +403,39 @@ def load_scene_config(path: str | None = None) -> SceneConfig:
         raise ConfigError(f"{where}: {e}") from None
 
 
+@functools.lru_cache(maxsize=1)
+def render_rates() -> dict:
+    """The rate table the estimate reads (``catadioptric/pipeline/data/render_rates.json``,
+    written by ``python -m benchmarks.render_rates --install``): per kind of render, the
+    fixed cost t₀ [s] and the rate [pixel·sample·image per s], with the machine it was
+    measured on and the held-out checks."""
+    import importlib.resources
+    import json
+    with importlib.resources.files("catadioptric.pipeline").joinpath(
+            "data/render_rates.json").open(encoding="utf-8") as f:
+        return json.load(f)
+
+
 def estimate(cfg: SceneConfig, *, images: int, spp: int, one_pass: bool,
              rung: str | None = None) -> dict:
-    """Rough time [s] and memory [GB] of a render on 2 CPU cores (from the benchmarks and
-    the demo, AMD EPYC and Intel Xeon, 2 cores, which differ by ≈ 2×): on the distant and
-    local rungs ≈ 1.6·10⁷ cap samples/s in one pass and ≈ 2·10⁷ camera samples × emitter
-    samples per second per pattern; on the device and collimated rungs (camera side) ≈ 3·10⁶
-    and ≈ 10⁶ (the demo on the device rung, 96², AMD EPYC: 4.3·10⁶ and 1.3·10⁶). ``rung``:
-    the rung rendered (default: the scene's; ``auto``, not yet resolved, is estimated as the
-    device, the dearer rung). Memory: the images, float32, plus a block of ≈ 1 GB."""
+    """Time [s] and memory [GB] of a ``render``, as a user runs it (a new process: imports,
+    scene, kernels, the render): t = t₀ + work / rate with work = pixels · spp · images
+    (· emitter samples per pattern), t₀ and the rate per kind of render — one pass or per
+    pattern, on the device side (device, collimated; ``auto``, not yet resolved, is
+    estimated as the device, the dearer rung) or the distant side (distant, local) — from
+    :func:`render_rates`, measured on the shipped scenes on the machine the table names.
+    ``rung``: the rung rendered (default: the scene's). Memory: the images, float32, plus a
+    block of ≈ 1 GB."""
     n = cfg.camera.resolution ** 2
     device = (rung or cfg.render.rung) in ("device", "collimated", "auto")
-    if one_pass:
-        seconds = n * spp * images / (3e6 if device else 1.6e7)
-    else:
-        seconds = n * spp * images * cfg.render.emitter_samples / (1e6 if device else 2e7)
+    kind = ("one_pass_" if one_pass else "per_pattern_") + ("device" if device else "distant")
+    k = render_rates()["rates"][kind]
+    work = n * spp * images * (1 if one_pass else cfg.render.emitter_samples)
+    seconds = k["t0_s"] + work / k["rate_per_s"]
     memory = 4.0 * n * images * 3 / 1e9 + 1.0
     return {"seconds": seconds, "memory_gb": memory}
 
 
 __all__ = ["DEFAULTS", "SECTIONS", "ConfigError", "SceneConfig", "BasisSettings",
-           "CameraSettings", "RenderSettings", "load_scene_config", "estimate", "LIMITS",
-           "RUNGS"]
+           "CameraSettings", "RenderSettings", "load_scene_config", "estimate", "render_rates",
+           "LIMITS", "RUNGS"]

@@ -165,13 +165,17 @@ def cmd_render(args) -> int:
         # the flag was in units of signal 1 before it was in e⁻, as everywhere
         print(f"note: --read-noise {rn:g} is in e⁻ RMS per frame (below any sensor's); "
               "a value in units of signal 1 is that × the full well", file=sys.stderr)
-    images_requested = (cfg.basis.m if args.patterns.startswith("basis:") else None)
-    check_request(cfg, images=images_requested or 8, spp=cfg.render.spp,
-                  one_pass=args.patterns.startswith("basis:"), force=args.force,
-                  quiet=args.quiet)
-    # the patterns are checked against the basis before the scene is built (a bad weights
-    # file is reported at once), and before rung auto sizes the object
+    # the size first (a basis too large is refused before it is built); the patterns are
+    # checked against the basis before the scene is built (a bad weights file is reported
+    # at once), and before rung auto sizes the object
+    basis = args.patterns.startswith("basis:")
+    request = dict(spp=cfg.render.spp, one_pass=basis and args.method in ("auto", "one-pass"),
+                   force=args.force, quiet=args.quiet)
+    if basis:
+        check_request(cfg, images=cfg.basis.m, **request)
     patterns, pattern_info = parse_patterns(args.patterns, basis_of(cfg))
+    if not basis:
+        check_request(cfg, images=len(patterns), **request)
     cfg, cameras, capture = capture_setup(args, cfg, patterns, pattern_info)
     combined = capture is not None and capture["rendered_as"].startswith("the basis images")
     projector = capture.pop("projector_model") if capture is not None else None

@@ -29,8 +29,8 @@ def add_arguments(p):
     p.add_argument("--scene", default=None, help="TOML scene file (default: the built-in PCB)")
     p.add_argument("--out", default="out/stability", help="output folder")
     p.add_argument("--quick", action="store_true",
-                   help="coarse grids and small images, for tests: ≈ 1 min on a 2-core "
-                        "AMD EPYC without AVX-512 (53 s measured in the test suite)")
+                   help="coarse grids and small images, for tests and a first look "
+                        "(about a minute on 2 cores)")
     p.add_argument("--maps", default=None, help="which maps, e.g. 'abg' (default: all of a–g)")
     p.add_argument("--rung", default=None, choices=["distant", "device", "auto"],
                    help="the rung of maps a, b, d–g (default: the scene file's [render] rung, "

@@ -74,7 +74,7 @@ class DeviceOptics:
         1 = beam → mirror → object, the single-scatter transport that the calibration
         corrects; the default 3 adds two more anywhere (mirror → mirror, object → mirror →
         object). The light tracer (ptracer depth) and the camera-side renderers
-        (:mod:`catadioptric.simulator.device_field`) follow the same number. Each further event adds
+        (:mod:`catadioptric.simulator.rendering.integrators.device_field`) follow the same number. Each further event adds
         less: at α = 0.45 the second adds 5.6 % under the uniform pattern, the third
         0.7 %; at α = 0.2 all extra light at F is 0.04–0.35 % on the inner rings and 2.7 %
         on the outer one.

@@ -25,7 +25,7 @@ n = PMMA index; facet normal N = (sin α, 0, ±cos α) in the meridional plane):
 * ``groove_side="entrance"`` (grooves toward P): the facet must refract straight into +z, so
   ``N ∥ d − n·ẑ`` and ``tan α = sin θ / (n − cos θ)``; the flat exit face passes it unchanged.
 
-Residual errors of the faceted surface (paraxially; measured numbers in :func:`trace_lens`):
+Residual errors of the faceted surface (paraxially; traced in :func:`trace_lens`):
 
 * meridional (pitch): a facet has one slope, the ideal profile a curved one. A ray at radius r
   through facet k leaves at ``ε_r ≈ (r − r_c)/f_L`` (a thin prism deviates by a constant
@@ -303,32 +303,11 @@ def trace_lens(mesh: trimesh.Trimesh | None = None, *, n_rays: int = 20000,
     median/p90/max over intended rays [deg], ``lost_fraction``, ``mean_transmittance``,
     ``transmittance_vs_radius`` (bin edges [mm] and means), timings [s].
 
-    Measured (f = 300 mm, n = 1.49, 2 mm base, aperture 100 mm, 200 k rays, 2-core CPU;
-    errors of the intended rays in [°]; "lost" traced vs :func:`draft_wall_fraction`):
-
-    ========  =====  ====  =========  =====================  ======  ======  ===============
-    grooves   pitch  N     triangles  total med / p90 / max  merid.  sagit.  lost (analytic)
-    ========  =====  ====  =========  =====================  ======  ======  ===============
-    exit      0.5    256   215 k      0.073 / 0.157 / 0.226  0.024   0.067   0.045 (0.045) %
-    exit      0.5    1024  860 k      0.034 / 0.051 / 0.077  0.024   0.017   0.045 (0.045) %
-    exit      0.5    2048  1.7 M      0.027 / 0.044 / 0.060  0.024   0.008   0.038 (0.045) %
-    exit      0.25   2048  3.4 M      0.017 / 0.025 / 0.038  0.012   0.008   0.018 (0.023) %
-    exit      1      256   108 k      0.091 / 0.165 / 0.242  0.047   0.067   0.091 (0.092) %
-    exit      2      2048  434 k      0.096 / 0.172 / 0.215  0.095   0.008   0.185 (0.187) %
-    exit      5      256   22 k       0.255 / 0.436 / 0.565  0.236   0.067   0.487 (0.495) %
-    exit      5      2048  172 k      0.237 / 0.427 / 0.526  0.236   0.008   0.489 (0.495) %
-    entrance  0.5    256   215 k      0.069 / 0.153 / 0.223  0.018   0.065   10.33 (10.30) %
-    entrance  0.5    2048  1.7 M      0.022 / 0.035 / 0.048  0.018   0.008   10.31 (10.30) %
-    entrance  5      2048  172 k      0.175 / 0.335 / 0.478  0.175   0.008   9.96 (9.81) %
-    ========  =====  ====  =========  =====================  ======  ======  ===============
-
-    (merid./sagit.: medians of the two components.) The meridional median is p/(4 f_L) to 1 %
-    (0.0239° per 0.5 mm), its maximum ≈ 1.1·p/(2 f_L); the sagittal median is ∝ 1/N; lost rays
-    are ∝ p, as derived. Grooves toward P give a 25 % smaller meridional error (the facet's
-    ∂θ_out/∂θ_in = cos i/cos t < 1) but send 10 % of the light into the draft walls and transmit
-    less at the rim. Transmittance (exit; bins 0–10 mm and 90–100 mm): 0.9241 and 0.9216
-    (entrance: 0.9241, 0.9119), independent of p and N. Times (p = 0.5 mm, N = 256): mesh
-    0.07 s, Mitsuba scene (BVH) 0.4 s, trace 1.1 s; at N = 2048: 0.9 s, 3.2 s, 1.4 s.
+    What the faceted lens does against the ideal one, traced for pitches and facet counts,
+    is recorded in docs/benchmarks.md ("The faceted Fresnel lens"): the meridional median is
+    p/(4 f_L), the sagittal median ∝ 1/N and the lost rays ∝ p, as derived above; grooves
+    toward P give a smaller meridional error but send a tenth of the light into the draft
+    walls.
     """
     from ..runtime import mi
     if not (isinstance(n_rays, int) and n_rays >= 1):

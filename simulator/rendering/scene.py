@@ -335,7 +335,7 @@ class DeviceScene(_SceneWrapper):
 
     Rendered with ``ptracer`` (light tracing): ``projector`` is a delta-position light that
     camera paths never hit, and ``directionalarea`` renders correctly only with a particle
-    tracer. :mod:`catadioptric.simulator.device_field` renders the same scene from the camera side.
+    tracer. :mod:`catadioptric.simulator.rendering.integrators.device_field` renders the same scene from the camera side.
     """
 
     def __init__(self, object_shapes: dict, basis: BasisPatterns, *, geometry, optics=None,

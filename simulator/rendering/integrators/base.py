@@ -23,8 +23,7 @@ Subclasses implement :meth:`channels` (a generator of per-sample values: one cha
 list of channels that are then evaluated in one kernel, or a :class:`Wide` array of several
 channels with a lane per camera sample and channel, whose code is traced once for all of
 them — where a list traces each channel's code anew, which at low spp costs more than the
-kernels run: on the device rung's 60 caps at 128², 0.5 s of tracing and code generation per
-render against ≈ 0.07 s of kernels per spp) and :meth:`channel_names`.
+kernels run) and :meth:`channel_names`.
 
 .. pluginparameters::
 
@@ -48,9 +47,8 @@ BLOCK_SAMPLES = 1 << 20
 WIDE_LANES = 1 << 24
 #: ``wide = "auto"`` renders a block wide when it holds at most this many camera samples:
 #: there tracing a list of channels costs more than what a wide kernel adds — its lanes
-#: gather the camera sample's data (measured on the device rung's 60 caps at 128², AMD
-#: EPYC with AVX-512: wide 0.3 s against 0.4 s at spp 8, 131 072 samples; 0.8 against
-#: 0.7 s at spp 16).
+#: gather the camera sample's data, which outweighs the tracing above this size
+#: (docs/benchmarks.md, "Measurements behind the code's defaults").
 WIDE_MAX_SAMPLES = 1 << 17
 
 

@@ -79,9 +79,9 @@ distant rung (calibrated unit radiance arrives at F as 1).
    - How an object point is connected to the mirror point R(p): ``analytic`` (R and its
      normal from eq. 3, shadow and beam rays tested against every shape but the mirror) or
      ``traced`` (the ray x → R traced through the scene, the mirror mesh included). Equal up
-     to the mesh's tessellation (measured on the default board: every cap's mean within
-     9·10⁻⁵); ``analytic`` does not trace against the mirror's 82 000 triangles: 5.6–6.8×
-     faster at equal noise (AMD EPYC, 2 cores, ``benchmarks/device_sampler.py``).
+     to the mesh's tessellation; ``analytic`` does not trace against the mirror's tens of
+     thousands of triangles, so it is several times faster at equal noise
+     (``benchmarks/device_sampler.py``; docs/benchmarks.md).
      (Default: ``analytic``)
  * - m, delta_deg, theta_min_deg, theta_max_deg, theta_deg, phi_deg
    - |int|, |float|, string
@@ -117,9 +117,9 @@ distant rung (calibrated unit radiance arrives at F as 1).
    - ``device_pattern`` only: projector-plane points per pixel sample: the pass runs
      ``spp × samples`` camera samples of one projector-plane point each (a pixel sample's
      points, its walk and its position in the pixel drawn afresh), one kernel per block.
-     Measured on the default board at 24² (Intel Xeon 2.0 GHz, 2 cores): 12× the
-     efficiency (1/(noise²·time)) of a loop of ``samples`` points per camera sample, whose
-     every iteration is traced and launched on its own. (Default: 1)
+     Far more efficient (1/(noise²·time)) than a loop of ``samples`` points per camera
+     sample, whose every iteration is traced and launched on its own (docs/benchmarks.md).
+     (Default: 1)
 """
 from __future__ import annotations
 

@@ -17,8 +17,8 @@ by unit radiance [W/(sr·m²)] in cap j. The caps are exact (no environment-map 
 
 BSDF sampling is off by default: the camera looks down the axis, so the specular lobes of
 flat metals point back into the mirror hole (θ < θ_min, never lit) and metals are lit through
-their lobe tails, which cap sampling covers (measured on the PCB: no less noise, 40 % more
-time).
+their lobe tails, which cap sampling covers: on the PCB BSDF sampling adds time and takes
+no noise away (docs/benchmarks.md, "Measurements behind the code's defaults").
 
 *Local rung* (``shadow_rays = false``): for a height-field object that does not shadow
 itself beyond the noise, the shadow rays are skipped (V = 1); what that changes is measured
