@@ -1,6 +1,8 @@
-"""The command line's help against the README: every flag the README names exists, every
-command it lists is there, and every option's help says what it does and its default."""
+"""The command line's help against the documentation: every flag that README.md and
+docs/*.md name exists, every command is named there, and every option's help says what it
+does and its default."""
 import argparse
+import glob
 import os
 import re
 
@@ -15,15 +17,25 @@ def _commands():
     return p, dict(sub.choices)
 
 
+def _documentation() -> str:
+    """README.md and every page of docs/ but docs/benchmarks.md (written from the benchmark
+    JSON by ``python -m benchmarks.docs``: the commands it quotes are the benchmarks')."""
+    paths = [os.path.join(ROOT, "README.md")] + sorted(
+        f for f in glob.glob(os.path.join(ROOT, "docs", "*.md"))
+        if os.path.basename(f) != "benchmarks.md")
+    assert len(paths) > 1, paths
+    return "\n".join(open(f, encoding="utf-8").read() for f in paths)
+
+
 def test_every_flag_in_the_readme_exists():
     p, cmds = _commands()
     opts = {o for parser in [p, *cmds.values()] for a in parser._actions
             for o in a.option_strings}
-    text = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
-    # other programs' flags in the README (`ray start --head …`) are not ours
-    others = {f for span in re.findall(r"`(ray [^`]*)`", text)
-              for f in re.findall(r"--[a-z][a-z0-9-]+", span)}
-    flags = set(re.findall(r"(?<![\w-])--[a-z][a-z0-9-]+", text)) - others
+    text = _documentation()
+    # other programs' command lines in the docs (`ray start --head …`, `python -m
+    # benchmarks.run --out …`, pytest's): their flags are not ours
+    ours = re.sub(r"`(?:ray|python -m benchmarks\.)[^`]*`|python -m pytest[^`\n]*", "", text)
+    flags = set(re.findall(r"(?<![\w-])--[a-z][a-z0-9-]+", ours))
     assert flags and not flags - opts, sorted(flags - opts)
     for name in cmds:
         assert f"`{name}`" in text or f"catadioptric {name}" in text, name

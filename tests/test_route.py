@@ -1,8 +1,9 @@
-"""Designed patterns through the device, end to end, as a user walks it: the README's route
-(design → render → score → inspect) run exactly as written, and a design rendered and
-scored on ``two_paints``. The accuracy printed on the user's route must be the design's
-own evaluation within its standard error (binomial, over the scored pixels), and inspect
-on the design's own series and seed must give the numbers the design recorded."""
+"""Designed patterns through the device, end to end, as a user walks it: the README's quick
+start (render → fit → render → score, and design → render → score → inspect) run exactly as
+written, and a design rendered and scored on ``two_paints``. The accuracy printed on the
+user's route must be the design's own evaluation within its standard error (binomial, over
+the scored pixels), and inspect on the design's own series and seed must give the numbers
+the design recorded."""
 import json
 import math
 import os
@@ -20,13 +21,15 @@ PATH_FLAGS = {"--out", "--series", "--patterns", "--weights", "--captures", "--s
 
 
 def _readme_route():
-    """The route's command lines and the second board's scene file, from the README."""
+    """The quick start's command lines (every ``sh`` block between the route markers, in
+    order) and the second board's scene file, from the README."""
     text = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
-    block = re.search(r"<!-- route:begin -->\s*```sh\n(.*?)```\s*<!-- route:end -->", text,
-                      re.S).group(1)
+    route = re.search(r"<!-- route:begin -->(.*?)<!-- route:end -->", text, re.S).group(1)
+    blocks = re.findall(r"```sh\n(.*?)```", route, re.S)
     scene = re.search(r"<!-- route:scene -->\s*```toml\n(.*?)```", text, re.S).group(1)
-    lines = [shlex.split(line.split("#", 1)[0]) for line in block.splitlines()
-             if line.strip()]
+    lines = [shlex.split(line.split("#", 1)[0]) for block in blocks
+             for line in block.splitlines() if line.strip()]
+    scene = "\n".join(line.strip() for line in scene.splitlines()) + "\n"
     return lines, scene
 
 
@@ -46,18 +49,40 @@ def _se(p, n):
 
 
 def test_the_readme_route_runs_as_written(tmp_path):
-    """Every line of the README's route succeeds; ``score`` on the rendered captures gives
-    the design's cross-validated k-means accuracy within 1 SE (the tolerance the issue
-    states; the measured gap at 32² is ≈ 0.3 SE); ``inspect`` on the design's own series
-    and seed reproduces the recorded ``classifier.training`` to every digit; the design's
-    optical check (auto below 64²) passed; part A's design classifies part B."""
+    """Every line of the README's quick start succeeds. The fit path: ``score`` on the
+    rendered FDA patterns gives the recorded classifiers' accuracy on the series' own pixels
+    (``classifier.training``) within 1 SE and ``fit``'s cross-validated accuracy within 3 SE
+    (measured at 32²: within 0 and 1.6 SE), over the same pixels and class names. The design
+    path: ``score`` on the rendered captures gives the design's cross-validated k-means
+    accuracy within 1 SE (the tolerance the issue states; the measured gap at 32² is ≈ 0.3
+    SE); ``inspect`` on the design's own series and seed reproduces the recorded
+    ``classifier.training`` to every digit; the design's optical check (auto below 64²)
+    passed; part A's design classifies part B."""
     lines, scene = _readme_route()
     assert [a[:2] for a in lines] == [["catadioptric", c] for c in (
-        "render", "design", "render", "score", "inspect", "render", "inspect")]
+        "render", "fit", "render", "score", "design", "render", "score", "inspect",
+        "render", "inspect")]
+    assert all("--res" not in a or a[a.index("--res") + 1] == "32"
+               for a in lines if a[1] == "render")  # the quick start's small size
     (tmp_path / "board2.toml").write_text(scene)
     for argv in lines:
         r = run_cli(*_in(tmp_path, argv[1:]))
         assert r.returncode == 0, (argv, r.stderr)
+    # render → fit → render → score
+    f = json.loads((tmp_path / "fda.json").read_text())
+    fs = json.loads((tmp_path / "fda_scores" / "scores.json").read_text())
+    n = f["classifier"]["training"]["pixels"]
+    assert fs["pixels"] == n > 0 and f["classifier"]["fitted_on_pixels"] == n
+    assert set(fs["recall"]["kmeans"]) == {"substrate", "silver", "gold"}
+    for clf in ("kmeans", "linear"):
+        got = fs["accuracy"][clf]["value"]
+        assert 0 < got <= 1, (clf, got)
+        train = f["classifier"]["training"]["accuracy"][clf]["value"]
+        assert abs(got - train) <= _se(train, n), (clf, got, train)
+        cv = f["evaluation"]["accuracy"][clf]
+        assert abs(got - cv) <= 3 * _se(cv, n), (clf, got, cv)
+    assert (tmp_path / "fda_scores" / "fda_1.png").stat().st_size > 1000
+    # design → render → score → inspect
     d = json.loads((tmp_path / "design.json").read_text())
     ev = d["evaluation"]
     n = ev["pixels"]

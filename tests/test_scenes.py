@@ -220,10 +220,11 @@ def test_gerber_clear_polarity_makes_holes(tmp_path):
 
 
 def test_the_readme_scene_file_works(tmp_path):
-    """The README's mesh + labels example, verbatim, with two plates as its meshes: it
-    loads, both classes are seen by the camera, and it renders and runs through `demo`."""
-    readme = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
-    toml = readme.split("```toml\n", 1)[1].split("```", 1)[0]
+    """The documentation's mesh + labels example (docs/scenes.md, after its
+    ``<!-- scene:mesh -->`` marker), verbatim, with two plates as its meshes: it loads, both
+    classes are seen by the camera, and it renders and runs through `demo`."""
+    page = open(os.path.join(ROOT, "docs", "scenes.md"), encoding="utf-8").read()
+    toml = page.split("<!-- scene:mesh -->", 1)[1].split("```toml\n", 1)[1].split("```", 1)[0]
     assert 'mesh = "left.ply"' in toml and 'mesh = "right.stl"' in toml
     _plate(tmp_path / "left.ply", -7, -6, -1, 6)
     _plate(tmp_path / "right.stl", 1, -6, 7, 6)
