@@ -154,14 +154,12 @@ def main(argv=None):
     l1 = OnePassRenderer(dis, spp=hi, seed=5, shadow_rays=False).render_basis()[CAPS]
     nd = np.sqrt(np.mean((d1 + d2) ** 2 / 4))
     diff = l1 - 0.5 * (d1 + d2)
-    noise2 = np.mean((d1 - d2) ** 2) / 2 * 1.25 + np.mean((d1 - d2) ** 2) / 2 * 0  # one + mean
     result["local_vs_distant"] = {
         "relative_rms": float(np.sqrt(np.mean(diff[:, mask] ** 2)) / nd),
         "noise": float(np.sqrt(np.mean((d1 - d2)[:, mask] ** 2) / 2 * 1.5) / nd),
         "mean_ratio": float(l1[:, mask].mean() / (0.5 * (d1 + d2))[:, mask].mean()),
         "note": "local (no shadow rays) minus the mean of two distant renders; noise: one "
                 "render's plus the mean's (×1.5 of one render's variance)"}
-    del noise2
     log("local vs distant", result["local_vs_distant"])
     write_json(os.path.join(a.out, "ladder.json"), result)
 
