@@ -81,7 +81,41 @@ def render_rates_section(d: dict, source: str) -> list[str]:
     return out
 
 
-SECTIONS = {"render_rates.json": render_rates_section}
+def transport_events_section(d: dict, source: str) -> list[str]:
+    """``benchmarks.transport_events``: events to converge and the default's per-cap bias."""
+    out = ["## How many scattering events the device's light needs "
+           "(`benchmarks.transport_events`)", "",
+           "The camera-side one pass with its walk through every surface at 2–5 events, and "
+           "the commands' default transport (2 events, the walk on the mirror only), each "
+           "with two seeds, per class and per cap against the 5-event render "
+           f"({d.get('reference', '')}). *Converged*: every cap within "
+           f"{d['tolerance']:.1%} of 5 events, or within 3 SE where the noise is larger. "
+           "*Default's worst cap*: the cap of the class that the default misses most, "
+           "relative to 5 events, ± its SE; *caps beyond 2 %*: caps whose difference exceeds "
+           "max(2 %, 3 SE).", "",
+           f"**Machine:** {machine_words(d['machine'])}; **measured:** {d.get('created', '')}.",
+           "", f"Reproduce: `{d.get('command', '')}`", ""]
+    rows = []
+    for r in d["rows"]:
+        dflt = r["against_5_events"]["default (2 events, walk on the mirror)"]
+        secs = r["seconds"]
+        t_def = secs["default (2 events, walk on the mirror)"]
+        for c, v in dflt.items():
+            rows.append([r["scene"], f"{r['res']}² (spp {r['spp']})", c,
+                         r["events_to_converge"].get(c) or "> 4 (4 is not within 5)",
+                         f"{v['worst_cap_rel']:+.2%} ± {v['worst_cap_se']:.2%} "
+                         f"(cap {v['worst_cap']})", v["caps_beyond_2pct"],
+                         f"{v['class_mean_rel']:+.2%}",
+                         " / ".join(f"{secs[k] / t_def:.2f}" for k in secs if "walk through"
+                                    in k)])
+    out += md_table(["scene", "size", "class", "events to converge", "default's worst cap",
+                     "default's caps beyond 2 %", "default's class mean",
+                     "time of 2 / 3 / 4 / 5 events through the objects ÷ default's"], rows)
+    return out + ["", f"Source: `{source}`", ""]
+
+
+SECTIONS = {"render_rates.json": render_rates_section,
+            "transport_events.json": transport_events_section}
 
 
 def page(results: str = RESULTS) -> str:

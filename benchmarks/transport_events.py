@@ -1,0 +1,161 @@
+"""How many scattering events the device's light needs, per class and per cap:
+``python -m benchmarks.transport_events --out out/bench``.
+
+The camera-side one-pass renderer (``device_field``) with its walk through every surface
+(``object_interreflection = true``: object → object, object → mirror → object, mirror →
+mirror) renders the 60-image basis series at 2, 3, 4 and 5 scattering events, and the
+commands' default transport (``[render] mirror_scatters`` = 2, the walk on the mirror
+only), each with two seeds, on the default board and the suite's glossy scenes
+(``two_paints``, ``brushed_aluminium``) at 32² and 48². Per class and per cap, every
+configuration's class mean is compared with the 5-event one (relative difference, with
+its SE from the two seeds of both sides):
+
+- *convergence*: the fewest events (2–4) whose every cap is within 0.5 % of 5 events (or
+  within 3 SE where the noise is larger), per class; none where even 4 events are not;
+- *the default's bias*: the worst cap of each class against 5 events, with its SE — what
+  the fast default leaves out, per cap, which the aggregate over caps hides;
+- the time of each configuration (the same spp), so that what an event costs is beside
+  what it brings.
+
+The 5-event camera side is the reference here; that it agrees with the light tracer
+(``ptracer``, which shares no code with it) is the ladder's part (``benchmarks.ladder``).
+Writes ``OUT/transport_events.json``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SCENES = ["scenes/pcb.toml", "scenes/suite/two_paints.toml",
+          "scenes/suite/brushed_aluminium.toml"]
+EVENTS = (2, 3, 4, 5)
+#: converged: within this share of the 5-event mean, or within 3 SE where that is larger
+TOLERANCE = 0.005
+
+
+def configurations():
+    """name → the one-pass renderer's transport options."""
+    out = {"default (2 events, walk on the mirror)": {"mirror_scatters": 2}}
+    for k in EVENTS:
+        out[f"{k} events, walk through the objects"] = {"mirror_scatters": k,
+                                                        "object_interreflection": True}
+    return out
+
+
+def setup_of(scene: str, res: int):
+    from catadioptric.pipeline.request import configure
+    from catadioptric.pipeline.setup import build_setup
+    cfg = configure(os.path.join(ROOT, scene), res=res, rung="device")
+    return build_setup(cfg)
+
+
+def render_pair(setup, spp: int, options: dict):
+    """Two independent one-pass renders (m, H, W) and the seconds of the second."""
+    from catadioptric.simulator.rendering.render import OnePassRenderer
+    OnePassRenderer(setup.scene, spp=4, seed=99, **options).render_basis()  # compile
+    a = OnePassRenderer(setup.scene, spp=spp, seed=1, **options).render_basis()
+    t0 = time.perf_counter()
+    b = OnePassRenderer(setup.scene, spp=spp, seed=2, **options).render_basis()
+    return a, b, time.perf_counter() - t0
+
+
+def class_caps(a, b, labels, classes):
+    """Per class: the mean over its pixels per cap (m,) of the two renders' mean and its SE
+    (half their difference's mean: one degree of freedom)."""
+    out = {}
+    for k, name in enumerate(classes):
+        sel = labels == k
+        if sel.sum() < 20:
+            continue
+        ma, mb = a[:, sel].mean(1), b[:, sel].mean(1)
+        out[name] = (0.5 * (ma + mb), 0.5 * np.abs(ma - mb))
+    return out
+
+
+def compare(cfg_caps, ref_caps) -> dict:
+    """Per class: the relative difference per cap against the reference, its SE, the worst
+    cap and whether every cap is within the tolerance."""
+    out = {}
+    for name, (m, se) in cfg_caps.items():
+        r, rse = ref_caps[name]
+        d = m / r - 1
+        s = np.sqrt(se ** 2 + rse ** 2) / r
+        j = int(np.argmax(np.abs(d)))
+        ok = np.abs(d) <= np.maximum(TOLERANCE, 3 * s)
+        out[name] = {"worst_cap": j, "worst_cap_rel": round(float(d[j]), 5),
+                     "worst_cap_se": round(float(s[j]), 5),
+                     "class_mean_rel": round(float(m.sum() / r.sum() - 1), 5),
+                     "caps_beyond_2pct": int(np.sum(np.abs(d) > np.maximum(0.02, 3 * s))),
+                     "within_tolerance": bool(ok.all()),
+                     "per_cap_rel": [round(float(x), 5) for x in d],
+                     "per_cap_se": [round(float(x), 5) for x in s]}
+    return out
+
+
+def run(scenes, sizes, spp_at, log) -> list[dict]:
+    rows = []
+    for scene in scenes:
+        for res in sizes:
+            setup = setup_of(scene, res)
+            labels = setup.labels
+            spp = spp_at[res]
+            caps, times = {}, {}
+            for name, options in configurations().items():
+                a, b, t = render_pair(setup, spp, options)
+                caps[name] = class_caps(a, b, labels, setup.classes)
+                times[name] = round(t, 2)
+                log(f"{scene} {res}² spp {spp}: {name}: {t:.1f} s")
+            ref = caps[f"{EVENTS[-1]} events, walk through the objects"]
+            result = {"scene": scene, "res": res, "spp": spp,
+                      "pixels_per_class": {c: int((labels == k).sum())
+                                           for k, c in enumerate(setup.classes)},
+                      "seconds": times, "against_5_events": {}}
+            for name in caps:
+                result["against_5_events"][name] = compare(caps[name], ref)
+            conv = {}
+            for c in ref:
+                # the fewest events below the reference's that are within it; None: not
+                # even 4 (5 events may not be converged either)
+                conv[c] = next((k for k in EVENTS[:-1] if result["against_5_events"][
+                    f"{k} events, walk through the objects"][c]["within_tolerance"]), None)
+            result["events_to_converge"] = conv
+            rows.append(result)
+            d = result["against_5_events"]["default (2 events, walk on the mirror)"]
+            log(f"  converged (≤ {TOLERANCE:.1%} or 3 SE of 5 events) at: {conv}; default's "
+                "worst cap: " + ", ".join(f"{c} {v['worst_cap_rel']:+.2%} ± "
+                                          f"{v['worst_cap_se']:.2%} (cap {v['worst_cap']})"
+                                          for c, v in d.items()))
+    return rows
+
+
+def main(argv=None) -> int:
+    from catadioptric.simulator.files.io import write_json
+
+    from benchmarks.render_rates import machine
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", default="out/bench")
+    p.add_argument("--quick", action="store_true", help="one scene at 24², few samples")
+    a = p.parse_args(argv)
+    os.makedirs(a.out, exist_ok=True)
+
+    def log(msg):
+        print(msg, file=sys.stderr, flush=True)
+    if a.quick:
+        rows = run(SCENES[:1], [24], {24: 64}, log)
+    else:
+        rows = run(SCENES, [32, 48], {32: 1024, 48: 1024}, log)
+    write_json(os.path.join(a.out, "transport_events.json"), {
+        "machine": machine(), "created": time.strftime("%Y-%m-%d"),
+        "command": "python -m benchmarks.transport_events --out out/bench",
+        "tolerance": TOLERANCE, "reference": "camera side, one pass, 5 events, walk through "
+        "the objects (two seeds)", "rows": rows})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
