@@ -326,6 +326,24 @@ def build_parser() -> argparse.ArgumentParser:
     ins.add_argument("--out", required=True, help="output folder")
     _quiet(ins)
 
+    ex = sub.add_parser("export-patterns", help="a weights file's captures as the projector "
+                                               "images a real device shows (PNG drive levels)"
+                                               " and a manifest for the capture script")
+    ex.add_argument("--patterns", required=True,
+                    help="a weights file (design, fit, .npy, text), basis:N or uniform")
+    _scene(ex)
+    ex.add_argument("--resolution", type=_int_at_least(2), default=None,
+                    help="the projector's native resolution, square [px] (default: the "
+                         "scene's [device] projector_resolution)")
+    ex.add_argument("--bits", type=int, choices=[8, 16], default=None,
+                    help="bits per pixel of the PNGs (default: the weights file's projector "
+                         "where it records 8 or 16, else 8)")
+    ex.add_argument("--gamma", type=_finite(0, open_lo=True), default=None,
+                    help="the γ the projector is linearised for (default: the weights "
+                         "file's projector, else the scene's [projector] gamma)")
+    ex.add_argument("--out", required=True, help="output folder")
+    _quiet(ex)
+
     st = sub.add_parser("stability", help="where each method fails: stability maps a–g at a "
                                           "fixed photon budget")
     from catadioptric.stability.stability_cmd import add_arguments
@@ -411,6 +429,9 @@ def _dispatch(args) -> int:
     elif args.command == "inspect":
         from catadioptric.design.inspect_cmd import cmd_inspect
         return cmd_inspect(args)
+    elif args.command == "export-patterns":
+        from catadioptric.device.export_cmd import cmd_export_patterns
+        return cmd_export_patterns(args)
     elif args.command == "stability":
         from catadioptric.stability.stability_cmd import cmd_stability
         return cmd_stability(args)

@@ -146,6 +146,18 @@ CASES = [
     (["render", "--patterns", "basis:100000", "--out", "{t}/s.exr"], "too large", None),
     (["render", "--rung", "auto", "--rung-table", "{t}/nope.json", "--out", "{t}/s.exr"],
      "nope.json", None),
+    # export-patterns
+    (["export-patterns", "--patterns", "{t}/missing.json", "--out", "{t}/proj"],
+     "missing.json", None),
+    (["export-patterns", "--patterns", "{t}/short.npy", "--out", "{t}/proj"], "short.npy",
+     None),
+    (["export-patterns", "--patterns", "{t}/zero.npy", "--out", "{t}/proj"], "zero", None),
+    (["export-patterns", "--patterns", "basis:4", "--bits", "12", "--out", "{t}/proj"],
+     "--bits", None),
+    (["export-patterns", "--patterns", "basis:4", "--resolution", "1", "--out", "{t}/proj"],
+     "--resolution", None),
+    (["export-patterns", "--patterns", "basis:4", "--out", "{t}/previous.json"],
+     "previous.json", "previous.json"),
     # info
     (["info", "{t}/junk.exr"], "junk.exr", None),
     (["info", "{t}/missing.exr"], "no such series file", None),

@@ -59,6 +59,16 @@ class Calibration:
         """c(θ), linear in θ between grid points, clamped at the band's ends."""
         return np.interp(np.asarray(theta, dtype=float), self.theta, self.factor)
 
+    def projector_map(self, raster) -> np.ndarray:
+        """c(θ(p)) at the pixel centres of a :class:`~.patterns.ProjectorRaster` (N, N)
+        float32: the factor the raster of a pattern is multiplied by so that, through the
+        mirror, its radiance arrives at F as the pattern says (θ from ρ = |p| by Φ⁻¹)."""
+        n = raster.shape[0]
+        c = -raster.half_width_mm + (np.arange(n) + 0.5) * raster.pixel_mm
+        yy, xx = np.meshgrid(c, c, indexing="ij")
+        theta, _ = raster.geometry.phi_inverse(np.hypot(xx, yy), 0.0)
+        return self.factor_at(theta).astype(np.float32)
+
     def to_dict(self) -> dict:
         return {"theta_deg": np.degrees(self.theta).round(6).tolist(),
                 "factor": self.factor.round(7).tolist(),

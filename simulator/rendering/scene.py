@@ -370,11 +370,8 @@ class DeviceScene(_SceneWrapper):
                                                                               lens="ideal"))
         self.calibration = calibration
         self.raster = ProjectorRaster(basis, geometry, resolution=optics.projector_resolution)
+        self.calibration_map = self.calibration.projector_map(self.raster)
         n = optics.projector_resolution
-        c = -self.raster.half_width_mm + (np.arange(n) + 0.5) * self.raster.pixel_mm
-        yy, xx = np.meshgrid(c, c, indexing="ij")
-        theta, _ = geometry.phi_inverse(np.hypot(xx, yy), 0.0)
-        self.calibration_map = self.calibration.factor_at(theta).astype(np.float32)
         fl, zl = optics.lens_focal_length_mm, optics.lens_z_mm
         rim = geometry.rim_radius_mm
         d_cam = optics.camera_distance_mm
