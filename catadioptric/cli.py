@@ -326,6 +326,40 @@ def build_parser() -> argparse.ArgumentParser:
     ins.add_argument("--out", required=True, help="output folder")
     _quiet(ins)
 
+    im = sub.add_parser("import", help="captured basis images (a real device's) and a label "
+                                       "mask into a series file that fit, design, score "
+                                       "and inspect read")
+    im.add_argument("images", nargs="*",
+                    help="the captures, one per basis cap in name order: a folder, files "
+                         "or quoted globs (or --manifest)")
+    im.add_argument("--manifest", default=None,
+                    help="a CSV of file, cap, exposure (any unit, one for all rows), files "
+                         "relative to it, instead of IMAGES")
+    im.add_argument("--labels", required=True,
+                    help="the label mask: an image of integer class values, as the captures")
+    im.add_argument("--classes", required=True,
+                    help="the mask's values and class names: 0=substrate,1=silver,2=gold")
+    im.add_argument("--background", type=_nonneg_int, default=None,
+                    help="a mask value that is not scored (default: none; every value must "
+                         "then be a class)")
+    _scene(im)
+    im.add_argument("--m", type=_positive_int, default=None,
+                    help="basis patterns the captures were taken under (default: the scene's)")
+    im.add_argument("--delta", type=_finite(0, open_lo=True), default=None,
+                    help="cap size δ [deg] (default: the scene's)")
+    im.add_argument("--dark", default=None,
+                    help="a dark frame (the projector dark, same exposure), subtracted")
+    im.add_argument("--flat", default=None,
+                    help="a flat field (a white reference), divided out at its mean")
+    im.add_argument("--gamma", type=_finite(0, open_lo=True), default=1.0,
+                    help="the camera's response: linear values are (v / full scale)^γ "
+                         "(default: 1, a linear camera)")
+    im.add_argument("--mask-saturated", action="store_true",
+                    help="leave pixels at the full scale in any capture unscored (without "
+                         "it they are refused)")
+    im.add_argument("--out", required=True, help="output series (.exr)")
+    _quiet(im)
+
     ex = sub.add_parser("export-patterns", help="a weights file's captures as the projector "
                                                "images a real device shows (PNG drive levels)"
                                                " and a manifest for the capture script")
@@ -429,6 +463,9 @@ def _dispatch(args) -> int:
     elif args.command == "inspect":
         from catadioptric.design.inspect_cmd import cmd_inspect
         return cmd_inspect(args)
+    elif args.command == "import":
+        from catadioptric.device.import_cmd import cmd_import
+        return cmd_import(args)
     elif args.command == "export-patterns":
         from catadioptric.device.export_cmd import cmd_export_patterns
         return cmd_export_patterns(args)

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from clirun import run_cli
-from catadioptric.output.images import read_png
+from catadioptric.simulator.files.images import read_png
 from catadioptric.pipeline.pattern_files import parse_patterns
 from catadioptric.pipeline.projector_images import emitted, projector_raster, weights_from_image
 from catadioptric.pipeline.request import configure
@@ -73,18 +73,16 @@ def test_the_manifest_follows_the_weights_and_their_capture_model(tmp_path, weig
     assert read_png(os.path.join(tmp_path / "b", m8["captures"][0]["file"])).dtype == np.uint8
 
 
-@pytest.mark.parametrize("bits", [8, 16])
-def test_the_images_read_back_through_phi_inverse_give_the_weights(tmp_path, weights, bits):
+def _round_trip(folder, weights, bits, gamma=2.2):
+    """(largest weight error of the round trip, its worst-case bound) at ``bits``."""
     spec, cfg = weights
-    gamma = 2.2
-    m = _export(tmp_path, spec, "--bits", str(bits), "--gamma", str(gamma))
+    m = _export(folder, spec, "--bits", str(bits), "--gamma", str(gamma))
     raster, cal = projector_raster(cfg, resolution=RES)
     patterns, _ = parse_patterns(spec, cfg.basis.patterns(cfg.device))
     q = 2 ** bits - 1
-    bound = gamma * 0.5 / q / float(cal.min())
     errors = []
     for c, p in zip(m["captures"], patterns):
-        levels = read_png(os.path.join(tmp_path, c["file"]))
+        levels = read_png(os.path.join(folder, c["file"]))
         T = emitted(levels, gamma=gamma, bits=bits)
         # the simulator's own projector model emits the same radiance for these patterns, up
         # to one drive level where T sits on a rounding boundary (it computes T in float32)
@@ -92,16 +90,18 @@ def test_the_images_read_back_through_phi_inverse_give_the_weights(tmp_path, wei
         assert np.abs(T - want_T).max() <= gamma / q + 1e-7
         w = weights_from_image(T, raster, cal)
         errors.append(np.abs(w - p.weights).max())
-    assert max(errors) <= bound, (errors, bound)
-    test_the_images_read_back_through_phi_inverse_give_the_weights.errors[bits] = max(errors)
+    return max(errors), gamma * 0.5 / q / float(cal.min())
 
 
-test_the_images_read_back_through_phi_inverse_give_the_weights.errors = {}
+@pytest.mark.parametrize("bits", [8, 16])
+def test_the_images_read_back_through_phi_inverse_give_the_weights(tmp_path, weights, bits):
+    error, bound = _round_trip(tmp_path, weights, bits)
+    assert error <= bound, (error, bound)
 
 
-def test_sixteen_bits_quantise_finer_than_eight():
-    """After both parametrised round trips: the error scales with the drive's step."""
-    e = test_the_images_read_back_through_phi_inverse_give_the_weights.errors
-    if set(e) != {8, 16}:
-        pytest.skip("needs both round trips in this process")
-    assert e[16] < e[8] / 50, e
+def test_sixteen_bits_quantise_finer_than_eight(tmp_path, weights):
+    """The error scales with the drive's step (256× finer at 16 bits; measured ≈ 130×,
+    asserted 50×): it is the quantisation's, not the geometry's."""
+    e8, _ = _round_trip(tmp_path / "8", weights, 8)
+    e16, _ = _round_trip(tmp_path / "16", weights, 16)
+    assert e16 < e8 / 50, (e8, e16)

@@ -35,7 +35,7 @@ def cmd_export_patterns(args) -> int:
     from catadioptric.simulator.errors import InputError
     from catadioptric.simulator.files.io import write_json
 
-    from catadioptric.output.images import write_png
+    from catadioptric.simulator.files.images import write_png
     from catadioptric.output.results import versions
     from catadioptric.pipeline.pattern_files import parse_patterns
     from catadioptric.pipeline.projector_images import drive_levels, export_plan, \
