@@ -360,6 +360,20 @@ def build_parser() -> argparse.ArgumentParser:
     im.add_argument("--out", required=True, help="output series (.exr)")
     _quiet(im)
 
+    cm = sub.add_parser("compare", help="a captured series against the simulation of its "
+                                        "scene: ratio per cap and class after one gain, "
+                                        "residuals, where they disagree")
+    cm.add_argument("--captured", required=True, help="the captured series (import)")
+    cm.add_argument("--simulated", required=True, nargs="+",
+                    help="the simulated series: render of the scene at the captures' size "
+                         "and basis; two renders of independent seeds count its Monte "
+                         "Carlo noise too")
+    cm.add_argument("--tolerance", type=_finite(0, open_lo=True), default=0.05,
+                    help="the relative difference a cap may show beyond its noise "
+                         "(default: 0.05)")
+    cm.add_argument("--out", required=True, help="output folder")
+    _quiet(cm)
+
     ex = sub.add_parser("export-patterns", help="a weights file's captures as the projector "
                                                "images a real device shows (PNG drive levels)"
                                                " and a manifest for the capture script")
@@ -466,6 +480,9 @@ def _dispatch(args) -> int:
     elif args.command == "import":
         from catadioptric.device.import_cmd import cmd_import
         return cmd_import(args)
+    elif args.command == "compare":
+        from catadioptric.device.compare_cmd import cmd_compare
+        return cmd_compare(args)
     elif args.command == "export-patterns":
         from catadioptric.device.export_cmd import cmd_export_patterns
         return cmd_export_patterns(args)

@@ -174,6 +174,27 @@ def accuracy_chart(path, accuracy: dict, *, n: int | None = None, title="accurac
     return None
 
 
+def cap_ratios(path, comparison: dict, *, title: str):
+    """Captured / simulated per cap and class (± 1 SE) after the global gain, with the
+    tolerance band; the caps that disagree ringed."""
+    fig, ax = plt.subplots(figsize=(8, 4))
+    tol = comparison["tolerance"]
+    for k, (name, c) in enumerate(comparison["classes"].items()):
+        r, e = np.asarray(c["ratio"]), np.asarray(c["se"])
+        x = np.arange(r.size)
+        ax.errorbar(x, r, yerr=e, fmt="o-", ms=3, lw=0.8, capsize=1.5, label=name,
+                    color=class_colour(k))
+        bad = c["disagreeing_caps"]
+        ax.plot(x[bad], r[bad], "o", ms=9, mfc="none", mec="#d62728")
+    ax.axhspan(1 - tol, 1 + tol, color="0.85", zorder=0, label=f"± {tol:.0%}")
+    ax.axhline(1, color="0.4", lw=0.8)
+    ax.set(xlabel="cap", ylabel="captured / (gain · simulated)",
+           title=f"{title} (gain {comparison['gain']:.4g}; ringed: beyond max(tolerance, 3 SE))")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return save_figure(fig, path)
+
+
 def demo_figures(out: str, setup, series, patterns, optical, predicted) -> dict:
     """The demo's PNG figures (paper Figure 3): the uniform image, the FDA score images with
     their patterns, their joint histogram and the labels ``predicted`` per pixel (
