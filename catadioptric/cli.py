@@ -333,8 +333,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="the captures, one per basis cap in name order: a folder, files "
                          "or quoted globs (or --manifest)")
     im.add_argument("--manifest", default=None,
-                    help="a CSV of file, cap, exposure (any unit, one for all rows), files "
-                         "relative to it, instead of IMAGES")
+                    help="a CSV (file, cap, exposure, gain) or TOML ([[capture]] tables of "
+                         "those keys) manifest, files relative to it, instead of IMAGES; "
+                         "several rows of one cap are a bracket, merged")
     im.add_argument("--labels", required=True,
                     help="the label mask: an image of integer class values, as the captures")
     im.add_argument("--classes", required=True,

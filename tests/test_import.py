@@ -122,3 +122,38 @@ def test_bad_captures_end_in_one_line_and_write_nothing(captured, tmp_path, case
     assert r.returncode == 2 and len(lines) == 1, r.stderr
     assert word in lines[0], lines[0]
     assert set(os.listdir(tmp_path)) == before
+
+
+def test_a_bracket_of_exposures_merges_and_a_toml_manifest_gives_gains(captured, tmp_path):
+    """Each cap captured twice: at exposure 1 and at exposure 4, where the bright pixels
+    saturate (the long capture clipped at 65535), the odd caps at gain 2 and half those
+    exposures, listed in a TOML manifest. The merge weights each level by min(v, 1 − v) and
+    a saturated one by 0, so it is the truth within the short capture's quantisation
+    (½ level; the long one's is a quarter of that); nothing is left saturated. The long
+    captures alone are refused as saturated."""
+    t, images, labels, classes, _, scale = captured
+    lines = []
+    for k, img in enumerate(images):
+        gain = 2.0 if k % 2 else 1.0
+        base = 1.0 / gain  # the odd caps at half the exposure: the same levels at gain 2
+        for tag, exposure in (("s", base), ("l", 4.0 * base)):
+            levels = np.minimum(np.round(img * scale * gain * exposure + DARK), 65535)
+            write_png(str(tmp_path / f"{tag}{k:02d}.png"), levels.astype(np.uint16))
+            lines.append(f'[[capture]]\nfile = "{tag}{k:02d}.png"\ncap = {k}\n'
+                         f"exposure = {exposure}\ngain = {gain}\n")
+    (tmp_path / "bracket.toml").write_text("\n".join(lines))
+    common = ["--labels", t / "mask.png", "--classes", classes, "--background", "255",
+              "--dark", t / "dark.png", "--m", M, "--delta", DELTA, "--quiet"]
+    r = run_cli("import", "--manifest", tmp_path / "bracket.toml", *common, "--out",
+                tmp_path / "hdr.exr")
+    assert r.returncode == 0, r.stderr
+    G, _, _, meta = read_series(str(tmp_path / "hdr.exr"))
+    assert np.abs(G - images * scale / 65535.0).max() <= 0.5 / 65535.0 + 1e-6
+    assert "hdr" in meta["captured"]["corrections"]
+    assert meta["captured"]["corrections"]["saturated_pixels_unscored"] == 0
+    assert len(meta["captured"]["files"]) == 2 * M
+    long_only = "\n".join(x for x in lines if '"l' in x)
+    (tmp_path / "long.toml").write_text(long_only)
+    r = run_cli("import", "--manifest", tmp_path / "long.toml", *common, "--out",
+                tmp_path / "long.exr")
+    assert r.returncode == 2 and "saturated" in r.stderr, r.stderr

@@ -1,6 +1,6 @@
 """``catadioptric import IMAGES… --labels MASK --classes 0=a,1=b --out S.exr``: captured
-basis images (a folder, files or globs, in name order; or a CSV ``--manifest`` of file, cap,
-exposure) with a label mask become a series file that ``fit``, ``design``, ``score``,
+basis images (a folder, files or globs, in name order; or a CSV or TOML ``--manifest`` of
+file, cap, exposure, gain, where a cap's several rows are a bracket) with a label mask become a series file that ``fit``, ``design``, ``score``,
 ``inspect`` and ``stability`` read unchanged (:mod:`catadioptric.pipeline.captured`). The
 basis is the scene's (``--scene``; ``--m``, ``--delta`` over it); the corrections and the
 provenance of every file (path, SHA-256, cap, exposure) go into its metadata."""

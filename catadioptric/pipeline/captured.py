@@ -8,10 +8,15 @@ The corrections, each optional and recorded in the series' metadata, in this ord
 2. the dark frame (captured with the projector dark, same exposure) subtracted;
 3. the flat field (a white reference, dark-subtracted) divided out, normalised to its mean
    over the image, so that the series keeps its scale;
-4. each image divided by its exposure relative to the first one's: every image then reads
-   as if taken at the first exposure;
-5. saturated pixels (at the full scale in any image or the dark frame) left unscored
-   (label −1), where asked; refused otherwise.
+4. each image divided by its exposure × gain relative to the first one's: every image then
+   reads as if taken at the first exposure and gain;
+5. bracketed exposures of one cap (several manifest rows of the same cap) merged into one
+   image: the weighted mean of their normalised values, each pixel weighted by the hat
+   w(v) = min(v, 1 − v) of its level v in [0, 1] of the full scale (the weights of Debevec
+   and Malik's merge with a linear response), a saturated pixel weighted 0; float images
+   weigh 1 each;
+6. saturated pixels (at the full scale in every exposure of a cap, or in the dark frame)
+   left unscored (label −1), where asked; refused otherwise.
 
 The result is relative radiance as the camera measured it: one global gain away from the
 simulator's [W/(sr·m²)] relative (``compare`` fits it), and carrying the capture's own
@@ -54,31 +59,51 @@ def image_files(sources: list[str]) -> list[str]:
 
 
 def read_manifest(path: str) -> list[dict]:
-    """A CSV manifest: one row per capture with ``file`` (relative to the manifest's
-    folder), ``cap`` (its basis pattern, 0 … m − 1) and ``exposure`` (any unit, the same
-    for every row), in any order; returns the rows sorted by cap."""
+    """A manifest: CSV with the columns ``file`` (relative to the manifest's folder), ``cap``
+    (its basis pattern, 0 … m − 1), ``exposure`` (any unit, the same for every row) and
+    optionally ``gain``; or TOML, a ``[[capture]]`` table per row with the same keys. A cap
+    on several rows is a bracket of exposures (merged). Returns the rows sorted by cap."""
     if not os.path.isfile(path):
         raise InputError(f"--manifest {path}: no such file")
     folder = os.path.dirname(os.path.abspath(path))
-    with open(path, newline="", encoding="utf-8") as f:
-        rows = list(csv.DictReader(f))
-    if not rows or not {"file", "cap", "exposure"} <= set(rows[0]):
-        raise InputError(f"--manifest {path}: a CSV with the columns file, cap, exposure")
+    if path.lower().endswith(".toml"):
+        import tomllib
+        try:
+            with open(path, "rb") as f:
+                rows = tomllib.load(f).get("capture")
+        except tomllib.TOMLDecodeError as e:
+            raise InputError(f"--manifest {path}: not valid TOML ({e})") from None
+        if not isinstance(rows, list) or not rows:
+            raise InputError(f"--manifest {path}: a [[capture]] table per capture, with "
+                             "file, cap, exposure (and gain)")
+        where = [f"[[capture]] {k + 1}" for k in range(len(rows))]
+    else:
+        with open(path, newline="", encoding="utf-8") as f:
+            rows = list(csv.DictReader(f))
+        if not rows or not {"file", "cap", "exposure"} <= set(rows[0]):
+            raise InputError(f"--manifest {path}: a CSV with the columns file, cap, exposure "
+                             "(and gain)")
+        where = [f"line {k}" for k in range(2, len(rows) + 2)]
     out = []
-    for k, r in enumerate(rows, 2):
+    for r, at in zip(rows, where):
+        if not isinstance(r, dict) or "file" not in r or "cap" not in r:
+            raise InputError(f"--manifest {path}, {at}: file and cap are needed")
         try:
             cap = int(r["cap"])
-            exposure = float(r["exposure"]) if (r["exposure"] or "").strip() else None
-        except ValueError:
-            raise InputError(f"--manifest {path}, line {k}: cap must be an integer and "
-                             "exposure a number") from None
+            raw = r.get("exposure")
+            exposure = float(raw) if str(raw if raw is not None else "").strip() else None
+            raw = r.get("gain")
+            gain = float(raw) if str(raw if raw is not None else "").strip() else 1.0
+        except (TypeError, ValueError):
+            raise InputError(f"--manifest {path}, {at}: cap must be an integer, exposure "
+                             "and gain numbers") from None
         if exposure is None:
-            raise InputError(f"--manifest {path}, line {k}: {r['file']} has no exposure")
-        if not (np.isfinite(exposure) and exposure > 0):
-            raise InputError(f"--manifest {path}, line {k}: exposure must be > 0")
-        out.append({"file": os.path.join(folder, r["file"]), "cap": cap,
-                    "exposure": exposure})
-    return sorted(out, key=lambda r: r["cap"])
+            raise InputError(f"--manifest {path}, {at}: {r['file']} has no exposure")
+        if not (np.isfinite(exposure) and exposure > 0 and np.isfinite(gain) and gain > 0):
+            raise InputError(f"--manifest {path}, {at}: exposure and gain must be > 0")
+        out.append({"file": os.path.join(folder, str(r["file"])), "cap": cap,
+                    "exposure": exposure, "gain": gain})
+    return sorted(out, key=lambda r: (r["cap"], r["exposure"] * r["gain"]))
 
 
 def parse_classes(spec: str) -> dict[int, str]:
@@ -133,67 +158,109 @@ def _linear(values, full_scale, gamma: float):
     return np.clip(v, 0.0, None) ** gamma if gamma != 1.0 else v
 
 
+def _corrections_frame(path, name, shape, gamma):
+    v, full, _ = read_image(path)
+    if v.shape != shape:
+        raise InputError(f"--{name} {path}: {v.shape[1]}×{v.shape[0]} px, the captures are "
+                         f"{shape[1]}×{shape[0]}")
+    return _linear(v, full, gamma), (v >= full if full is not None else np.zeros(shape, bool))
+
+
 def import_series(entries: list[dict], *, m: int, gamma: float = 1.0, dark: str | None = None,
                   flat: str | None = None, mask_saturated: bool = False):
-    """The captures ``entries`` ({file, cap, exposure or None}, one per basis pattern, in
-    cap order) corrected as the module docstring says: (images (m, H, W) float32,
-    unscored (H, W) bool — the saturated pixels —, the metadata of the import)."""
-    if len(entries) != m:
-        raise InputError(f"{len(entries)} capture(s) for a basis of m = {m} caps")
-    caps = [e["cap"] for e in entries]
-    if caps != list(range(m)):
-        missing = sorted(set(range(m)) - set(caps))
-        raise InputError(f"the captures' caps are not 0 … {m - 1}"
-                         + (f" (missing: {missing[:10]})" if missing else ""))
-    first, scale0, kind0 = read_image(entries[0]["file"])
-    shape = first.shape
-    images, saturated, files = [], np.zeros(shape, bool), []
+    """The captures ``entries`` ({file, cap, exposure or None, gain}; one per basis pattern,
+    or several of one cap: a bracket) corrected and merged as the module docstring says:
+    (images (m, H, W) float32, unscored (H, W) bool — the saturated pixels —, the
+    metadata of the import)."""
+    by_cap: dict[int, list[dict]] = {}
+    for e in entries:
+        by_cap.setdefault(e["cap"], []).append(e)
+    if sorted(by_cap) != list(range(m)):
+        missing = sorted(set(range(m)) - set(by_cap))
+        extra = sorted(set(by_cap) - set(range(m)))
+        raise InputError(f"{len(by_cap)} cap(s) captured for a basis of m = {m} caps"
+                         + (f" (missing: {missing[:10]})" if missing else "")
+                         + (f" (not in the basis: {extra[:10]})" if extra else ""))
     exposures = [e.get("exposure") for e in entries]
     if any(x is None for x in exposures) and not all(x is None for x in exposures):
         raise InputError("an exposure is missing for "
                          f"{entries[exposures.index(None)]['file']}")
-    for e in entries:
-        v, full, kind = read_image(e["file"])
-        if v.shape != shape or kind != kind0:
-            raise InputError(f"{e['file']}: {v.shape[1]}×{v.shape[0]} px, {kind}; the first "
-                             f"capture is {shape[1]}×{shape[0]} px, {kind0}")
-        if full is not None:
-            saturated |= v >= full
-        images.append(_linear(v, full, gamma))
-        files.append({"file": os.path.abspath(e["file"]), "cap": e["cap"],
-                      "exposure": e.get("exposure"), "sha256": _sha256(e["file"])})
-    G = np.stack(images)
+    bracketed = any(len(v) > 1 for v in by_cap.values())
+    if bracketed and exposures[0] is None:
+        raise InputError("several captures of one cap (a bracket) need their exposures: "
+                         "give them in a --manifest")
+    first, scale0, kind0 = read_image(by_cap[0][0]["file"])
+    shape = first.shape
     corrections = {"response": "linear" if gamma == 1.0 else f"v^{gamma:g}",
                    "full_scale": scale0}
-    for name, path in (("dark", dark), ("flat", flat)):
-        if path is None:
-            continue
-        v, full, kind = read_image(path)
-        if v.shape != shape:
-            raise InputError(f"--{name} {path}: {v.shape[1]}×{v.shape[0]} px, the captures "
-                             f"are {shape[1]}×{shape[0]}")
-        if full is not None:
-            saturated |= v >= full
-        lin = _linear(v, full, gamma)
-        if name == "dark":
-            G = G - lin[None]
-            dark_lin = lin
-        else:
-            ref = lin - dark_lin if dark is not None else lin
-            if not np.all(ref > 0):
-                raise InputError(f"--flat {path}: {int(np.sum(ref <= 0))} pixel(s) not above "
-                                 "the dark frame; a flat field is lit everywhere")
-            G = G / (ref / ref.mean())[None]
-        corrections[name] = {"file": os.path.abspath(path), "sha256": _sha256(path)}
+    dark_lin = flat_map = None
+    dark_sat = np.zeros(shape, bool)
+    if dark is not None:
+        dark_lin, dark_sat = _corrections_frame(dark, "dark", shape, gamma)
+        corrections["dark"] = {"file": os.path.abspath(dark), "sha256": _sha256(dark)}
+    if flat is not None:
+        lin, sat = _corrections_frame(flat, "flat", shape, gamma)
+        ref = lin - dark_lin if dark_lin is not None else lin
+        if not np.all(ref > 0):
+            raise InputError(f"--flat {flat}: {int(np.sum(ref <= 0))} pixel(s) not above the "
+                             "dark frame; a flat field is lit everywhere")
+        flat_map = ref / ref.mean()
+        dark_sat = dark_sat | sat
+        corrections["flat"] = {"file": os.path.abspath(flat), "sha256": _sha256(flat)}
+    t0 = (by_cap[0][0]["exposure"] or 1.0) * by_cap[0][0].get("gain", 1.0)
+    images, files = [], []
+    saturated = dark_sat.copy()
+    for cap in range(m):
+        num = np.zeros(shape)
+        den = np.zeros(shape)
+        plain = np.zeros(shape)
+        sat_all = np.ones(shape, bool)
+        for e in by_cap[cap]:
+            v, full, kind = read_image(e["file"])
+            if v.shape != shape or kind != kind0:
+                raise InputError(f"{e['file']}: {v.shape[1]}×{v.shape[0]} px, {kind}; the "
+                                 f"first capture is {shape[1]}×{shape[0]} px, {kind0}")
+            x = _linear(v, full, gamma)
+            if dark_lin is not None:
+                x = x - dark_lin
+            if flat_map is not None:
+                x = x / flat_map
+            rel = ((e["exposure"] or 1.0) * e.get("gain", 1.0)) / t0
+            x = x / rel
+            sat = v >= full if full is not None else np.zeros(shape, bool)
+            sat_all &= sat
+            if full is not None:
+                level = v / full
+                w = np.where(sat, 0.0, np.minimum(level, 1.0 - level))
+            else:
+                w = np.ones(shape)
+            num += w * x
+            den += w
+            plain += x
+            files.append({"file": os.path.abspath(e["file"]), "cap": cap,
+                          "exposure": e.get("exposure"), "gain": e.get("gain", 1.0),
+                          "sha256": _sha256(e["file"])})
+        if len(by_cap[cap]) == 1:
+            images.append(plain)
+            saturated |= sat_all
+        else:  # the bracket: hat-weighted; where no exposure has weight, the plain mean
+            merged = np.where(den > 0, num / np.where(den > 0, den, 1.0),
+                              plain / len(by_cap[cap]))
+            images.append(merged)
+            saturated |= sat_all
+    G = np.stack(images)
     if exposures[0] is not None:
-        t = np.asarray(exposures, float)
-        G = G / (t / t[0])[:, None, None]
-        corrections["exposure"] = f"normalised to the first capture's exposure {t[0]:g}"
+        corrections["exposure"] = (f"normalised to the first capture's exposure × gain "
+                                   f"{t0:g}")
+    if bracketed:
+        corrections["hdr"] = ("brackets merged: mean of the normalised values weighted by "
+                              "min(v, 1 − v) of each level v / full scale, saturated pixels "
+                              "weighted 0")
     n_sat = int(saturated.sum())
     if n_sat and not mask_saturated:
-        raise InputError(f"{n_sat} pixel(s) saturated (at the full scale in a capture or the "
-                         "dark frame): pass --mask-saturated to leave them unscored, or "
-                         "capture again at a shorter exposure")
+        raise InputError(f"{n_sat} pixel(s) saturated (at the full scale in every capture "
+                         "of a cap, or in the dark frame): pass --mask-saturated to leave "
+                         "them unscored, or capture again at a shorter exposure")
     corrections["saturated_pixels_unscored"] = n_sat
     return G.astype(np.float32), saturated, {"files": files, "corrections": corrections}
 
