@@ -81,6 +81,10 @@ def render_rates_section(d: dict, source: str) -> list[str]:
     return out
 
 
+DEFAULT = "default (2 events, walk on the mirror)"
+FOUR = "4 events, walk through the objects"
+
+
 def transport_events_section(d: dict, source: str) -> list[str]:
     """``benchmarks.transport_events``: events to converge and the default's per-cap bias."""
     out = ["## How many scattering events the device's light needs "
@@ -92,14 +96,17 @@ def transport_events_section(d: dict, source: str) -> list[str]:
            f"{d['tolerance']:.1%} of 5 events, or within 3 SE where the noise is larger. "
            "*Default's worst cap*: the cap of the class that the default misses most, "
            "relative to 5 events, ± its SE; *caps beyond 2 %*: caps whose difference exceeds "
-           "max(2 %, 3 SE).", "",
+           "max(2 %, 3 SE); *noise*: one render's per-pixel noise, RMS over the class's "
+           "pixels and the caps, relative to its mean, at the same spp; *efficiency*: "
+           "time · noise² of the default over that of 4 events (below 1: 4 events need "
+           "that much more time for the default's noise).", "",
            f"**Machine:** {machine_words(d['machine'])}; **measured:** {d.get('created', '')}.",
            "", f"Reproduce: `{d.get('command', '')}`", ""]
     rows = []
     for r in d["rows"]:
-        dflt = r["against_5_events"]["default (2 events, walk on the mirror)"]
+        dflt = r["against_5_events"][DEFAULT]
         secs = r["seconds"]
-        t_def = secs["default (2 events, walk on the mirror)"]
+        t_def = secs[DEFAULT]
         for c, v in dflt.items():
             rows.append([r["scene"], f"{r['res']}² (spp {r['spp']})", c,
                          r["events_to_converge"].get(c) or "> 4 (4 is not within 5)",
@@ -107,10 +114,15 @@ def transport_events_section(d: dict, source: str) -> list[str]:
                          f"(cap {v['worst_cap']})", v["caps_beyond_2pct"],
                          f"{v['class_mean_rel']:+.2%}",
                          " / ".join(f"{secs[k] / t_def:.2f}" for k in secs if "walk through"
-                                    in k)])
+                                    in k)]
+                        + ([f"{r['noise'][DEFAULT][c]:.2%}", f"{r['noise'][FOUR][c]:.2%}",
+                            f"{r['efficiency_vs_default'][FOUR][c]:.2f}"]
+                           if "noise" in r else ["", "", ""]))
     out += md_table(["scene", "size", "class", "events to converge", "default's worst cap",
                      "default's caps beyond 2 %", "default's class mean",
-                     "time of 2 / 3 / 4 / 5 events through the objects ÷ default's"], rows)
+                     "time of 2 / 3 / 4 / 5 events through the objects ÷ default's",
+                     "noise, default", "noise, 4 events", "efficiency of 4 events ÷ "
+                     "default's (time · noise²)"], rows)
     return out + ["", f"Source: `{source}`", ""]
 
 

@@ -14,8 +14,9 @@ its SE from the two seeds of both sides):
   within 3 SE where the noise is larger), per class; none where even 4 events are not;
 - *the default's bias*: the worst cap of each class against 5 events, with its SE — what
   the fast default leaves out, per cap, which the aggregate over caps hides;
-- the time of each configuration (the same spp), so that what an event costs is beside
-  what it brings.
+- the time and the per-pixel noise of each configuration (the same spp), and their
+  product time · noise² against the default's (the efficiency at matched noise), so that
+  what an event costs is beside what it brings.
 
 The 5-event camera side is the reference here; that it agrees with the light tracer
 (``ptracer``, which shares no code with it) is the ladder's part (``benchmarks.ladder``).
@@ -36,6 +37,9 @@ SCENES = ["scenes/pcb.toml", "scenes/suite/two_paints.toml",
 EVENTS = (2, 3, 4, 5)
 #: converged: within this share of the 5-event mean, or within 3 SE where that is larger
 TOLERANCE = 0.005
+
+
+DEFAULT = "default (2 events, walk on the mirror)"
 
 
 def configurations():
@@ -77,6 +81,20 @@ def class_caps(a, b, labels, classes):
     return out
 
 
+def class_noise(a, b, labels, classes) -> dict:
+    """Per class: one render's per-pixel noise, RMS over its pixels and the caps, relative
+    to the class mean: sqrt(mean((a − b)²) / 2) / mean((a + b) / 2)."""
+    out = {}
+    for k, name in enumerate(classes):
+        sel = labels == k
+        if sel.sum() < 20:
+            continue
+        d = (a[:, sel] - b[:, sel]).astype(np.float64)
+        out[name] = round(float(np.sqrt(np.mean(d ** 2) / 2) /
+                                np.mean(0.5 * (a[:, sel] + b[:, sel]))), 5)
+    return out
+
+
 def compare(cfg_caps, ref_caps) -> dict:
     """Per class: the relative difference per cap against the reference, its SE, the worst
     cap and whether every cap is within the tolerance."""
@@ -104,17 +122,25 @@ def run(scenes, sizes, spp_at, log) -> list[dict]:
             setup = setup_of(scene, res)
             labels = setup.labels
             spp = spp_at[res]
-            caps, times = {}, {}
+            caps, times, noise = {}, {}, {}
             for name, options in configurations().items():
                 a, b, t = render_pair(setup, spp, options)
                 caps[name] = class_caps(a, b, labels, setup.classes)
+                noise[name] = class_noise(a, b, labels, setup.classes)
                 times[name] = round(t, 2)
-                log(f"{scene} {res}² spp {spp}: {name}: {t:.1f} s")
+                log(f"{scene} {res}² spp {spp}: {name}: {t:.1f} s, noise {noise[name]}")
             ref = caps[f"{EVENTS[-1]} events, walk through the objects"]
             result = {"scene": scene, "res": res, "spp": spp,
                       "pixels_per_class": {c: int((labels == k).sum())
                                            for k, c in enumerate(setup.classes)},
-                      "seconds": times, "against_5_events": {}}
+                      "seconds": times, "noise": noise,
+                      # per class: (time · noise²) of the default over that of each
+                      # configuration: > 1 where it reaches equal noise sooner
+                      "efficiency_vs_default": {
+                          k: {c: round(times[DEFAULT] * noise[DEFAULT][c] ** 2
+                                       / (times[k] * noise[k][c] ** 2), 3)
+                              for c in noise[k]} for k in noise},
+                      "against_5_events": {}}
             for name in caps:
                 result["against_5_events"][name] = compare(caps[name], ref)
             conv = {}

@@ -156,6 +156,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a stability folder to include (default: out/stability if it exists)")
     rp.add_argument("--sweeps", default=None,
                     help="a folder of sweep folders to include (default: out/sweeps)")
+    rp.add_argument("--compare", nargs="+", default=(),
+                    help="folders of catadioptric compare to include (captures against the "
+                         "simulation)")
     rp.add_argument("--rerun-demo", action="store_true",
                     help="with --scene: replace a demo in --out made with other settings "
                          "by one of the scene at its own (without it, such a demo is refused)")

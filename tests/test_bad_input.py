@@ -172,6 +172,7 @@ CASES = [
     (["demo", "--scene", "{t}/oneclass.toml", "--out", "{t}/d"], "two are needed", None),
     (["demo", "--m", "100000", "--out", "{t}/d", "--quiet"], "too large", None),
     (["report", "--out", "{t}/afile"], "existing file", "afile"),
+    (["report", "--out", "{t}/r", "--compare", "{t}/nope"], "compare.json", None),
     # validate-geometry
     (["validate-geometry", "--hole-radius", "500", "--out", "{t}/g"], "hole_radius_mm", None),
     (["validate-geometry", "--alpha", "5", "--out", "{t}/g"], "mirror_alpha", None),

@@ -79,3 +79,17 @@ def test_series_of_other_caps_or_sizes_are_refused(renders, tmp_path):
                 renders / "s3.exr", "--out", tmp_path / "c", "--quiet")
     assert r.returncode == 2 and "same seed" in r.stderr, r.stderr
     assert not (tmp_path / "c").exists()
+
+
+def test_the_report_shows_a_comparison(renders, tmp_path):
+    """The report's section (``report --compare DIR``): the gain, the class whose cap
+    disagrees with that cap named, the others none, and the chart embedded."""
+    from catadioptric.demo.report_html import compare_section
+    captured, classes = _capture(renders, "boost2.exr", boost=(5, 0))
+    c = _compare(renders, captured, tmp_path / "r")
+    html = compare_section([(str(tmp_path / "r"), c)])
+    assert f"gain {c['gain']:.4g}" in html
+    rows = {name: html.split(f"<td>{name}</td>", 1)[1].split("</tr>", 1)[0] for name in classes}
+    assert "<td>5</td>" in rows[classes[0]] and "none" in rows[classes[1]]
+    assert "data:image/png;base64," in html
+    assert compare_section([]) == ""

@@ -83,7 +83,8 @@ def outputs_default(x):
 
 def run_report(out: str, *, scene: str | None = None, cfg: ReportConfig = ReportConfig(),
                stability: str | None = None, sweeps: str | None = None,
-               quiet: bool = False, rerun_demo: bool = False) -> dict:
+               quiet: bool = False, rerun_demo: bool = False,
+               compare: tuple = ()) -> dict:
     """The full experiment on the demo in ``out`` (run first when missing) and
     ``out/report.html``; ``stability`` and ``sweeps``: folders of ``catadioptric stability``
     and of sweeps (``<folder>/*/results.json``) whose results the report includes."""
@@ -149,6 +150,7 @@ def run_report(out: str, *, scene: str | None = None, cfg: ReportConfig = Report
             "curves at l = 1..10, then every 5th feature."),
         report_figures=figs)
     extras = report_extras(out, setup, series, demo_pairs, stability, sweeps)
+    extras["comparisons"] = read_comparisons(compare)
     result["report_sections"] = {k: bool(v) for k, v in extras.items() if k != "device_png"}
     result["relight_bytes"] = extras["relight"]["bytes_series"]
     write_json(os.path.join(out, "summary.json"), result)
@@ -185,6 +187,21 @@ def report_extras(out, setup, series, pairs, stability, sweeps) -> dict:
                     sw.append((os.path.join(sweeps, name), json.load(fh)))
     return {"relight": relight, "stability": st, "stability_dir": st_dir, "sweeps": sw,
             "device_png": device_png}
+
+
+def read_comparisons(folders) -> list:
+    """(folder, compare.json) of each ``catadioptric compare`` folder named; a folder
+    without one is an error before anything is written."""
+    from catadioptric.simulator.errors import InputError
+    out = []
+    for folder in folders or ():
+        path = os.path.join(folder, "compare.json")
+        if not os.path.isfile(path):
+            raise InputError(f"--compare {folder}: no compare.json (write it with "
+                             "catadioptric compare --out FOLDER)")
+        with open(path, encoding="utf-8") as f:
+            out.append((folder, json.load(f)))
+    return out
 
 
 def _raster(setup):

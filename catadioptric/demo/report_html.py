@@ -3,8 +3,9 @@
 the device and the scene (a paragraph each and a drawing of the device), the paper's claims
 beside ours with standard errors and pass/fail, every accuracy point as tables and as the
 paper's Fig. 4b with error bars (both objects), optical vs image-space per feature with its
-noise-derived bound, the figures, live relighting of the basis series, the stability maps
-and sweeps when their results exist, timings and provenance."""
+noise-derived bound, the figures, live relighting of the basis series, the stability maps,
+sweeps and comparisons of captures with the simulation when their results exist, timings
+and provenance."""
 from __future__ import annotations
 
 import base64
@@ -295,8 +296,35 @@ def sweeps_section(sweeps) -> str:
     return "".join(parts)
 
 
+def compare_section(comparisons) -> str:
+    """Each ``catadioptric compare`` folder: the gain, per class the worst cap's ratio and the
+    caps that disagree, and its chart."""
+    if not comparisons:
+        return ""
+    parts = ["<h2 id=\"device\">The device against the simulation</h2><p>Captured series "
+             "(<code>catadioptric import</code>) against the simulation of their scene "
+             "(<code>catadioptric compare</code>): one global gain, then per cap and class "
+             "captured / (gain · simulated) ± SE; a cap <em>disagrees</em> beyond "
+             "max(tolerance, 3 SE).</p>"]
+    for folder, c in comparisons:
+        rows = [[esc(name), v["pixels"], f"{v['ratio'][v['worst_cap']]:.3f} ± "
+                 f"{v['se'][v['worst_cap']]:.3f} (cap {v['worst_cap']})",
+                 esc(", ".join(map(str, v["disagreeing_caps"])) or "none")
+                 + ("" if v.get("judged", True) else " (too few pixels to judge)")]
+                for name, v in c["classes"].items()]
+        parts.append(f"<h3>{esc(os.path.basename(os.path.abspath(folder)))}</h3><p>gain "
+                     f"{c['gain']:.4g}, tolerance {c['tolerance']:.0%}; SE from "
+                     f"{esc(c.get('se_from', 'pixel spread'))}</p>"
+                     + table(["class", "pixels", "worst cap (ratio ± SE)",
+                              "caps that disagree"], rows))
+        chart = os.path.join(folder, "cap_ratios.png")
+        if os.path.isfile(chart):
+            parts.append(img(chart))
+    return "".join(parts)
+
+
 def write_report(path, r, out, *, relight=None, stability=None, stability_dir=None,
-                 sweeps=(), device_png=None) -> None:
+                 sweeps=(), device_png=None, comparisons=()) -> None:
     from catadioptric.simulator.files.io import atomic_path
     figs = {**r.get("figures", {}), **r.get("report_figures", {})}
     captions = {
@@ -342,6 +370,7 @@ and one subtraction of two captures gives the feature image.</p>
 {relight_section(relight) if relight else ''}
 {stability_section(stability, stability_dir)}
 {sweeps_section(sweeps)}
+{compare_section(comparisons)}
 <h2>Timings</h2>{timings}
 <h2>Provenance</h2><p class="note">Generated {time.strftime('%Y-%m-%d %H:%M:%S')} by
 catadioptric {esc(r['versions']['catadioptric'])} (Mitsuba {esc(r['versions']['mitsuba'])},
