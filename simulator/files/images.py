@@ -20,15 +20,19 @@ def write_png(path: str, levels: np.ndarray) -> None:
         img.save(tmp, format="PNG")
 
 
-def read_png(path: str) -> np.ndarray:
-    """A grayscale PNG's levels (H, W) as uint8 or uint16, as written."""
+def _pil(path: str) -> tuple[np.ndarray, str]:
+    """(the pixel array, Pillow's mode) of an image file, one-line errors."""
     from PIL import Image
     try:
         with Image.open(path) as img:
-            mode = img.mode
-            a = np.asarray(img)
+            return np.asarray(img), img.mode
     except (OSError, ValueError) as e:
-        raise InputError(f"{path}: cannot read as PNG ({e})") from None
+        raise InputError(f"{path}: cannot read the image ({e})") from None
+
+
+def read_png(path: str) -> np.ndarray:
+    """A grayscale PNG's levels (H, W) as uint8 or uint16, as written."""
+    a, mode = _pil(path)
     if mode == "L":
         return a.astype(np.uint8)
     if mode in ("I;16", "I;16B", "I"):
@@ -49,13 +53,7 @@ def read_image(path: str) -> tuple[np.ndarray, float | None, str]:
         return _read_exr(path)
     if ext not in (".png", ".tif", ".tiff"):
         raise InputError(f"{path}: not a PNG, TIFF or EXR image")
-    from PIL import Image
-    try:
-        with Image.open(path) as img:
-            mode = img.mode
-            a = np.asarray(img)
-    except (OSError, ValueError) as e:
-        raise InputError(f"{path}: cannot read the image ({e})") from None
+    a, mode = _pil(path)
     if mode == "L":
         return a.astype(np.float64), 255.0, "8-bit"
     if mode in ("I;16", "I;16B", "I;16L"):
