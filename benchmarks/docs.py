@@ -14,6 +14,8 @@ import json
 import os
 import sys
 
+from benchmarks.transport_events import DEFAULT, through
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESULTS = os.path.join(ROOT, "benchmarks", "results")
 PAGE = os.path.join(ROOT, "docs", "benchmarks.md")
@@ -81,8 +83,7 @@ def render_rates_section(d: dict, source: str) -> list[str]:
     return out
 
 
-DEFAULT = "default (2 events, walk on the mirror)"
-FOUR = "4 events, walk through the objects"
+FOUR = through(4)
 
 
 def transport_events_section(d: dict, source: str) -> list[str]:

@@ -42,12 +42,16 @@ TOLERANCE = 0.005
 DEFAULT = "default (2 events, walk on the mirror)"
 
 
+def through(k: int) -> str:
+    """The name of the configuration with the walk through the objects at k events."""
+    return f"{k} events, walk through the objects"
+
+
 def configurations():
     """name → the one-pass renderer's transport options."""
-    out = {"default (2 events, walk on the mirror)": {"mirror_scatters": 2}}
+    out = {DEFAULT: {"mirror_scatters": 2}}
     for k in EVENTS:
-        out[f"{k} events, walk through the objects"] = {"mirror_scatters": k,
-                                                        "object_interreflection": True}
+        out[through(k)] = {"mirror_scatters": k, "object_interreflection": True}
     return out
 
 
@@ -129,7 +133,7 @@ def run(scenes, sizes, spp_at, log) -> list[dict]:
                 noise[name] = class_noise(a, b, labels, setup.classes)
                 times[name] = round(t, 2)
                 log(f"{scene} {res}² spp {spp}: {name}: {t:.1f} s, noise {noise[name]}")
-            ref = caps[f"{EVENTS[-1]} events, walk through the objects"]
+            ref = caps[through(EVENTS[-1])]
             result = {"scene": scene, "res": res, "spp": spp,
                       "pixels_per_class": {c: int((labels == k).sum())
                                            for k, c in enumerate(setup.classes)},
@@ -148,10 +152,10 @@ def run(scenes, sizes, spp_at, log) -> list[dict]:
                 # the fewest events below the reference's that are within it; None: not
                 # even 4 (5 events may not be converged either)
                 conv[c] = next((k for k in EVENTS[:-1] if result["against_5_events"][
-                    f"{k} events, walk through the objects"][c]["within_tolerance"]), None)
+                    through(k)][c]["within_tolerance"]), None)
             result["events_to_converge"] = conv
             rows.append(result)
-            d = result["against_5_events"]["default (2 events, walk on the mirror)"]
+            d = result["against_5_events"][DEFAULT]
             log(f"  converged (≤ {TOLERANCE:.1%} or 3 SE of 5 events) at: {conv}; default's "
                 "worst cap: " + ", ".join(f"{c} {v['worst_cap_rel']:+.2%} ± "
                                           f"{v['worst_cap_se']:.2%} (cap {v['worst_cap']})"

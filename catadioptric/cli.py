@@ -45,20 +45,22 @@ class _Parser(argparse.ArgumentParser):
         sys.exit(2)
 
 
-def _int_at_least(lo):
-    """argparse type: an integer >= lo, with a message naming the bound."""
+def _int_at_least(lo, hi=None):
+    """argparse type: an integer >= lo (and <= hi), with a message naming the bound."""
     def parse(s):
         try:
             v = int(s)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected an integer, got {s!r}")
-        if v < lo:
-            raise argparse.ArgumentTypeError(f"expected an integer >= {lo}, got {v}")
+        if v < lo or (hi is not None and v > hi):
+            bound = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
+            raise argparse.ArgumentTypeError(f"expected an integer {bound}, got {v}")
         return v
     return parse
 
 
-def _finite(lo=None, open_lo=False):
+def _finite(lo=None, open_lo=False, hi=None):
+    """argparse type: a finite number >= lo (> lo with ``open_lo``) and <= hi."""
     def parse(s):
         import math
         try:
@@ -70,6 +72,8 @@ def _finite(lo=None, open_lo=False):
         if lo is not None and (v <= lo if open_lo else v < lo):
             raise argparse.ArgumentTypeError(f"expected a number {'>' if open_lo else '>='} "
                                              f"{lo}, got {v:g}")
+        if hi is not None and v > hi:
+            raise argparse.ArgumentTypeError(f"expected a number <= {hi:g}, got {v:g}")
         return v
     return parse
 
@@ -355,7 +359,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a dark frame (the projector dark, same exposure), subtracted")
     im.add_argument("--flat", default=None,
                     help="a flat field (a white reference), divided out at its mean")
-    im.add_argument("--gamma", type=_finite(0, open_lo=True), default=1.0,
+    im.add_argument("--gamma", type=_finite(0.1, hi=10), default=1.0,
                     help="the camera's response: linear values are (v / full scale)^γ "
                          "(default: 1, a linear camera)")
     im.add_argument("--mask-saturated", action="store_true",
@@ -372,7 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="the simulated series: render of the scene at the captures' size "
                          "and basis; two renders of independent seeds count its Monte "
                          "Carlo noise too")
-    cm.add_argument("--tolerance", type=_finite(0, open_lo=True), default=0.05,
+    cm.add_argument("--tolerance", type=_finite(0, open_lo=True, hi=1), default=0.05,
                     help="the relative difference a cap may show beyond its noise "
                          "(default: 0.05)")
     cm.add_argument("--out", required=True, help="output folder")
@@ -384,13 +388,13 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--patterns", required=True,
                     help="a weights file (design, fit, .npy, text), basis:N or uniform")
     _scene(ex)
-    ex.add_argument("--resolution", type=_int_at_least(2), default=None,
+    ex.add_argument("--resolution", type=_int_at_least(2, hi=8192), default=None,
                     help="the projector's native resolution, square [px] (default: the "
                          "scene's [device] projector_resolution)")
     ex.add_argument("--bits", type=int, choices=[8, 16], default=None,
                     help="bits per pixel of the PNGs (default: the weights file's projector "
                          "where it records 8 or 16, else 8)")
-    ex.add_argument("--gamma", type=_finite(0, open_lo=True), default=None,
+    ex.add_argument("--gamma", type=_finite(0.1, hi=10), default=None,
                     help="the γ the projector is linearised for (default: the weights "
                          "file's projector, else the scene's [projector] gamma)")
     ex.add_argument("--out", required=True, help="output folder")

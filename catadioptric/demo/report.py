@@ -190,15 +190,11 @@ def report_extras(out, setup, series, pairs, stability, sweeps) -> dict:
 
 
 def read_comparisons(folders) -> list:
-    """(folder, compare.json) of each ``catadioptric compare`` folder named; a folder
-    without one is an error before anything is written."""
-    from catadioptric.simulator.errors import InputError
+    """(folder, compare.json) of each ``catadioptric compare`` folder named
+    (:func:`catadioptric.pipeline.comparison.comparison_files`)."""
+    from catadioptric.pipeline.comparison import comparison_files
     out = []
-    for folder in folders or ():
-        path = os.path.join(folder, "compare.json")
-        if not os.path.isfile(path):
-            raise InputError(f"--compare {folder}: no compare.json (write it with "
-                             "catadioptric compare --out FOLDER)")
+    for folder, path in zip(folders or (), comparison_files(folders)):
         with open(path, encoding="utf-8") as f:
             out.append((folder, json.load(f)))
     return out

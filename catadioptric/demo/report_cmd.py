@@ -9,13 +9,8 @@ def cmd_report(args) -> int:
     check_output_dir(args.out, what="--out")
     if args.scene is not None:
         load_scene_config(args.scene)  # a bad scene file before the heavy imports
-    import os
-
-    from catadioptric.simulator.errors import InputError
-    for folder in args.compare:
-        if not os.path.isfile(os.path.join(folder, "compare.json")):
-            raise InputError(f"--compare {folder}: no compare.json (write it with "
-                             "catadioptric compare --out FOLDER)")
+    from catadioptric.pipeline.comparison import comparison_files
+    comparison_files(args.compare)
     from catadioptric.demo.report import run_report
     from catadioptric.demo.studies import ReportConfig
     run_report(args.out, scene=args.scene, cfg=ReportConfig(

@@ -189,7 +189,8 @@ def import_series(entries: list[dict], *, m: int, gamma: float = 1.0, dark: str 
     if bracketed and exposures[0] is None:
         raise InputError("several captures of one cap (a bracket) need their exposures: "
                          "give them in a --manifest")
-    first, scale0, kind0 = read_image(by_cap[0][0]["file"])
+    read = {by_cap[0][0]["file"]: read_image(by_cap[0][0]["file"])}  # read once
+    first, scale0, kind0 = read[by_cap[0][0]["file"]]
     shape = first.shape
     corrections = {"response": "linear" if gamma == 1.0 else f"v^{gamma:g}",
                    "full_scale": scale0}
@@ -216,7 +217,7 @@ def import_series(entries: list[dict], *, m: int, gamma: float = 1.0, dark: str 
         plain = np.zeros(shape)
         sat_all = np.ones(shape, bool)
         for e in by_cap[cap]:
-            v, full, kind = read_image(e["file"])
+            v, full, kind = read.pop(e["file"], None) or read_image(e["file"])
             if v.shape != shape or kind != kind0:
                 raise InputError(f"{e['file']}: {v.shape[1]}×{v.shape[0]} px, {kind}; the "
                                  f"first capture is {shape[1]}×{shape[0]} px, {kind0}")
@@ -240,14 +241,10 @@ def import_series(entries: list[dict], *, m: int, gamma: float = 1.0, dark: str 
             files.append({"file": os.path.abspath(e["file"]), "cap": cap,
                           "exposure": e.get("exposure"), "gain": e.get("gain", 1.0),
                           "sha256": _sha256(e["file"])})
-        if len(by_cap[cap]) == 1:
-            images.append(plain)
-            saturated |= sat_all
-        else:  # the bracket: hat-weighted; where no exposure has weight, the plain mean
-            merged = np.where(den > 0, num / np.where(den > 0, den, 1.0),
-                              plain / len(by_cap[cap]))
-            images.append(merged)
-            saturated |= sat_all
+        n = len(by_cap[cap])  # a bracket: hat-weighted; where no level has weight, the mean
+        images.append(plain if n == 1 else np.where(den > 0, num / np.where(den > 0, den, 1.0),
+                                                    plain / n))
+        saturated |= sat_all
     G = np.stack(images)
     if exposures[0] is not None:
         corrections["exposure"] = (f"normalised to the first capture's exposure × gain "

@@ -28,6 +28,20 @@ from catadioptric.simulator.errors import InputError
 MIN_PIXELS = 30
 
 
+def comparison_files(folders) -> list[str]:
+    """The ``compare.json`` of each folder ``catadioptric compare`` wrote (``report
+    --compare``); a folder without one is a one-line error."""
+    import os
+    paths = []
+    for folder in folders or ():
+        path = os.path.join(folder, "compare.json")
+        if not os.path.isfile(path):
+            raise InputError(f"--compare {folder}: no compare.json (write it with "
+                             "catadioptric compare --out FOLDER)")
+        paths.append(path)
+    return paths
+
+
 def check_comparable(cap_meta: dict, sim_meta: dict, C, S, *, captured: str, simulated: str):
     """Both basis series, over the same caps, of the same size."""
     for path, meta in ((captured, cap_meta), (simulated, sim_meta)):
@@ -101,4 +115,4 @@ def compare_series(C, S, labels, classes, *, tolerance: float = 0.05, S2=None) -
                                          "is not counted)")}, residual
 
 
-__all__ = ["MIN_PIXELS", "check_comparable", "global_gain", "compare_series"]
+__all__ = ["MIN_PIXELS", "comparison_files", "check_comparable", "global_gain", "compare_series"]
