@@ -26,6 +26,9 @@ from catadioptric.device.checks import calibration_check, lit_side, probe_shapes
 GEOM = DeviceGeometry()
 OPTICS = DeviceOptics()
 BASIS = BasisPatterns.regular(GEOM)
+#: The walk through the objects sampled by its BSDF alone (no object branch, no splits, no
+#: vertex MIS): the walk over the mirror is a subset of its paths, sample for sample.
+PLAIN_WALK = {"vertex_mis": False, "object_branch": False, "object_splits": 0}
 
 
 def test_phi_through_projector_lens_and_mirror():
@@ -375,7 +378,7 @@ def test_object_interreflection_is_the_walk_through_the_objects():
         for oi in (False, True):
             integ = mi.load_dict({"type": "device_field", **basis_props(basis),
                                   **scene.light.integrator_props(), "mirror_scatters": 2,
-                                  "object_interreflection": oi})
+                                  "object_interreflection": oi, **PLAIN_WALK})
             out[name, oi] = np.array(mi.render(scene.scene, integrator=integ, spp=16, seed=5),
                                      dtype=np.float64)
     np.testing.assert_array_equal(out["bare", False], out["bare", True])
@@ -399,7 +402,8 @@ def test_what_the_default_walk_leaves_out_on_the_default_board():
     scene = DeviceScene(pcb.mitsuba_shapes(), BASIS, geometry=GEOM, resolution=48)
     labels = scene.pixel_labels(pcb.shape_labels())
     full, mirror = (np.array([OnePassRenderer(scene, spp=64, seed=s, mirror_scatters=2,
-                                              walk_rate=1, object_interreflection=o)
+                                              walk_rate=1, object_interreflection=o,
+                                              walk_options=PLAIN_WALK)
                               .render_basis() for s in (1, 2)], dtype=np.float64)
                     for o in (True, False))
     d = full - mirror
@@ -415,6 +419,87 @@ def test_what_the_default_walk_leaves_out_on_the_default_board():
         assert cls <= 0.01, (name, cls)
         assert np.all(cap - 3 * se <= 0.05), (name, cap.max())
     assert shares["substrate"] > 0.002, shares
+
+
+def _walk_only(scene, seeds, spp, **options):
+    """The walk's light alone (``direct = false``), 3 events through the objects: (seeds,
+    m, H, W) float64 and the seconds of the last render."""
+    import time
+    from catadioptric.simulator.rendering.integrators.props import basis_props
+    integ = mi.load_dict({"type": "device_field", **basis_props(scene.light.basis),
+                          **scene.light.integrator_props(), "mirror_scatters": 3,
+                          "object_interreflection": True, "direct": False, **options})
+    out = []
+    for s in seeds:
+        t0 = time.perf_counter()
+        out.append(np.moveaxis(np.array(integ.render_rows(scene.scene, seed=s, spp=spp),
+                                        np.float64), -1, 0))
+    return np.array(out), time.perf_counter() - t0
+
+
+@pytest.mark.parametrize("options", [{}, {"vertex_mis": True}], ids=["default", "vertex_mis"])
+def test_walk_sampling_through_the_objects_is_the_plain_walk_with_less_noise(options):
+    """How the walk through the objects is sampled (``device_field``: the object branch
+    toward the objects' extent from every mirror vertex, the split directions at the object
+    point for the object's light on itself, the merge of each pair into one vertex, and
+    optionally MIS at the vertices off the mirror) changes its noise, not its mean: on the
+    default board (32², 3 events, the walk's light alone, spp 64, six seeds each) every
+    class's walk light per ring of caps (θ = 26, 44, 62, 81°) equals the plain walk's (BSDF
+    samples only, PLAIN_WALK) within 4 SE of the difference (SE from the six seeds'
+    spread). Per cap the plain walk is too heavy-tailed for six seeds' SE: a cap's rare
+    bright paths (a pad's wall) are missed by some seed sets, so that measured |z| reached
+    3.9 over the 180 caps × classes with eight seeds, while per ring it stayed within 1.6.
+    The per-pixel variance is lower for every class: measured 0.29 (substrate), 0.11
+    (silver), 0.13 (gold) of the plain walk's at 64²; asserted ≤ 0.5 (silver and gold)
+    and ≤ 0.7 (the substrate)."""
+    from catadioptric.scenes.pcb import LABELS
+    pcb = PCB()
+    scene = DeviceScene(pcb.mitsuba_shapes(), BASIS, geometry=GEOM, resolution=32)
+    labels = scene.pixel_labels(pcb.shape_labels())
+    seeds = (1, 2, 3, 4, 5, 6)
+    plain, _ = _walk_only(scene, seeds, 64, **PLAIN_WALK)
+    new, _ = _walk_only(scene, seeds, 64, **options)
+    ring = np.round(np.degrees(BASIS.theta)).astype(int)
+    for k, name in enumerate(LABELS):
+        sel = labels == k
+        a, b = plain[:, :, sel].mean(2), new[:, :, sel].mean(2)  # (seeds, caps)
+        for r in sorted(set(ring)):
+            ra, rb = a[:, ring == r].sum(1), b[:, ring == r].sum(1)
+            se = np.sqrt((ra.var(ddof=1) + rb.var(ddof=1)) / len(seeds))
+            assert abs(rb.mean() - ra.mean()) <= 4 * se, (name, r, ra.mean(), rb.mean(), se)
+        ratio = new[:, :, sel].var(0, ddof=1).mean() / plain[:, :, sel].var(0, ddof=1).mean()
+        assert ratio <= (0.7 if name == "substrate" else 0.5), (name, ratio)
+
+
+def test_object_splits_find_the_light_a_wall_sends():
+    """The split directions at the object point (``object_splits``) estimate the light the
+    object sends itself directly: beside a wall standing on the probe's edge (as in
+    :func:`test_object_interreflection_is_the_walk_through_the_objects`) the walk's light
+    with 8 splits equals the plain walk's within 4 SE (4 seeds, 12², spp 32, 2 events, over
+    the probe's pixels per cap), and its variance is lower (the wall, seen at grazing
+    angles, is what a single BSDF sample rarely meets)."""
+    T = mi.ScalarTransform4f
+    basis = BasisPatterns.regular(GEOM, m=12, delta_deg=25)
+    wall = {"wall": {"type": "rectangle",  # x = 6.5 mm, z in [0, 4], facing −x
+                     "to_world": T().translate([6.5, 0.0, 2.0]) @ T().rotate([0, 1, 0], -90)
+                     @ T().scale([2.0, 6.0, 1.0]),
+                     "bsdf": {"type": "diffuse", "reflectance": 0.9}}}
+    scene = DeviceScene({**probe_shapes(6.0), **wall}, basis, geometry=GEOM, resolution=12,
+                        field_mm=12.0)
+    seeds = (1, 2, 3, 4)
+    from catadioptric.simulator.rendering.integrators.props import basis_props
+    out = {}
+    for name, opts in (("plain", PLAIN_WALK), ("split", {"object_splits": 8})):
+        integ = mi.load_dict({"type": "device_field", **basis_props(basis),
+                              **scene.light.integrator_props(), "mirror_scatters": 2,
+                              "object_interreflection": True, "direct": False, **opts})
+        out[name] = np.array([np.array(integ.render_rows(scene.scene, seed=s, spp=32),
+                                       np.float64) for s in seeds])
+    a, b = out["plain"].mean((1, 2)), out["split"].mean((1, 2))  # (seeds, caps)
+    se = np.sqrt(a.var(0, ddof=1) / 4 + b.var(0, ddof=1) / 4)
+    assert np.all(np.abs(a.mean(0) - b.mean(0)) <= 4 * se + 1e-4 * a.mean()), (a.mean(0),
+                                                                                b.mean(0), se)
+    assert out["split"].var(0, ddof=1).mean() < 0.7 * out["plain"].var(0, ddof=1).mean()
 
 
 def light_tracer_order_bound(spp: int, pixels: int, depth: int) -> float:
@@ -493,3 +578,18 @@ def test_device_optical_score_against_the_light_tracer():
     assert c["bound"] < 0.1  # the check is informative: the noise is small against the score
     wrong = optical_check(combine(parts[0], 1.2), combine(parts[1], 1.2), dig[0], dig[1], mask)
     assert not wrong["passed"], wrong
+
+
+def test_the_analytic_connection_leaves_the_scene_s_shape_ids_alone():
+    """The analytic connection traces against a scene of every shape but the mirror, built
+    from the scene's own shapes; loading it must not rename them (Mitsuba names a dict's
+    objects by their keys): the ids that pixel labels and the object branch's extent are
+    found by stay as they were after a render."""
+    pcb = PCB()
+    scene = DeviceScene(pcb.mitsuba_shapes(), BasisPatterns.regular(GEOM, m=4, delta_deg=30),
+                        geometry=GEOM, resolution=8)
+    before = sorted(s.id() for s in scene.scene.shapes())
+    OnePassRenderer(scene, spp=2, seed=1, mirror_scatters=3,
+                    object_interreflection=True).render_basis()
+    assert sorted(s.id() for s in scene.scene.shapes()) == before
+    assert "lens" in before and "mirror" in before

@@ -39,6 +39,20 @@ from ..runtime import dr, mi
 from .scene import DeviceLight, DistantLight
 
 
+#: The options of the walk through the objects that the renderers pass on to the device
+#: integrators (:mod:`.integrators.device_field`).
+WALK_OPTIONS = ("vertex_mis", "object_branch", "object_splits")
+
+
+def _walk_options(options) -> dict:
+    """``options`` checked: a dict of :data:`WALK_OPTIONS` (None: the integrators' own)."""
+    options = dict(options or {})
+    unknown = set(options) - set(WALK_OPTIONS)
+    if unknown:
+        raise InputError(f"unknown walk options {sorted(unknown)}; known: {list(WALK_OPTIONS)}")
+    return options
+
+
 def check_spp_seed(spp, seed) -> None:
     """Validate the sample count and seed that every renderer takes."""
     if not (isinstance(spp, int) and not isinstance(spp, bool) and spp >= 1):
@@ -255,13 +269,15 @@ class OnePassRenderer:
     rendered in a pass of its own at spp / walk_rate camera samples (at least 1; seed
     :func:`pattern_seed` (seed, "walk")), the object point's own connection at spp; 1
     renders both in one pass. Both are unbiased; the walk's pass costs a quarter.
+    ``walk_options``: how the walk through the objects is sampled (``device_field``'s
+    ``vertex_mis``, ``object_branch``, ``object_splits``; :data:`WALK_OPTIONS`).
     """
 
     def __init__(self, scene, *, spp: int = 64, seed: int = 0, cap_samples: int = 1,
                  bsdf_sampling: bool = False, shadow_rays: bool = True,
                  mirror_scatters: int | None = None, mirror_connection: str | None = None,
                  object_interreflection: bool | None = None, walk_rate: int | None = None,
-                 wide: bool | str | None = None):
+                 wide: bool | str | None = None, walk_options: dict | None = None):
         from .integrators.base import wide_setting
         from .integrators.props import basis_props
         check_spp_seed(spp, seed)
@@ -279,9 +295,9 @@ class OnePassRenderer:
                 raise InputError(f"wide must be true, false or 'auto', got {wide!r}") from None
         if isinstance(light, DistantLight):
             if (mirror_scatters, mirror_connection, object_interreflection,
-                    walk_rate) != (None,) * 4:
-                raise InputError("mirror_scatters, mirror_connection, object_interreflection "
-                                 "and walk_rate apply to the device rung")
+                    walk_rate, walk_options) != (None,) * 5:
+                raise InputError("mirror_scatters, mirror_connection, object_interreflection, "
+                                 "walk_rate and walk_options apply to the device rung")
             if scene.max_depth != 2:
                 raise InputError("the one-pass renderer computes direct light (max_depth 2)")
             self.integrator = mi.load_dict({"type": "reflectance_field", **props,
@@ -300,6 +316,7 @@ class OnePassRenderer:
                 props["mirror_connection"] = mirror_connection
             if object_interreflection is not None:
                 props["object_interreflection"] = object_interreflection
+            props.update(_walk_options(walk_options))
             walk_rate = 4 if walk_rate is None else walk_rate
             _check_positive_int("walk_rate", walk_rate)
             self.integrator = mi.load_dict({"type": "device_field", **props})

@@ -27,6 +27,18 @@ to the beam like the object (same p, weighted by the walk's sample weights). Ove
 surface (``object_interreflection = true``) that is the path space of the light tracer at
 depth 3 + n (ideal lens); by default the walk stays on the mirror.
 
+*The walk through the objects* is sampled for the light the object sends itself, which
+its BSDF samples find rarely (:func:`scatter_chain`): from every mirror vertex an *object
+branch* aims at a uniform point of the objects' extent (object → mirror → object: the
+mirror's lobe, aimed along the axis, sends a few per cent of its samples back to the
+object), and at the object point N *split* directions find the walls of pads and parts
+seen at grazing angles (object → object; one of their hits resampled ∝ its weight). Each
+pair (the walk's own vertex, the branch's or the split's) is *merged* into one vertex, so
+that the object's vertices, live on a few per cent of the lanes, take the lanes the other
+leaves. Unbiased (tests: the plain walk's mean per ring of caps, the light tracer); on the
+default board its per-pixel variance is 0.1–0.3 of the plain walk's
+(``benchmarks/transport_events.py``).
+
 - ``device_field``: for every cap j, p uniform over the cap's image in the projector plane —
   a disk, because Φ is the stereographic projection, which maps circles to circles — times
   the calibration c(θ(p)). Returns (H, W, m).
@@ -69,6 +81,22 @@ distant rung (calibrated unit radiance arrives at F as 1).
      substrate's variance (``benchmarks/device_sampler.py``, 128²); at 3 events the part
      through the object (object → mirror → object) adds up to 1.4 / 2.4 / 1.4 %
      (``benchmarks/ladder.py``). (Default: false)
+ * - object_branch
+   - |bool|
+   - With ``object_interreflection``: the object branch from each mirror vertex but the
+     last toward the objects' extent (the bounding box of every shape but the mirror, the
+     lens and emitters, :meth:`~_DeviceIntegrator.region_of`). (Default: true)
+ * - object_splits
+   - |int|
+   - With the object branch: split directions at the object point for the object's light
+     on itself (0: the walk's own sample alone). (Default: 8)
+ * - vertex_mis
+   - |bool|
+   - With ``object_interreflection``: every walk vertex off the mirror is also connected
+     to the beam by a sample of its own BSDF, weighted against the cap samples by the
+     balance heuristic. Before the object branch it halved silver's walk variance; with
+     it, it changes no class's noise measurably and costs 15–25 % more time (measured on
+     the default board and the suite's glossy scenes), so it is off. (Default: false)
  * - direct
    - |bool|
    - Whether the object point is connected to the beam itself; ``false`` renders the walk's
@@ -123,6 +151,7 @@ distant rung (calibrated unit radiance arrives at F as 1).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -145,7 +174,7 @@ _GEOMETRY, _OPTICS = DeviceGeometry(), DeviceOptics()
 
 
 def connect(scene, si, bsdf, ctx, valid, px, py, *, f: float, z_lens: float, mirror_ptr,
-            occluders=None, mirror_bsdf=None):
+            occluders=None, mirror_bsdf=None, with_pdf: bool = False):
     """The estimator's geometry for projector-plane points (px, py) [mm], without E⊥·T/q.
 
     ``occluders`` None (``mirror_connection = "traced"``): the ray x → R is traced through
@@ -156,12 +185,16 @@ def connect(scene, si, bsdf, ctx, valid, px, py, *, f: float, z_lens: float, mir
     (the mirror cannot block them: the segment between an object point below the concave
     mirror, or a point on it, and a point of it lies on its reflecting side). Equal to the
     traced connection up to the mesh's tessellation (its chords, its interpolated normals),
-    without tracing against the mirror's mesh."""
+    without tracing against the mirror's mesh.
+
+    ``with_pdf``: also the density [1/mm²] in the projector plane with which a sample of
+    the BSDF at ``si`` reaches R(p) (its solid-angle pdf times dω/dA_p = |n_R·d| /
+    (|R − x|²·|n_R·z|)), for the weights of :func:`transport`'s MIS."""
     down = mi.Vector3f(0.0, 0.0, -1.0)
     rz = f - (px * px + py * py) / (4.0 * f)
     if occluders is None:
         d = dr.normalize(mi.Point3f(px, py, rz) - si.p)
-        f_obj = bsdf.eval(ctx, si, si.to_local(d), valid)[0]
+        f_obj, pdf = _eval(bsdf, ctx, si, d, valid, with_pdf)
         ok = valid & (f_obj > 0)
         si_m = scene.ray_intersect(si.spawn_ray(d), ok)
         ok &= si_m.is_valid() & (si_m.shape == mirror_ptr)
@@ -172,7 +205,7 @@ def connect(scene, si, bsdf, ctx, valid, px, py, *, f: float, z_lens: float, mir
         delta = r - si.p
         dist2 = dr.squared_norm(delta)
         d = delta * dr.rsqrt(dist2)
-        f_obj = bsdf.eval(ctx, si, si.to_local(d), valid)[0]
+        f_obj, pdf = _eval(bsdf, ctx, si, d, valid, with_pdf)
         n_m = dr.normalize(mi.Vector3f(-px / (2.0 * f), -py / (2.0 * f), -1.0))
         ok = valid & (f_obj > 0) & (dr.dot(n_m, d) < 0)  # R seen from its reflecting side
         ok &= ~occluders.ray_test(si.spawn_ray_to(r), ok)
@@ -185,40 +218,260 @@ def connect(scene, si, bsdf, ctx, valid, px, py, *, f: float, z_lens: float, mir
     ok &= ~test.ray_test(beam, ok)
     m_val = m_bsdf.eval(ctx, si_m, si_m.to_local(down), ok)[0]
     geo = dr.abs(dr.dot(n_m, d)) / (dist2 * dr.maximum(dr.abs(n_m.z), 1e-6))
-    return dr.select(ok, f_obj * m_val * geo, 0.0)
+    val = dr.select(ok, f_obj * m_val * geo, 0.0)
+    return (val, pdf * geo) if with_pdf else val
 
 
-def transport(scene, si, bsdf, ctx, ok, chain, px, py, direct: bool = True, **kw):
+def _eval(bsdf, ctx, si, d, valid, with_pdf: bool):
+    """The BSDF (times the cosine) toward world direction d, and its pdf when asked."""
+    if not with_pdf:
+        return bsdf.eval(ctx, si, si.to_local(d), valid)[0], None
+    val, pdf = bsdf.eval_pdf(ctx, si, si.to_local(d), valid)
+    return val[0], pdf
+
+
+@dataclasses.dataclass
+class Vertex:
+    """One vertex x_k of the walk (:func:`scatter_chain`): its interaction (``wi`` points
+    back along the chain), its BSDF, the product ``w`` of the sample weights f·cos/pdf up to
+    it and its mask ``ok``. Where it lies off the mirror (``off``) and the walk samples
+    vertices' BSDFs (``vertex_mis``), also its own BSDF sample toward the beam: the
+    projector-plane point (``bx``, ``by``) [mm] of the mirror point R' it reaches, the
+    estimate ``bval`` = w·(f·cos/pdf)·M(R')·V without E⊥·T, and the density ``bpdf``
+    [1/mm²] of that technique at R' (:func:`transport`)."""
+
+    si: object
+    bsdf: object
+    w: object
+    ok: object
+    wc: object = None
+    off: object = None
+    bx: object = None
+    by: object = None
+    bval: object = None
+    bpdf: object = None
+
+    def gather(self, i) -> "Vertex":
+        """The vertex of camera samples ``i`` (a wide kernel's lanes)."""
+        g = {"si": dr.gather(mi.SurfaceInteraction3f, self.si, i),
+             "bsdf": dr.gather(mi.BSDFPtr, self.bsdf, i),
+             "w": dr.gather(mi.Float, self.w, i), "ok": dr.gather(mi.Bool, self.ok, i)}
+        if self.wc is not None:
+            g["wc"] = dr.gather(mi.Float, self.wc, i)
+        if self.off is not None:
+            g["off"] = dr.gather(mi.Bool, self.off, i)
+            g.update({k: dr.gather(mi.Float, getattr(self, k), i)
+                      for k in ("bx", "by", "bval", "bpdf")})
+        return Vertex(**g)
+
+
+def transport(scene, si, bsdf, ctx, ok, chain, px, py, direct: bool = True, q_light=None,
+              **kw):
     """Light from projector-plane points (px, py) reaching ``si``: directly (beam → R(p) →
     object; unless ``direct`` is false) and through each vertex of the walk ``chain`` (beam
     → R(p) → x_k → … → object), without E⊥·T/q. ``kw``: ``f``, ``z_lens``, ``mirror_ptr``
-    of :func:`connect`."""
+    of :func:`connect`.
+
+    A vertex with its own BSDF sample (:class:`Vertex`, ``off``) is connected by two
+    techniques, the light's point p (density ``q_light`` [1/mm²], which the caller divides
+    by) and the vertex's BSDF sample (:func:`sampled_light`), weighted by the balance
+    heuristic (Veach 1997, ch. 9): here the light's part, weight q_light/(q_light + q_b)."""
     val = connect(scene, si, bsdf, ctx, ok, px, py, **kw) if direct else mi.Float(0.0)
-    for si_k, bsdf_k, w_k, ok_k in chain:
-        val += w_k * connect(scene, si_k, bsdf_k, ctx, ok & ok_k, px, py, **kw)
+    for v in chain:
+        w = v.w if v.wc is None else v.wc
+        active = ok & v.ok
+        if v.off is None or q_light is None:
+            val += w * connect(scene, v.si, v.bsdf, ctx, active, px, py, **kw)
+            continue
+        c, q_b = connect(scene, v.si, v.bsdf, ctx, active, px, py, with_pdf=True, **kw)
+        weight = dr.select(v.off, q_light / (q_light + q_b), 1.0)
+        val += w * dr.select(weight > 0, c * weight, 0.0)
     return val
 
 
-def scatter_chain(scene, si, bsdf, ctx, valid, stream, n: int, mirror_ptr=None):
+def sampled_light(chain, light_at):
+    """The BSDF-sampled part of :func:`transport`'s MIS: Σ_k bval_k·E(p'_k)·q_b/(q_light(p'_k)
+    + q_b), ``light_at(px, py)`` → (E⊥·T(p) with the calibration [relative], q_light(p)
+    [1/mm²]) of the light technique at the vertices' points p'_k."""
+    val = mi.Float(0.0)
+    for v in chain:
+        if v.off is None:
+            continue
+        emitted, q_light = light_at(v.bx, v.by)
+        weight = v.bpdf / (q_light + v.bpdf)
+        val += dr.select(v.off & (v.bval > 0), v.bval * emitted * weight, 0.0)
+    return val
+
+
+def sample_to_beam(scene, v: Vertex, ctx, stream, *, f: float, z_lens: float, mirror_ptr,
+                   occluders=None, mirror_bsdf=None) -> Vertex:
+    """``v`` with its own BSDF sample toward the beam (:class:`Vertex`): a direction drawn
+    from its BSDF, traced to the mirror (its first hit must be the mirror), the mirror point
+    R' taken on the paraboloid (eq. 3) at the hit's projector-plane point as
+    :func:`connect` takes it, and the beam's path R' → lens tested."""
+    down = mi.Vector3f(0.0, 0.0, -1.0)
+    si = v.si
+    bs, bw = v.bsdf.sample(ctx, si, stream.next_1d(), stream.next_2d(), v.ok)
+    ok = v.ok & (bs.pdf > 0) & mi.has_flag(bs.sampled_type, mi.BSDFFlags.Smooth)
+    d = si.to_world(bs.wo)
+    hit = scene.ray_intersect(si.spawn_ray(d), ok)
+    ok &= hit.is_valid() & (hit.shape == mirror_ptr)
+    px, py = hit.p.x, hit.p.y
+    if occluders is None:
+        r, n_m, m_bsdf, test = hit.p, hit.sh_frame.n, hit.bsdf(), scene
+        si_m = hit
+    else:
+        r = mi.Point3f(px, py, f - (px * px + py * py) / (4.0 * f))
+        n_m = dr.normalize(mi.Vector3f(-px / (2.0 * f), -py / (2.0 * f), -1.0))
+        si_m = dr.zeros(mi.SurfaceInteraction3f, dr.width(px))
+        si_m.p, si_m.n, si_m.sh_frame = r, n_m, mi.Frame3f(n_m)
+        m_bsdf, test = mirror_bsdf, occluders
+    delta = r - si.p
+    dist2 = dr.squared_norm(delta)
+    dn = delta * dr.rsqrt(dist2)
+    si_m.wi = si_m.to_local(-dn)
+    ok &= dr.dot(n_m, dn) < 0
+    beam = si_m.spawn_ray(down)
+    beam.maxt = dr.maximum(r.z - z_lens, 0.0) * 0.999
+    ok &= ~test.ray_test(beam, ok)
+    m_val = m_bsdf.eval(ctx, si_m, si_m.to_local(down), ok)[0]
+    geo = dr.abs(dr.dot(n_m, dn)) / (dist2 * dr.maximum(dr.abs(n_m.z), 1e-6))
+    off = v.ok & (si.shape != mirror_ptr)
+    bval = dr.select(ok & off, (v.w if v.wc is None else v.wc) * bw[0] * m_val, 0.0)
+    out = Vertex(v.si, v.bsdf, v.w, v.ok, v.wc, off, px, py, bval, bs.pdf * geo)
+    dr.eval(out.off, out.bx, out.by, out.bval, out.bpdf)
+    return out
+
+
+def toward_pdf(p, d, region):
+    """Solid-angle density [1/sr] with which :func:`scatter_chain`'s object branch draws
+    direction d from point p: a uniform point of the rectangle ``region`` = (x0, x1, y0, y1,
+    z) [mm] (the objects' extent at their top), 0 where the ray misses it."""
+    x0, x1, y0, y1, z = region
+    t = (z - p.z) / d.z
+    q = p + d * t
+    inside = (t > 0) & (q.x >= x0) & (q.x <= x1) & (q.y >= y0) & (q.y <= y1)
+    return dr.select(inside, t * t / ((x1 - x0) * (y1 - y0) * dr.abs(d.z)), 0.0)
+
+
+def _split(scene, si, bsdf, ctx, valid, stream, n: int, mirror) -> Vertex:
+    """:func:`scatter_chain`'s ``splits``: n BSDF directions from ``si``, one of those whose
+    first hit is off the mirror chosen ∝ its weight f·cos/pdf (a reservoir), returned as a
+    vertex of weight Σ weights / n (not walked on)."""
+    total = mi.Float(0.0)
+    chosen = dr.zeros(mi.Vector3f, dr.width(valid))
+    for _ in range(n):
+        bs, bw = bsdf.sample(ctx, si, stream.next_1d(), stream.next_2d(), valid)
+        ok = valid & (bs.pdf > 0) & mi.has_flag(bs.sampled_type, mi.BSDFFlags.Smooth)
+        d = si.to_world(bs.wo)
+        hit = scene.ray_intersect(si.spawn_ray(d), ok)
+        ok &= hit.is_valid() & (hit.shape != mirror) & (bw[0] > 0)
+        wt = dr.select(ok, bw[0], 0.0)
+        total += wt
+        u = stream.next_1d()
+        take = ok & (u * total < wt)  # keeps each candidate with probability wt / Σ
+        chosen = dr.select(take, d, chosen)
+        dr.eval(total, chosen)
+    ok = valid & (total > 0)
+    hit = scene.ray_intersect(si.spawn_ray(chosen), ok)
+    ok &= hit.is_valid()
+    w = dr.select(ok, total / n, 0.0)
+    return Vertex(hit, hit.bsdf(), w, ok, w)
+
+
+def _merge(a: Vertex, b: Vertex, u) -> Vertex:
+    """One vertex in place of two (:func:`scatter_chain`): where both are live, a or b with
+    probability 1/2 each and twice its weight; where one is, that one. Each vertex's
+    connections cost a lane whether it is live or not, and the object's own vertices (a
+    split's hit, the walk's last direction beside the branch) are live on a few per cent
+    of the lanes: merged, they take the lanes the other leaves, at no further cost."""
+    wa = a.w if a.wc is None else a.wc
+    live_a, live_b = a.ok & (wa > 0), b.ok & (b.wc > 0)
+    both = live_a & live_b
+    pick_a = live_a & (~live_b | (u < 0.5))
+    scale = dr.select(both, 2.0, 1.0)
+    si = dr.select(pick_a, a.si, b.si)
+    out = Vertex(si, dr.select(pick_a, a.bsdf, b.bsdf), dr.select(pick_a, a.w, b.w),
+                 live_a | live_b, dr.select(pick_a, wa, b.wc) * scale)
+    dr.eval(out.si, out.bsdf, out.ok, out.wc)
+    return out
+
+
+def scatter_chain(scene, si, bsdf, ctx, valid, stream, n: int, mirror_ptr=None,
+                  vertex_mis: dict | None = None, toward=None, splits: int = 0
+                  ) -> list[Vertex]:
     """The walk for multiple scattering: n − 1 BSDF samples from the object onward, over any
     surface, or — ``mirror_ptr`` given — over the mirror only (a vertex elsewhere ends the
-    walk: the object's own interreflection left out). Returns ``[(x_k, bsdf_k, w_k, ok_k)]``
-    for k = 1 … n − 1: the vertex (its ``wi`` points back along the chain), its BSDF, the
-    product of the sample weights f·cos/pdf up to it, and its mask. The samples drawn do not
-    depend on ``mirror_ptr`` (the same seed, the same walk)."""
+    walk: the object's own interreflection left out). Returns the vertices x_k, k = 1 … n − 1
+    (:class:`Vertex`). The samples drawn do not depend on ``mirror_ptr`` (the same seed, the
+    same walk).
+
+    ``toward`` = (the mirror's shape pointer, ``region``, the lens plane z [mm]) (the
+    walk through the objects;
+    ``region`` = (x0, x1, y0, y1, z) [mm], :func:`toward_pdf`):
+    from each vertex on the mirror but the last, a second direction toward a uniform point
+    of the objects' extent is drawn and its first hit connected as a vertex of its own (not
+    walked on): the light the object sends to the mirror and the mirror back (object →
+    mirror → object), which the mirror's lobe, aimed along the axis, finds by its own
+    samples only rarely. The directions are partitioned: those toward the extent are the
+    branch's, and the walk's own next vertex is connected (its ``wc``) only where its
+    direction is not; the walk goes on with its own weight ``w``.
+
+    ``splits`` N (with ``toward``): the light the object sends itself directly (object →
+    object: the walls of pads and parts, which a BSDF sample from the object point finds
+    only at grazing angles, rarely) is estimated from N further directions drawn at the
+    object point: of those whose first hit is off the mirror, one is chosen with
+    probability ∝ its sample weight f·cos/pdf (resampling; weight Σ/N: unbiased) and
+    connected as a vertex of its own; the walk's own first vertex is then connected only
+    where it lies on the mirror.
+
+    ``vertex_mis`` (the connection's keywords, :func:`connect`): each vertex off the mirror
+    also gets its own BSDF sample toward the beam (:func:`sample_to_beam`), drawn after the
+    walk's."""
     chain = []
     cur_si, cur_bsdf, w, ok = si, bsdf, mi.Float(1.0), valid
-    for _ in range(n - 1):
+    branch = toward is not None and mirror_ptr is None
+    mirror, region, z_lens = toward if branch else (None, None, None)
+    for step in range(n - 1):
         bs, bw = cur_bsdf.sample(ctx, cur_si, stream.next_1d(), stream.next_2d(), ok)
+        ok_prev, w_prev = ok, w
         ok = ok & (bs.pdf > 0) & mi.has_flag(bs.sampled_type, mi.BSDFFlags.Smooth)
-        nxt = scene.ray_intersect(cur_si.spawn_ray(cur_si.to_world(bs.wo)), ok)
+        d = cur_si.to_world(bs.wo)
+        nxt = scene.ray_intersect(cur_si.spawn_ray(d), ok)
         ok &= nxt.is_valid()
         if mirror_ptr is not None:
             ok &= nxt.shape == mirror_ptr
         w = dr.select(ok, w * bw[0], 0.0)
+        wc = None
+        split = None
+        if branch and splits and step == 0:
+            wc = dr.select(nxt.shape == mirror, w, 0.0)
+            split = _split(scene, cur_si, cur_bsdf, ctx, ok_prev, stream, splits, mirror)
+        if branch and step >= 1:
+            on_mirror = ok_prev & (cur_si.shape == mirror)
+            # the directions toward the objects' extent are the branch's, the rest the walk's
+            p_t = dr.select(on_mirror, toward_pdf(cur_si.p, d, region), 0.0)
+            # nor where it lands on the lens plane, which the beam leaves and cannot light
+            wc = dr.select((p_t > 0) | (nxt.p.z <= z_lens + 1e-3), 0.0, w)
+            u = stream.next_2d()
+            x0, x1, y0, y1, z = region
+            target = mi.Point3f(x0 + (x1 - x0) * u.x, y0 + (y1 - y0) * u.y, z)
+            db = dr.normalize(target - cur_si.p)
+            p_b = toward_pdf(cur_si.p, db, region)
+            f_b = cur_bsdf.eval(ctx, cur_si, cur_si.to_local(db), on_mirror)[0]
+            ok_b = on_mirror & (p_b > 0) & (f_b > 0)
+            hit = scene.ray_intersect(cur_si.spawn_ray(db), ok_b)
+            ok_b &= hit.is_valid()
+            w_b = dr.select(ok_b, w_prev * f_b / p_b, 0.0)
+            dr.eval(hit, ok_b, w_b)
         dr.eval(nxt, ok, w)
         cur_si, cur_bsdf = nxt, nxt.bsdf()
-        chain.append((cur_si, cur_bsdf, w, ok))
+        own = Vertex(cur_si, cur_bsdf, w, ok, wc)
+        other = split if split is not None else (
+            Vertex(hit, hit.bsdf(), w_b, ok_b, w_b) if wc is not None else None)
+        chain.append(own if other is None else _merge(own, other, stream.next_1d()))
+    if vertex_mis is not None and mirror_ptr is None:
+        chain = [sample_to_beam(scene, v, ctx, stream, **vertex_mis) for v in chain]
     return chain
 
 
@@ -260,6 +513,13 @@ class _DeviceIntegrator(CameraPassIntegrator):
         if not self.direct and self.mirror_scatters < 2:
             raise InputError(f"{pl}: direct = false needs mirror_scatters >= 2 (the walk is "
                              "all there is to render)")
+        self.vertex_mis = P.get(props, "vertex_mis", False, P.strict_bool, plugin=pl,
+                                what="true or false")
+        self.object_branch = P.get(props, "object_branch", True, P.strict_bool, plugin=pl,
+                                   what="true or false")
+        self.object_splits = P.get(props, "object_splits", 8, int, plugin=pl,
+                                   what="an integer in [0, 64]",
+                                   check=lambda v: 0 <= v <= 64)
         self.mirror_connection = P.get(
             props, "mirror_connection", "analytic", str, plugin=pl,
             what="'analytic' or 'traced'", check=lambda v: v in ("analytic", "traced"))
@@ -300,8 +560,29 @@ class _DeviceIntegrator(CameraPassIntegrator):
         """A scene of every shape of ``scene`` but the mirror: what the analytic connection
         traces its shadow and beam rays against (built once per scene)."""
         return self._per_scene("occluders", scene, lambda: mi.load_dict(
-            {"type": "scene", **{f"s{i}": s for i, s in enumerate(scene.shapes())
+            # each shape under its own id: loading a dict names its objects by their keys
+            # (another key would rename the scene's own shapes)
+            {"type": "scene", **{s.id() or f"_shape{i}": s for i, s in enumerate(scene.shapes())
                                  if s.id() != self.mirror_id}}))
+
+    def region_of(self, scene):
+        """The objects' extent (x0, x1, y0, y1, z_top) [mm]: the bounding box of every shape
+        but the mirror, the lens and emitters, toward which the walk's object branch aims
+        (:func:`scatter_chain`); None without such shapes."""
+        def find():
+            boxes = [s.bbox() for s in scene.shapes()
+                     if s.id() not in (self.mirror_id, "lens") and not s.is_emitter()]
+            if not boxes:
+                return None
+            lo = np.min([[b.min.x, b.min.y] for b in boxes], axis=0)
+            hi = np.max([[b.max.x, b.max.y, b.max.z] for b in boxes], axis=0)
+            return (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]), float(hi[2]))
+        return self._per_scene("region", scene, find)
+
+    def _toward(self, scene, kw):
+        """``toward`` of :func:`scatter_chain`, or None."""
+        region = self.region_of(scene) if self.object_branch else None
+        return None if region is None else (kw["mirror_ptr"], region, self.z_lens)
 
     def _connection(self, scene):
         mirror = self.mirror_of(scene)
@@ -357,7 +638,9 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
         bsdf = si.bsdf(cs.ray)
         # the walk object → x1 → … is drawn once per camera sample and shared by all caps
         chain = scatter_chain(scene, si, bsdf, ctx, cs.valid, cs.stream, self.mirror_scatters,
-                              None if self.object_interreflection else kw["mirror_ptr"])
+                              None if self.object_interreflection else kw["mirror_ptr"],
+                              kw if self.vertex_mis else None, self._toward(scene, kw),
+                              self.object_splits)
         return dict(si=si, valid=cs.valid, bsdf=bsdf, chain=chain, ctx=ctx, kw=kw, e=e,
                     cal=(mi.Float(np.asarray(factor, np.float32)), float(theta_c[0]),
                          float(theta_c[1] - theta_c[0]), len(theta_c)),
@@ -366,24 +649,36 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
     def _cap(self, scene, ps: dict, st, cx, cy, radius, area):
         """One cap's estimate (:attr:`cap_samples` points of its disk, drawn from ``st``) for
         the samples of ``ps`` (:meth:`_pass`, or its gather onto wide lanes)."""
-        f, K, e = self.f, self.cap_samples, ps["e"]
-        cal_c, t0, dt, nc = ps["cal"]
-        r_lo, r_hi = ps["band"]
+        K, e = self.cap_samples, ps["e"]
+        q_light = K / area  # the K points' density in the disk [1/mm²] (balance heuristic)
         ch = mi.Float(0.0)
         for _ in range(K):
             px, py = disk_sample(st.next_2d(), cx, cy, radius)
-            rho = dr.sqrt(px * px + py * py)
-            ok = ps["valid"] & (rho >= r_lo) & (rho <= r_hi)
-            theta = 2.0 * dr.atan(rho / (2.0 * f))
-            x = dr.clip((theta - t0) / dt, 0.0, nc - 1.000001)
-            i0 = mi.UInt32(dr.floor(x))
-            fr = x - mi.Float(i0)
-            c = (dr.gather(mi.Float, cal_c, i0) * (1 - fr)
-                 + dr.gather(mi.Float, cal_c, dr.minimum(i0 + 1, nc - 1)) * fr)
+            ok, c = self._calibrated(ps, px, py)
+            ok &= ps["valid"]
             val = transport(scene, ps["si"], ps["bsdf"], ps["ctx"], ok, ps["chain"], px, py,
-                            self.direct, **ps["kw"])
+                            self.direct, q_light, **ps["kw"])
             ch = ch + val * (c * e * area / K)
-        return ch
+
+        def light_at(px, py):  # the cap's light at the vertices' own samples, and its density
+            inside, c = self._calibrated(ps, px, py)
+            inside &= dr.square(px - cx) + dr.square(py - cy) <= dr.square(radius)
+            return dr.select(inside, c * e, 0.0), dr.select(inside, q_light, 0.0)
+        return ch + sampled_light(ps["chain"], light_at)
+
+    def _calibrated(self, ps: dict, px, py):
+        """Whether projector-plane points (px, py) [mm] lie in the basis's band (the hole
+        to θ_max or the rim), and the calibration c(θ(p)) there, linear in θ."""
+        cal_c, t0, dt, nc = ps["cal"]
+        r_lo, r_hi = ps["band"]
+        rho = dr.sqrt(px * px + py * py)
+        theta = 2.0 * dr.atan(rho / (2.0 * self.f))
+        x = dr.clip((theta - t0) / dt, 0.0, nc - 1.000001)
+        i0 = mi.UInt32(dr.floor(x))
+        fr = x - mi.Float(i0)
+        c = (dr.gather(mi.Float, cal_c, i0) * (1 - fr)
+             + dr.gather(mi.Float, cal_c, dr.minimum(i0 + 1, nc - 1)) * fr)
+        return (rho >= r_lo) & (rho <= r_hi), c
 
     def channels(self, scene, cs):
         ps = self._pass(scene, cs)
@@ -420,9 +715,7 @@ class DeviceFieldIntegrator(_DeviceIntegrator):
             lane = {**ps, "si": dr.gather(mi.SurfaceInteraction3f, ps["si"], i),
                     "bsdf": dr.gather(mi.BSDFPtr, ps["bsdf"], i),
                     "valid": dr.gather(mi.Bool, ps["valid"], i),
-                    "chain": [(dr.gather(mi.SurfaceInteraction3f, x, i),
-                               dr.gather(mi.BSDFPtr, bx, i), dr.gather(mi.Float, w, i),
-                               dr.gather(mi.Bool, ok, i)) for x, bx, w, ok in ps["chain"]]}
+                    "chain": [v.gather(i) for v in ps["chain"]]}
             lst = st.gathered(i, j * K)  # its first cap's numbers in the list path
             last = dr.opaque(mi.UInt32, j0 + g - 1)
             values = []
@@ -478,7 +771,9 @@ class DevicePatternIntegrator(_DeviceIntegrator):
         half = self.half
         kw = self._connection(scene)
         chain = scatter_chain(scene, si, bsdf, ctx, valid, st, self.mirror_scatters,
-                              None if self.object_interreflection else kw["mirror_ptr"])
+                              None if self.object_interreflection else kw["mirror_ptr"],
+                              kw if self.vertex_mis else None, self._toward(scene, kw),
+                              self.object_splits)
         uv, pdf_uv = self.image.sample_position(st.next_2d(), valid)
         q = mi.SurfaceInteraction3f()
         q.uv = uv
@@ -486,8 +781,17 @@ class DevicePatternIntegrator(_DeviceIntegrator):
         px, py = -half + 2 * half * uv.x, -half + 2 * half * uv.y
         pdf_p = pdf_uv / (2 * half) ** 2
         val = transport(scene, si, bsdf, ctx, valid & (pdf_p > 0), chain, px, py,
-                        self.direct, **kw)
-        yield dr.select(pdf_p > 0, val * e * t_val / pdf_p, 0.0)
+                        self.direct, pdf_p, **kw)
+
+        def light_at(qx, qy):  # the image at the vertices' own samples, and its density
+            inside = (dr.abs(qx) < half) & (dr.abs(qy) < half)
+            s = mi.SurfaceInteraction3f()
+            s.uv = mi.Point2f((qx + half) / (2 * half), (qy + half) / (2 * half))
+            t = self.image.eval_1(s, inside)
+            pdf = self.image.pdf_position(s.uv, inside) / (2 * half) ** 2
+            return dr.select(inside, e * t, 0.0), dr.select(inside, pdf, 0.0)
+        yield (dr.select(pdf_p > 0, val * e * t_val / pdf_p, 0.0)
+               + sampled_light(chain, light_at))
 
 
 register(DeviceFieldIntegrator.plugin, DeviceFieldIntegrator)
