@@ -25,7 +25,8 @@ def make_renderer(setup, settings, *, method: str = "per-pattern",
     """The application's one renderer factory (every command's renders come from here).
 
     ``per-pattern``: the device and collimated rungs' camera-side estimator
-    (``settings.mirror_scatters`` scattering events), on the distant rung ``direct`` (spp
+    (``settings.mirror_scatters`` scattering events, the walk through the objects with
+    ``settings.object_interreflection``), on the distant rung ``direct`` (spp
     camera samples × emitter_samples light samples) or, for ``max_depth`` > 2, ``path``
     (spp × emitter_samples samples); ``one-pass``: every basis image in one pass (spp camera
     samples); ``light-tracer``: ``ptracer``, spp × emitter_samples light paths per pixel.
@@ -38,14 +39,16 @@ def make_renderer(setup, settings, *, method: str = "per-pattern",
     es = emitter_samples or s.emitter_samples
     device = setup.rung in ("device", "collimated")
     if method == "one-pass":
-        kw = {"mirror_scatters": s.mirror_scatters} if device else {}
+        kw = ({"mirror_scatters": s.mirror_scatters,
+               "object_interreflection": s.object_interreflection} if device else {})
         return OnePassRenderer(setup.scene, spp=spp, seed=seed,
                                shadow_rays=setup.rung != "local", **kw)
     if method == "light-tracer":
         return Renderer(setup.scene, spp=spp * es, seed=seed)
     if device:
         return Renderer(setup.scene, spp=spp, seed=seed, emitter_samples=es,
-                        method="camera_side", mirror_scatters=s.mirror_scatters)
+                        method="camera_side", mirror_scatters=s.mirror_scatters,
+                        object_interreflection=s.object_interreflection)
     if setup.rung == "local":
         raise ConfigError("the local rung renders basis series (one pass) only")
     direct = setup.scene.max_depth == 2

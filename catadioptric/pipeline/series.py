@@ -14,7 +14,7 @@ from catadioptric.pipeline.settings import ConfigError, RenderSettings, SceneCon
 
 #: The render settings a study reads from the scene file's ``[render]`` section.
 RENDER_KEYS = ("spp", "series_spp", "emitter_samples", "optical_spp", "optical_emitter_samples",
-               "mirror_scatters")
+               "mirror_scatters", "object_interreflection")
 _R = RenderSettings()
 
 
@@ -40,9 +40,10 @@ class DemoSettings:
     n_splits: int = 10
     seed: int = 1
     #: device rung: scattering events the camera-side renders follow (the light tracer
-    #: follows optics.mirror_bounces, 3); the third adds ≤ 0.6 % of the light at α = 0.2 but
-    #: doubles the variance of the camera-side estimate
+    #: follows optics.mirror_bounces, 3; RenderSettings says what each adds)
     mirror_scatters: int = _R.mirror_scatters
+    #: device rung: the walk through the objects too (the full transport with 3 events)
+    object_interreflection: bool = _R.object_interreflection
 
     @classmethod
     def from_scene(cls, cfg: SceneConfig, **overrides) -> "DemoSettings":
@@ -68,6 +69,9 @@ class DemoSettings:
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= lo):
                 why = " (two renders of half each)" if lo == 2 else ""
                 raise ConfigError(f"{name} must be an integer >= {lo}{why}, got {v!r}")
+        if not isinstance(self.object_interreflection, bool):
+            raise ConfigError("object_interreflection must be true or false, got "
+                              f"{self.object_interreflection!r}")
         if not (isinstance(self.n_splits, int) and self.n_splits >= 2):
             raise ConfigError(f"n_splits must be an integer >= 2, got {self.n_splits!r}")
         if not 0 <= self.fda_shrinkage <= 1:

@@ -69,7 +69,8 @@ SCHEMA = {
                "envmap_width": ck.int_in(8, 1 << 15), "series_spp": ck.int_in(2, 1 << 20),
                "optical_spp": ck.int_in(2, 1 << 20),
                "optical_emitter_samples": ck.int_in(1, 4096),
-               "label_supersample": ck.int_in(1, 16), "mirror_scatters": ck.int_in(1, 8)},
+               "label_supersample": ck.int_in(1, 16), "mirror_scatters": ck.int_in(1, 8),
+               "object_interreflection": ck.boolean()},
 }
 
 
@@ -148,8 +149,16 @@ class RenderSettings:
     mirror_scatters              scattering events the device rung's camera-side renders
                                  follow (the light tracer and the ``device_field`` plugin's
                                  own default follow ``[optics] mirror_bounces``, 3: the
-                                 physics; 2 here, the third adds ≤ 0.6 % of the light at
-                                 α = 0.2 and doubles the camera-side variance)
+                                 physics; 2 here: with the walk on the mirror the third
+                                 adds ≤ 0.6 % of a class's light, but through the objects
+                                 up to 10 % of a silver cap's, see object_interreflection)
+    object_interreflection       device rung, camera side: the walk through the objects too
+                                 (the object's own light: object → object, object → mirror
+                                 → object; false: the walk on the mirror, the object's light
+                                 direct). With ``mirror_scatters = 3`` this is the full
+                                 transport, within 2 % of 5 events on nearly every cap of
+                                 the default board, where the default misses silver's by up
+                                 to 10 % (docs/device-rung.md); it costs more per series
     ===========================  ==========================================================
     """
 
@@ -164,6 +173,7 @@ class RenderSettings:
     optical_emitter_samples: int = 8
     label_supersample: int = 4
     mirror_scatters: int = 2
+    object_interreflection: bool = False
 
     def __post_init__(self):
         _checked(self, "render")

@@ -379,17 +379,24 @@ def _split(scene, si, bsdf, ctx, valid, stream, n: int, mirror) -> Vertex:
     return Vertex(hit, hit.bsdf(), w, ok, w)
 
 
+#: Where both of a merged pair are live (:func:`_merge`): the probability of keeping the
+#: object's vertex (the split's hit, the branch's), whose light varies far more from sample
+#: to sample than the walk's own vertex's beside it (on the mirror, smooth).
+MERGE_KEEP = 0.75
+
+
 def _merge(a: Vertex, b: Vertex, u) -> Vertex:
-    """One vertex in place of two (:func:`scatter_chain`): where both are live, a or b with
-    probability 1/2 each and twice its weight; where one is, that one. Each vertex's
-    connections cost a lane whether it is live or not, and the object's own vertices (a
-    split's hit, the walk's last direction beside the branch) are live on a few per cent
-    of the lanes: merged, they take the lanes the other leaves, at no further cost."""
+    """One vertex in place of two (:func:`scatter_chain`): where both are live, b (the
+    object's vertex) with probability :data:`MERGE_KEEP` and a otherwise, each weighted by
+    the inverse of its probability; where one is live, that one. Each vertex's connections
+    cost a lane whether it is live or not, and the object's own vertices (a split's hit, the
+    walk's last direction beside the branch) are live on a few per cent of the lanes:
+    merged, they take the lanes the other leaves, at no further cost."""
     wa = a.w if a.wc is None else a.wc
     live_a, live_b = a.ok & (wa > 0), b.ok & (b.wc > 0)
     both = live_a & live_b
-    pick_a = live_a & (~live_b | (u < 0.5))
-    scale = dr.select(both, 2.0, 1.0)
+    pick_a = live_a & (~live_b | (u >= MERGE_KEEP))
+    scale = dr.select(both, dr.select(pick_a, 1.0 / (1.0 - MERGE_KEEP), 1.0 / MERGE_KEEP), 1.0)
     si = dr.select(pick_a, a.si, b.si)
     out = Vertex(si, dr.select(pick_a, a.bsdf, b.bsdf), dr.select(pick_a, a.w, b.w),
                  live_a | live_b, dr.select(pick_a, wa, b.wc) * scale)
