@@ -40,6 +40,8 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.sweep_bench --out out/bench
 	$(PY) -m benchmarks.variance --out out/bench
 	$(PY) -m benchmarks.device_sampler --out out/bench
+	$(PY) -m benchmarks.full_transport --out out/bench
+	$(PY) -m benchmarks.transport_events --out out/bench --sizes 32,48,96
 	$(PY) -m benchmarks.design_budget --out out/bench
 	$(PY) -m benchmarks.render_rates --out out/bench
 

@@ -38,7 +38,7 @@ from catadioptric.simulator.optics.patterns import BasisPatterns
 from catadioptric.simulator.rendering.render import OnePassRenderer
 from catadioptric.simulator.rendering.scene import DeviceScene
 
-from .run import class_noise, curve_point, interp_time
+from .run import class_noise, curve_point, interp_time, time_to_worst
 
 
 def main(argv=None):
@@ -143,16 +143,8 @@ def main(argv=None):
     worst = min((r["speedup"] for rows in matched.values() for r in rows), default=None)
     # the 2 % series: the time at which the worst class of the default (stratified) curve
     # reaches 2 %, interpolated between measured points; None where no point reaches it
-    t2 = None
     pts = curves[keys[new]]
-    for q0, q1 in zip(pts, pts[1:]):
-        w0, w1 = max(q0["noise"].values()), max(q1["noise"].values())
-        if w0 > 0.02 >= w1:
-            u = (np.log(0.02) - np.log(w0)) / (np.log(w1) - np.log(w0))
-            t2 = float(np.exp(np.log(q0["series_seconds"]["median"]) + u * (
-                np.log(q1["series_seconds"]["median"]) - np.log(q0["series_seconds"]["median"]))))
-    if t2 is None and pts and max(pts[0]["noise"].values()) <= 0.02:
-        t2 = pts[0]["series_seconds"]["median"]
+    t2 = time_to_worst(pts, 0.02)
     result = {"resolution": res, "m": basis.m, "mirror_scatters": 2, "seeds": seeds,
               "curves": curves, "baseline": keys[base], "new": keys[new],
               "matched": matched, "speedup_worst": worst,

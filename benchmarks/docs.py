@@ -14,7 +14,7 @@ import json
 import os
 import sys
 
-from benchmarks.transport_events import DEFAULT, through
+from benchmarks.transport_events import DEFAULT, PLAIN, through
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESULTS = os.path.join(ROOT, "benchmarks", "results")
@@ -83,52 +83,91 @@ def render_rates_section(d: dict, source: str) -> list[str]:
     return out
 
 
-FOUR = through(4)
 
 
 def transport_events_section(d: dict, source: str) -> list[str]:
-    """``benchmarks.transport_events``: events to converge and the default's per-cap bias."""
+    """``benchmarks.transport_events``: events to converge, the per-cap bias of the default
+    and of the full transport at 3 events, and what each costs."""
     out = ["## How many scattering events the device's light needs "
            "(`benchmarks.transport_events`)", "",
-           "The camera-side one pass with its walk through every surface at 2–5 events, and "
-           "the commands' default transport (2 events, the walk on the mirror only), each "
-           "with two seeds, per class and per cap against the 5-event render "
-           f"({d.get('reference', '')}). *Converged*: every cap within "
-           f"{d['tolerance']:.1%} of 5 events, or within 3 SE where the noise is larger. "
-           "*Default's worst cap*: the cap of the class that the default misses most, "
-           "relative to 5 events, ± its SE; *caps beyond 2 %*: caps whose difference exceeds "
+           "The camera-side one pass with its walk through every surface at 2–5 events "
+           "(sampled as the renderer samples it: the object branch, the split directions, "
+           "the merged vertices), the same walk at 3 events sampled by its BSDF alone "
+           "(*plain*: how it was estimated before), and the commands' default transport "
+           "(2 events, the walk on the mirror only), each with two seeds, per class and per "
+           f"cap against the 5-event render ({d.get('reference', '')}). *Converged*: every "
+           f"cap within {d['tolerance']:.1%} of 5 events, or within 3 SE where the noise is "
+           "larger. *Worst cap*: the cap of the class that a transport misses most, "
+           "relative to 5 events, ± its SE; *caps beyond*: caps whose difference exceeds "
            "max(2 %, 3 SE); *noise*: one render's per-pixel noise, RMS over the class's "
            "pixels and the caps, relative to its mean, at the same spp; *efficiency*: "
-           "time · noise² of the default over that of 4 events (below 1: 4 events need "
-           "that much more time for the default's noise).", "",
+           "time · noise² of the default over that of a transport (below 1: it needs that "
+           "much more time for the default's noise).", "",
            f"**Machine:** {machine_words(d['machine'])}; **measured:** {d.get('created', '')}.",
            "", f"Reproduce: `{d.get('command', '')}`", ""]
     rows = []
+    three = through(3)
     for r in d["rows"]:
-        dflt = r["against_5_events"][DEFAULT]
+        dflt, full = r["against_5_events"][DEFAULT], r["against_5_events"].get(three, {})
         secs = r["seconds"]
-        t_def = secs[DEFAULT]
+        eff = r["efficiency_vs_default"]
         for c, v in dflt.items():
+            f3 = full.get(c)
             rows.append([r["scene"], f"{r['res']}² (spp {r['spp']})", c,
                          r["events_to_converge"].get(c) or "> 4 (4 is not within 5)",
                          f"{v['worst_cap_rel']:+.2%} ± {v['worst_cap_se']:.2%} "
-                         f"(cap {v['worst_cap']})", v["caps_beyond_2pct"],
-                         f"{v['class_mean_rel']:+.2%}",
-                         " / ".join(f"{secs[k] / t_def:.2f}" for k in secs if "walk through"
-                                    in k)]
-                        + ([f"{r['noise'][DEFAULT][c]:.2%}", f"{r['noise'][FOUR][c]:.2%}",
-                            f"{r['efficiency_vs_default'][FOUR][c]:.2f}"]
-                           if "noise" in r else ["", "", ""]))
-    out += md_table(["scene", "size", "class", "events to converge", "default's worst cap",
-                     "default's caps beyond 2 %", "default's class mean",
-                     "time of 2 / 3 / 4 / 5 events through the objects ÷ default's",
-                     "noise, default", "noise, 4 events", "efficiency of 4 events ÷ "
-                     "default's (time · noise²)"], rows)
+                         f"(cap {v['worst_cap']}); {v['caps_beyond_2pct']}",
+                         (f"{f3['worst_cap_rel']:+.2%} ± {f3['worst_cap_se']:.2%} "
+                          f"(cap {f3['worst_cap']}); {f3['caps_beyond_2pct']}") if f3 else "",
+                         f"{secs[three] / secs[DEFAULT]:.2f}" if three in secs else "",
+                         f"{r['noise'][DEFAULT][c]:.2%}",
+                         f"{r['noise'][three][c]:.2%}" if three in r["noise"] else "",
+                         f"{eff[three][c]:.2f}" if three in eff else "",
+                         f"{eff[PLAIN][c]:.3f}" if PLAIN in eff else ""])
+    out += md_table(["scene", "size", "class", "events to converge",
+                     "default: worst cap; caps beyond 2 %",
+                     "3 events: worst cap; caps beyond 2 %", "time, 3 events ÷ default",
+                     "noise, default", "noise, 3 events", "efficiency, 3 events",
+                     "efficiency, 3 events plain"], rows)
+    return out + ["", f"Source: `{source}`", ""]
+
+
+def full_transport_section(d: dict, source: str) -> list[str]:
+    """``benchmarks.full_transport``: the 2 % series with the full transport."""
+    t2 = d["seconds_to_2pct"]
+    fmt = lambda t: "not reached" if t is None else f"{t:.1f} s"  # noqa: E731
+    out = ["## The series at 2 % with the full transport (`benchmarks.full_transport`)", "",
+           f"The 60-image basis series of the default board at {d['resolution']}² through "
+           "the one-pass renderer: today's default transport (2 events, the walk on the "
+           "mirror) and the full transport (the walk through the objects) at 3 events, "
+           "two seeds per point, in one run. *To 2 %*: the time at which the "
+           "worst class's per-pixel noise reaches 2 %, interpolated between measured "
+           "points, never extrapolated. *Speed-up*: against the default at matched noise, "
+           "the worst class's (below 1: slower).", "",
+           f"**Machine:** {machine_words(d['machine'])}; **measured:** {d.get('created', '')}.",
+           "", f"Reproduce: `{d.get('command', '')}`", ""]
+    rows = []
+    for name, pts in d["curves"].items():
+        for p in pts:
+            rows.append([name, p["spp"], f"{p['series_seconds']['median']:.1f}",
+                         " / ".join(f"{v:.2%}" for v in p["noise"].values())])
+    out += md_table(["transport", "spp", "seconds (median of 2 seeds)",
+                     "noise substrate / silver / gold"], rows) + [""]
+    out += md_table(["key", "target", "measured"], [
+        ["device_series_128_2pct_seconds (this run)", "≤ 60 s (aim 20 s)",
+         fmt(d.get("device_series_128_2pct_seconds"))],
+        ["device_series_128_2pct_full_transport_seconds", f"≤ {d['target_seconds']:.0f} s",
+         fmt(d.get("device_series_128_2pct_full_transport_seconds"))]]
+        + [[f"{name}: worst-class speed-up against the default", "",
+            "" if v is None else f"{v:.2f}"]
+           for name, v in d["speedup_vs_default_worst_class"].items()]
+        + [[f"{name}: to 2 %", "", fmt(t)] for name, t in t2.items()])
     return out + ["", f"Source: `{source}`", ""]
 
 
 SECTIONS = {"render_rates.json": render_rates_section,
-            "transport_events.json": transport_events_section}
+            "transport_events.json": transport_events_section,
+            "full_transport.json": full_transport_section}
 
 
 def page(results: str = RESULTS) -> str:

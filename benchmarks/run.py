@@ -56,9 +56,11 @@ def class_noise(renders, labels) -> dict:
             for k, name in enumerate(LABELS)}
 
 
-def measure(make, seeds=SEEDS, scale=1.0):
-    """Render with each seed; returns images (r, k, H, W), median and spread of the times."""
-    make(99)()  # compile once (kernels are cached)
+def measure(make, seeds=SEEDS, scale=1.0, compiled: bool = False):
+    """Render with each seed; returns images (r, k, H, W), median and spread of the times.
+    ``compiled``: the caller has compiled the kernels already (no warm-up render)."""
+    if not compiled:
+        make(99)()  # compile once (kernels are cached)
     imgs, times = [], []
     for s in seeds:
         fn = make(s)
@@ -104,6 +106,22 @@ def interp_time(points, cls, target):
                 return t0
             a = (np.log(target) - np.log(n0)) / (np.log(n1) - np.log(n0))
             return float(np.exp(np.log(t0) + a * (np.log(t1) - np.log(t0))))
+    return None
+
+
+def time_to_worst(points, target: float = 0.02):
+    """Seconds at which a curve's worst class reaches ``target`` (relative noise):
+    log–log interpolation between the two measured points around it (ordered by spp); the
+    first point's time where it is already within; None where no measured point reaches it
+    (never extrapolated)."""
+    for q0, q1 in zip(points, points[1:]):
+        w0, w1 = max(q0["noise"].values()), max(q1["noise"].values())
+        if w0 > target >= w1:
+            u = (np.log(target) - np.log(w0)) / (np.log(w1) - np.log(w0))
+            t0, t1 = q0["series_seconds"]["median"], q1["series_seconds"]["median"]
+            return float(np.exp(np.log(t0) + u * (np.log(t1) - np.log(t0))))
+    if points and max(points[0]["noise"].values()) <= target:
+        return points[0]["series_seconds"]["median"]
     return None
 
 

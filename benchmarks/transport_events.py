@@ -1,12 +1,16 @@
 """How many scattering events the device's light needs, per class and per cap:
-``python -m benchmarks.transport_events --out out/bench``.
+``python -m benchmarks.transport_events --out out/bench`` (``--sizes 32,48,96``).
 
 The camera-side one-pass renderer (``device_field``) with its walk through every surface
 (``object_interreflection = true``: object → object, object → mirror → object, mirror →
-mirror) renders the 60-image basis series at 2, 3, 4 and 5 scattering events, and the
-commands' default transport (``[render] mirror_scatters`` = 2, the walk on the mirror
-only), each with two seeds, on the default board and the suite's glossy scenes
-(``two_paints``, ``brushed_aluminium``) at 32² and 48². Per class and per cap, every
+mirror) renders the 60-image basis series at 2, 3, 4 and 5 scattering events, the walk
+sampled as the renderer samples it by default (the object branch, the split directions,
+the merged vertices: :func:`~catadioptric.simulator.rendering.integrators.device_field.scatter_chain`),
+the same walk at 3 events sampled by its BSDF alone (``plain``: how the walk through the
+objects was estimated before, for its noise), and the commands' default transport
+(``[render] mirror_scatters`` = 2, the walk on the mirror only), each with two seeds, on
+the default board and the suite's glossy scenes (``two_paints``, ``brushed_aluminium``)
+at 32² and 48² (and the board at 96² with ``--sizes``). Per class and per cap, every
 configuration's class mean is compared with the 5-event one (relative difference, with
 its SE from the two seeds of both sides):
 
@@ -25,6 +29,7 @@ Writes ``OUT/transport_events.json``.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -40,6 +45,9 @@ TOLERANCE = 0.005
 
 
 DEFAULT = "default (2 events, walk on the mirror)"
+#: the walk through the objects at 3 events sampled by its BSDF alone (as before)
+PLAIN = "3 events, plain walk through the objects"
+PLAIN_WALK = {"vertex_mis": False, "object_branch": False, "object_splits": 0}
 
 
 def through(k: int) -> str:
@@ -49,7 +57,9 @@ def through(k: int) -> str:
 
 def configurations():
     """name → the one-pass renderer's transport options."""
-    out = {DEFAULT: {"mirror_scatters": 2}}
+    out = {DEFAULT: {"mirror_scatters": 2},
+           PLAIN: {"mirror_scatters": 3, "object_interreflection": True,
+                   "walk_options": PLAIN_WALK}}
     for k in EVENTS:
         out[through(k)] = {"mirror_scatters": k, "object_interreflection": True}
     return out
@@ -121,42 +131,42 @@ def compare(cfg_caps, ref_caps) -> dict:
 
 def run(scenes, sizes, spp_at, log) -> list[dict]:
     rows = []
-    for scene in scenes:
-        for res in sizes:
-            setup = setup_of(scene, res)
-            labels = setup.labels
-            spp = spp_at[res]
-            caps, times, noise = {}, {}, {}
-            for name, options in configurations().items():
-                a, b, t = render_pair(setup, spp, options)
-                caps[name] = class_caps(a, b, labels, setup.classes)
-                noise[name] = class_noise(a, b, labels, setup.classes)
-                times[name] = round(t, 2)
-                log(f"{scene} {res}² spp {spp}: {name}: {t:.1f} s, noise {noise[name]}")
-            ref = caps[through(EVENTS[-1])]
-            result = {"scene": scene, "res": res, "spp": spp,
-                      "pixels_per_class": {c: int((labels == k).sum())
-                                           for k, c in enumerate(setup.classes)},
-                      "seconds": times, "noise": noise,
-                      # per class: (time · noise²) of the default over that of each
-                      # configuration: > 1 where it reaches equal noise sooner
-                      "efficiency_vs_default": {
-                          k: {c: round(times[DEFAULT] * noise[DEFAULT][c] ** 2
-                                       / (times[k] * noise[k][c] ** 2), 3)
-                              for c in noise[k]} for k in noise},
-                      "against_5_events": {}}
-            for name in caps:
-                result["against_5_events"][name] = compare(caps[name], ref)
-            conv = {}
-            for c in ref:
-                # the fewest events below the reference's that are within it; None: not
-                # even 4 (5 events may not be converged either)
-                conv[c] = next((k for k in EVENTS[:-1] if result["against_5_events"][
-                    through(k)][c]["within_tolerance"]), None)
-            result["events_to_converge"] = conv
-            rows.append(result)
-            d = result["against_5_events"][DEFAULT]
-            log(f"  converged (≤ {TOLERANCE:.1%} or 3 SE of 5 events) at: {conv}; default's "
+    for scene, res in [(sc, r) for sc in scenes for r in sizes if r in spp_at]:
+        setup = setup_of(scene, res)
+        labels = setup.labels
+        spp = spp_at[res]
+        caps, times, noise = {}, {}, {}
+        for name, options in configurations().items():
+            a, b, t = render_pair(setup, spp, options)
+            caps[name] = class_caps(a, b, labels, setup.classes)
+            noise[name] = class_noise(a, b, labels, setup.classes)
+            times[name] = round(t, 2)
+            log(f"{scene} {res}² spp {spp}: {name}: {t:.1f} s, noise {noise[name]}")
+        ref = caps[through(EVENTS[-1])]
+        result = {"scene": scene, "res": res, "spp": spp,
+                  "pixels_per_class": {c: int((labels == k).sum())
+                                       for k, c in enumerate(setup.classes)},
+                  "seconds": times, "noise": noise,
+                  # per class: (time · noise²) of the default over that of each
+                  # configuration: > 1 where it reaches equal noise sooner
+                  "efficiency_vs_default": {
+                      k: {c: round(times[DEFAULT] * noise[DEFAULT][c] ** 2
+                                   / (times[k] * noise[k][c] ** 2), 3)
+                          for c in noise[k]} for k in noise},
+                  "against_5_events": {}}
+        for name in caps:
+            result["against_5_events"][name] = compare(caps[name], ref)
+        conv = {}
+        for c in ref:
+            # the fewest events below the reference's that are within it; None: not
+            # even 4 (5 events may not be converged either)
+            conv[c] = next((k for k in EVENTS[:-1] if result["against_5_events"][
+                through(k)][c]["within_tolerance"]), None)
+        result["events_to_converge"] = conv
+        rows.append(result)
+        for name in (DEFAULT, through(3)):
+            d = result["against_5_events"][name]
+            log(f"  converged (≤ {TOLERANCE:.1%} or 3 SE of 5 events) at: {conv}; {name}'s "
                 "worst cap: " + ", ".join(f"{c} {v['worst_cap_rel']:+.2%} ± "
                                           f"{v['worst_cap_se']:.2%} (cap {v['worst_cap']})"
                                           for c, v in d.items()))
@@ -170,18 +180,32 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default="out/bench")
     p.add_argument("--quick", action="store_true", help="one scene at 24², few samples")
+    p.add_argument("--sizes", default="32,48",
+                   help="comma-separated sizes; 96 renders the default board alone, spp 512")
+    p.add_argument("--append", action="store_true",
+                   help="keep the rows of OUT/transport_events.json of other scenes and sizes")
     a = p.parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
 
     def log(msg):
         print(msg, file=sys.stderr, flush=True)
+    sizes = [int(x) for x in a.sizes.split(",")]
     if a.quick:
         rows = run(SCENES[:1], [24], {24: 64}, log)
     else:
-        rows = run(SCENES, [32, 48], {32: 1024, 48: 1024}, log)
-    write_json(os.path.join(a.out, "transport_events.json"), {
+        small = [r for r in sizes if r < 96]
+        rows = run(SCENES, small, {r: 1024 for r in small}, log)
+        if 96 in sizes:
+            rows += run(SCENES[:1], [96], {96: 512}, log)
+    path = os.path.join(a.out, "transport_events.json")
+    if a.append and os.path.exists(path):
+        with open(path) as fh:
+            old = json.load(fh)["rows"]
+        new = {(r["scene"], r["res"]) for r in rows}
+        rows = [r for r in old if (r["scene"], r["res"]) not in new] + rows
+    write_json(path, {
         "machine": machine(), "created": time.strftime("%Y-%m-%d"),
-        "command": "python -m benchmarks.transport_events --out out/bench",
+        "command": "python -m benchmarks.transport_events --out out/bench --sizes " + a.sizes,
         "tolerance": TOLERANCE, "reference": "camera side, one pass, 5 events, walk through "
         "the objects (two seeds)", "rows": rows})
     return 0

@@ -593,3 +593,40 @@ def test_the_analytic_connection_leaves_the_scene_s_shape_ids_alone():
                     object_interreflection=True).render_basis()
     assert sorted(s.id() for s in scene.scene.shapes()) == before
     assert "lens" in before and "mirror" in before
+
+
+def test_the_full_transport_is_within_one_percent_of_five_events_per_ring():
+    """The bound docs/device-rung.md states ("How many events, per cap"), at a size the
+    suite affords: on the default board (32², spp 128, four seeds each) the full transport
+    at 4 events (the walk through the objects) is within max(1 %, 4 SE) of 5 events on every
+    ring of caps (θ = 26, 44, 62, 81°) of every class (measured within 0.25 % at 32²–96²;
+    per cap, `benchmarks/transport_events.py` finds every cap within max(2 %, 3 SE)), while
+    the commands' default (2 events, the walk on the mirror) misses silver's two outer rings
+    by more than 4 % (measured 5–9 %), so that the test tells the transports apart. Per
+    ring, not per cap: with a few seeds a cap's SE is itself too uncertain (1–3 degrees of
+    freedom) for a bound on 180 caps that never fails by chance."""
+    from catadioptric.scenes.pcb import LABELS
+    pcb = PCB()
+    scene = DeviceScene(pcb.mitsuba_shapes(), BASIS, geometry=GEOM, resolution=32)
+    labels = scene.pixel_labels(pcb.shape_labels())
+    ring = np.round(np.degrees(BASIS.theta)).astype(int)
+    rings = sorted(set(ring))
+    seeds = (1, 2, 3, 4)
+
+    def per_ring(**options):  # per class: (seeds, rings) sums of the class means per cap
+        r = np.array([OnePassRenderer(scene, spp=128, seed=s, **options).render_basis()
+                      for s in seeds], np.float64)
+        return {name: np.stack([r[:, ring == q][:, :, labels == k].mean(2).sum(1)
+                                for q in rings], 1) for k, name in enumerate(LABELS)}
+    ref = per_ring(mirror_scatters=5, object_interreflection=True)
+    full = per_ring(mirror_scatters=4, object_interreflection=True)
+    default = per_ring(mirror_scatters=2)
+    n = len(seeds)
+    for name in LABELS:
+        r, f = ref[name], full[name]
+        m = r.mean(0)
+        se = np.sqrt((r.var(0, ddof=1) + f.var(0, ddof=1)) / n) / m
+        d = f.mean(0) / m - 1
+        assert np.all(np.abs(d) <= np.maximum(0.01, 4 * se)), (name, d, se)
+    d_default = default["silver"].mean(0) / ref["silver"].mean(0) - 1
+    assert np.all(d_default[2:] < -0.04), d_default

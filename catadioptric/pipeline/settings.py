@@ -151,14 +151,15 @@ class RenderSettings:
                                  own default follow ``[optics] mirror_bounces``, 3: the
                                  physics; 2 here: with the walk on the mirror the third
                                  adds ≤ 0.6 % of a class's light, but through the objects
-                                 up to 10 % of a silver cap's, see object_interreflection)
+                                 up to 13 % of a silver cap's, see object_interreflection)
     object_interreflection       device rung, camera side: the walk through the objects too
                                  (the object's own light: object → object, object → mirror
                                  → object; false: the walk on the mirror, the object's light
-                                 direct). With ``mirror_scatters = 3`` this is the full
-                                 transport, within 2 % of 5 events on nearly every cap of
-                                 the default board, where the default misses silver's by up
-                                 to 10 % (docs/device-rung.md); it costs more per series
+                                 direct). With ``mirror_scatters = 4`` this is the full
+                                 transport, within max(2 %, 3 SE) of 5 events on every cap
+                                 of the default board (3 events: all but 1–3 of silver's),
+                                 where the default misses up to 13 % of a silver cap
+                                 (docs/device-rung.md); a 2 % series costs ~4.6× as much
     ===========================  ==========================================================
     """
 
