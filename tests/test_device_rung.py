@@ -359,6 +359,20 @@ def test_analytic_mirror_connection_equals_the_traced_one():
         mi.load_dict({"type": "device_field", "mirror_connection": "magic"})
 
 
+#: The small basis of the wall tests.
+WALL_BASIS = BasisPatterns.regular(GEOM, m=12, delta_deg=25)
+
+
+def wall_beside_the_probe() -> dict:
+    """A diffuse wall standing on the 6 mm probe's edge (x = 6.5 mm, z in [0, 4], facing
+    −x, seen edge-on by the camera): light the object sends itself."""
+    T = mi.ScalarTransform4f
+    return {"wall": {"type": "rectangle",
+                     "to_world": T().translate([6.5, 0.0, 2.0]) @ T().rotate([0, 1, 0], -90)
+                     @ T().scale([2.0, 6.0, 1.0]),
+                     "bsdf": {"type": "diffuse", "reflectance": 0.9}}}
+
+
 def test_object_interreflection_is_the_walk_through_the_objects():
     """``object_interreflection = false`` (the default) keeps the walk on the mirror. With
     the same samples it equals the full walk bit for bit where the walk cannot reach an
@@ -366,12 +380,7 @@ def test_object_interreflection_is_the_walk_through_the_objects():
     wall standing on the probe's edge (seen edge-on by the camera) it lacks exactly the light
     the wall sends on: a sum of non-negative terms, so never more, and measurably less."""
     from catadioptric.simulator.rendering.integrators.props import basis_props
-    T = mi.ScalarTransform4f
-    basis = BasisPatterns.regular(GEOM, m=12, delta_deg=25)
-    wall = {"wall": {"type": "rectangle",  # x = 6.5 mm, z in [0, 4], facing −x
-                     "to_world": T().translate([6.5, 0.0, 2.0]) @ T().rotate([0, 1, 0], -90)
-                     @ T().scale([2.0, 6.0, 1.0]),
-                     "bsdf": {"type": "diffuse", "reflectance": 0.9}}}
+    basis, wall = WALL_BASIS, wall_beside_the_probe()
     out = {}
     for name, shapes in (("bare", probe_shapes(6.0)), ("wall", {**probe_shapes(6.0), **wall})):
         scene = DeviceScene(shapes, basis, geometry=GEOM, resolution=12, field_mm=12.0)
@@ -478,12 +487,7 @@ def test_object_splits_find_the_light_a_wall_sends():
     with 8 splits equals the plain walk's within 4 SE (4 seeds, 12², spp 32, 2 events, over
     the probe's pixels per cap), and its variance is lower (the wall, seen at grazing
     angles, is what a single BSDF sample rarely meets)."""
-    T = mi.ScalarTransform4f
-    basis = BasisPatterns.regular(GEOM, m=12, delta_deg=25)
-    wall = {"wall": {"type": "rectangle",  # x = 6.5 mm, z in [0, 4], facing −x
-                     "to_world": T().translate([6.5, 0.0, 2.0]) @ T().rotate([0, 1, 0], -90)
-                     @ T().scale([2.0, 6.0, 1.0]),
-                     "bsdf": {"type": "diffuse", "reflectance": 0.9}}}
+    basis, wall = WALL_BASIS, wall_beside_the_probe()
     scene = DeviceScene({**probe_shapes(6.0), **wall}, basis, geometry=GEOM, resolution=12,
                         field_mm=12.0)
     seeds = (1, 2, 3, 4)
