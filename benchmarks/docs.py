@@ -165,9 +165,34 @@ def full_transport_section(d: dict, source: str) -> list[str]:
     return out + ["", f"Source: `{source}`", ""]
 
 
+def light_tracer_events_section(d: dict, source: str) -> list[str]:
+    """``benchmarks.light_tracer_events``: the full transport against the light tracer."""
+    out = ["## The full transport against the light tracer "
+           "(`benchmarks.light_tracer_events`)", "",
+           f"The default board at {d['resolution']}², one cap's pattern at a time: the light "
+           f"tracer (`ptracer`, spp {d['light_spp']}, `mirror_bounces` = k) against the "
+           f"camera side's full transport at k events (`device_pattern`, spp "
+           f"{d['camera_spp']}, the walk through the objects) and the commands' default "
+           "(2 events, the walk on the mirror), two seeds each; per class the relative "
+           "difference of the class means ± its SE (from the two seeds of both sides: one "
+           "degree of freedom each, a rough SE).", "",
+           f"**Machine:** {machine_words(d['machine'])}; **measured:** {d.get('created', '')}.",
+           "", f"Reproduce: `{d.get('command', '')}`", ""]
+    rows = []
+    for r in d["rows"]:
+        for c, v in r["full_transport_vs_light_tracer"].items():
+            dv = r["default_vs_light_tracer"][c]
+            rows.append([r["events"], f"{r['cap']} (θ = {r['theta_deg']}°)", c,
+                         f"{v['rel']:+.2%} ± {v['se']:.2%}", f"{dv['rel']:+.2%} ± {dv['se']:.2%}"])
+    out += md_table(["events (k)", "cap", "class", "full transport − light tracer",
+                     "default − light tracer"], rows)
+    return out + ["", f"Source: `{source}`", ""]
+
+
 SECTIONS = {"render_rates.json": render_rates_section,
             "transport_events.json": transport_events_section,
-            "full_transport.json": full_transport_section}
+            "full_transport.json": full_transport_section,
+            "light_tracer_events.json": light_tracer_events_section}
 
 
 def page(results: str = RESULTS) -> str:
