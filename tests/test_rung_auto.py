@@ -32,7 +32,16 @@ def test_the_default_board_renders_on_the_device_and_says_why(capsys):
     assert choice["distant_error"] > 0.3 and choice["extrapolated"]
     err = capsys.readouterr().err.strip()
     assert err.startswith("rung: device (auto: object radius 12.5 mm") and "0.05" in err
-    assert len(err.splitlines()) == 1
+    # and what the device rung's transport leaves out, on a line of its own
+    lines = err.splitlines()
+    assert len(lines) == 2 and lines[1].startswith("transport: 2 scattering events, the walk "
+                                                   "on the mirror"), lines
+    full = configure(None, rung="device").replace(
+        where="test", render={"object_interreflection": True, "mirror_scatters": 4})
+    resolve_rung(full)
+    assert capsys.readouterr().err.strip() == (
+        "transport: 4 scattering events, the walk through the objects (the full transport; "
+        "on the default board 4 events are within max(2 %, 3 SE) of 5 on every cap)")
     # a given rung is kept, and nothing is chosen
     kept, none = resolve_rung(configure(None, rung="distant"))
     assert kept.render.rung == "distant" and none is None

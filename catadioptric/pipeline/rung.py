@@ -24,10 +24,27 @@ def resolve_rung(cfg: SceneConfig, *, table_path: str | None = None, quiet: bool
     :func:`choose_rung` within ``[render] rung_error``. Every command that renders goes
     through here. Returns ``(cfg, choice)``; ``choice`` is None where the rung was given, else
     what was chosen and why (recorded in the commands' metadata)."""
-    if cfg.render.rung != "auto":
-        return cfg, None
-    choice = choose_rung(cfg, bound=cfg.render.rung_error, table_path=table_path, quiet=quiet)
-    return cfg.replace(where="rung auto", render={"rung": choice["rung"]}), choice
+    choice = None
+    if cfg.render.rung == "auto":
+        choice = choose_rung(cfg, bound=cfg.render.rung_error, table_path=table_path,
+                             quiet=quiet)
+        cfg = cfg.replace(where="rung auto", render={"rung": choice["rung"]})
+    if not quiet and cfg.render.rung in ("device", "collimated"):
+        print(f"transport: {transport_words(cfg)}", file=sys.stderr)
+    return cfg, choice
+
+
+def transport_words(cfg: SceneConfig) -> str:
+    """What the device rung's camera-side renders follow and what that leaves out, in
+    words (the console's ``transport:`` line; docs/device-rung.md measures it)."""
+    k = cfg.render.mirror_scatters
+    if cfg.render.object_interreflection:
+        return (f"{k} scattering events, the walk through the objects (the full transport; "
+                "on the default board 4 events are within max(2 %, 3 SE) of 5 on every cap)")
+    return (f"{k} scattering events, the walk on the mirror: the object's own light is "
+            "direct (on the default board that misses up to 13 % of a silver cap; "
+            "[render] object_interreflection = true and mirror_scatters = 4 render the full "
+            "transport, at several times the cost: docs/device-rung.md)")
 
 
 def object_radius(cfg: SceneConfig) -> float:
@@ -117,4 +134,5 @@ def choose_rung(cfg, *, bound: float, table_path: str | None = None, quiet: bool
     return choice
 
 
-__all__ = ["resolve_rung", "choose_rung", "object_radius", "read_rung_table"]
+__all__ = ["resolve_rung", "choose_rung", "object_radius", "read_rung_table",
+           "transport_words"]
