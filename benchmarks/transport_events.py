@@ -173,6 +173,47 @@ def run(scenes, sizes, spp_at, log) -> list[dict]:
     return rows
 
 
+def chart(d: dict, path: str) -> str:
+    """Speed against accuracy, per class, from ``transport_events.json`` (``d``): for each
+    scene and size, each transport's time at equal spp (relative to the default's) against
+    its worst cap's |difference| from 5 events, the marker's size its per-pixel noise; one
+    panel per scene. Written atomically to ``path`` (PNG)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from catadioptric.output.figures import save_figure
+    scenes = list(dict.fromkeys(r["scene"] for r in d["rows"]))
+    fig, axes = plt.subplots(1, len(scenes), figsize=(5.2 * len(scenes), 4.4), squeeze=False)
+    names = [DEFAULT, PLAIN] + [through(k) for k in EVENTS[:-1]]
+    marks = dict(zip(names, "os^vD"))
+    for ax, scene in zip(axes[0], scenes):
+        for r in (r for r in d["rows"] if r["scene"] == scene):
+            t0 = r["seconds"][DEFAULT]
+            for i, (cls, ref) in enumerate(r["against_5_events"][DEFAULT].items()):
+                colour = f"C{i}"
+                for name in names:
+                    v = r["against_5_events"].get(name, {}).get(cls)
+                    if v is None:
+                        continue
+                    ax.scatter(r["seconds"][name] / t0, max(abs(v["worst_cap_rel"]), 1e-4),
+                               marker=marks[name], color=colour,
+                               s=20 + 2000 * r["noise"][name][cls], alpha=0.7)
+        classes = next(r for r in d["rows"] if r["scene"] == scene)["against_5_events"][DEFAULT]
+        ax.legend(handles=[plt.Line2D([], [], marker="o", ls="", color=f"C{i}", label=c)
+                           for i, c in enumerate(classes)], fontsize=7, loc="upper right")
+        ax.axhline(0.02, color="k", lw=0.8, ls="--")
+        ax.set(yscale="log", xlabel="time at equal spp ÷ the default's",
+               ylabel="worst cap's |difference| from 5 events", title=os.path.basename(scene))
+        ax.grid(alpha=0.3, which="both")
+    handles = [plt.Line2D([], [], marker=marks[n], ls="", color="grey", label=n) for n in names]
+    fig.legend(handles=handles, fontsize=7, loc="lower center", ncol=len(names),
+               bbox_to_anchor=(0.5, -0.06))
+    fig.suptitle("events and transports: cost against the worst cap's bias (all sizes; "
+                 "marker size: noise; dashed: 2 %)", fontsize=9)
+    return save_figure(fig, path)
+
+
 def main(argv=None) -> int:
     from catadioptric.simulator.files.io import write_json
 
@@ -184,7 +225,13 @@ def main(argv=None) -> int:
                    help="comma-separated sizes; 96 renders the default board alone, spp 512")
     p.add_argument("--append", action="store_true",
                    help="keep the rows of OUT/transport_events.json of other scenes and sizes")
+    p.add_argument("--chart", metavar="JSON",
+                   help="only draw OUT/transport_events.png from this transport_events.json")
     a = p.parse_args(argv)
+    if a.chart:
+        with open(a.chart) as fh:
+            print(chart(json.load(fh), os.path.join(a.out, "transport_events.png")))
+        return 0
     os.makedirs(a.out, exist_ok=True)
 
     def log(msg):
@@ -208,6 +255,8 @@ def main(argv=None) -> int:
         "command": "python -m benchmarks.transport_events --out out/bench --sizes " + a.sizes,
         "tolerance": TOLERANCE, "reference": "camera side, one pass, 5 events, walk through "
         "the objects (two seeds)", "rows": rows})
+    with open(path) as fh:
+        chart(json.load(fh), os.path.join(a.out, "transport_events.png"))
     return 0
 
 
