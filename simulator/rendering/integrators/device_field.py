@@ -190,7 +190,6 @@ def connect(scene, si, bsdf, ctx, valid, px, py, *, f: float, z_lens: float, mir
     ``with_pdf``: also the density [1/mm²] in the projector plane with which a sample of
     the BSDF at ``si`` reaches R(p) (its solid-angle pdf times dω/dA_p = |n_R·d| /
     (|R − x|²·|n_R·z|)), for the weights of :func:`transport`'s MIS."""
-    down = mi.Vector3f(0.0, 0.0, -1.0)
     rz = f - (px * px + py * py) / (4.0 * f)
     if occluders is None:
         d = dr.normalize(mi.Point3f(px, py, rz) - si.p)
@@ -201,25 +200,55 @@ def connect(scene, si, bsdf, ctx, valid, px, py, *, f: float, z_lens: float, mir
         n_m, dist2, m_bsdf = si_m.sh_frame.n, dr.square(si_m.t), si_m.bsdf()
         test = scene
     else:
-        r = mi.Point3f(px, py, rz)
+        r, n_m, si_m = _paraboloid(px, py, f)
         delta = r - si.p
         dist2 = dr.squared_norm(delta)
         d = delta * dr.rsqrt(dist2)
         f_obj, pdf = _eval(bsdf, ctx, si, d, valid, with_pdf)
-        n_m = dr.normalize(mi.Vector3f(-px / (2.0 * f), -py / (2.0 * f), -1.0))
         ok = valid & (f_obj > 0) & (dr.dot(n_m, d) < 0)  # R seen from its reflecting side
         ok &= ~occluders.ray_test(si.spawn_ray_to(r), ok)
-        si_m = dr.zeros(mi.SurfaceInteraction3f, dr.width(px))
-        si_m.p, si_m.n, si_m.sh_frame = r, n_m, mi.Frame3f(n_m)
         si_m.wi = si_m.to_local(-d)
         m_bsdf, test = mirror_bsdf, occluders
+    ok, m_val, geo = _beam_at(ctx, si_m, n_m, m_bsdf, test, ok, d, dist2, z_lens)
+    val = dr.select(ok, f_obj * m_val * geo, 0.0)
+    return (val, pdf * geo) if with_pdf else val
+
+
+def _paraboloid(px, py, f: float):
+    """The mirror point R(p) = (p, f − |p|²/4f) over projector-plane points (px, py) [mm]
+    (eq. 3), its normal −(px/2f, py/2f, 1)/‖·‖ (toward F) and an interaction there (its
+    ``wi`` left to the caller)."""
+    r = mi.Point3f(px, py, f - (px * px + py * py) / (4.0 * f))
+    n_m = dr.normalize(mi.Vector3f(-px / (2.0 * f), -py / (2.0 * f), -1.0))
+    si_m = dr.zeros(mi.SurfaceInteraction3f, dr.width(px))
+    si_m.p, si_m.n, si_m.sh_frame = r, n_m, mi.Frame3f(n_m)
+    return r, n_m, si_m
+
+
+def _beam_at(ctx, si_m, n_m, m_bsdf, test, ok, d, dist2, z_lens: float):
+    """The beam's side of a connection to the mirror interaction ``si_m`` (normal ``n_m``,
+    reached along d at squared distance dist2): ``ok`` with the beam's path up from the lens
+    plane unblocked in ``test``, the mirror's BSDF toward the beam (M, times its cosine) and
+    the measure's factor |n_R·d| / (dist²·|n_R·z|) from the projector plane to the solid
+    angle at the far end."""
+    down = mi.Vector3f(0.0, 0.0, -1.0)
     beam = si_m.spawn_ray(down)
     beam.maxt = dr.maximum(si_m.p.z - z_lens, 0.0) * 0.999
     ok &= ~test.ray_test(beam, ok)
     m_val = m_bsdf.eval(ctx, si_m, si_m.to_local(down), ok)[0]
     geo = dr.abs(dr.dot(n_m, d)) / (dist2 * dr.maximum(dr.abs(n_m.z), 1e-6))
-    val = dr.select(ok, f_obj * m_val * geo, 0.0)
-    return (val, pdf * geo) if with_pdf else val
+    return ok, m_val, geo
+
+
+def _bsdf_ray(scene, si, bsdf, ctx, stream, active):
+    """A direction drawn from the BSDF at ``si`` (three numbers of ``stream``) and its first
+    hit: (the sample, its weight f·cos/pdf, the world direction, the hit, whether it is a
+    smooth sample that hit a surface)."""
+    bs, bw = bsdf.sample(ctx, si, stream.next_1d(), stream.next_2d(), active)
+    ok = active & (bs.pdf > 0) & mi.has_flag(bs.sampled_type, mi.BSDFFlags.Smooth)
+    d = si.to_world(bs.wo)
+    hit = scene.ray_intersect(si.spawn_ray(d), ok)
+    return bs, bw[0], d, hit, ok & hit.is_valid()
 
 
 def _eval(bsdf, ctx, si, d, valid, with_pdf: bool):
@@ -251,6 +280,12 @@ class Vertex:
     bval: object = None
     bpdf: object = None
 
+    @property
+    def weight(self):
+        """The weight of the vertex's own connections: ``wc`` where it is set (a merged or
+        partitioned vertex), else the walk's ``w``."""
+        return self.w if self.wc is None else self.wc
+
     def gather(self, i) -> "Vertex":
         """The vertex of camera samples ``i`` (a wide kernel's lanes)."""
         g = {"si": dr.gather(mi.SurfaceInteraction3f, self.si, i),
@@ -278,7 +313,7 @@ def transport(scene, si, bsdf, ctx, ok, chain, px, py, direct: bool = True, q_li
     heuristic (Veach 1997, ch. 9): here the light's part, weight q_light/(q_light + q_b)."""
     val = connect(scene, si, bsdf, ctx, ok, px, py, **kw) if direct else mi.Float(0.0)
     for v in chain:
-        w = v.w if v.wc is None else v.wc
+        w = v.weight
         active = ok & v.ok
         if v.off is None or q_light is None:
             val += w * connect(scene, v.si, v.bsdf, ctx, active, px, py, **kw)
@@ -309,35 +344,24 @@ def sample_to_beam(scene, v: Vertex, ctx, stream, *, f: float, z_lens: float, mi
     from its BSDF, traced to the mirror (its first hit must be the mirror), the mirror point
     R' taken on the paraboloid (eq. 3) at the hit's projector-plane point as
     :func:`connect` takes it, and the beam's path R' → lens tested."""
-    down = mi.Vector3f(0.0, 0.0, -1.0)
     si = v.si
-    bs, bw = v.bsdf.sample(ctx, si, stream.next_1d(), stream.next_2d(), v.ok)
-    ok = v.ok & (bs.pdf > 0) & mi.has_flag(bs.sampled_type, mi.BSDFFlags.Smooth)
-    d = si.to_world(bs.wo)
-    hit = scene.ray_intersect(si.spawn_ray(d), ok)
-    ok &= hit.is_valid() & (hit.shape == mirror_ptr)
+    bs, bw, d, hit, ok = _bsdf_ray(scene, si, v.bsdf, ctx, stream, v.ok)
+    ok &= hit.shape == mirror_ptr
     px, py = hit.p.x, hit.p.y
     if occluders is None:
         r, n_m, m_bsdf, test = hit.p, hit.sh_frame.n, hit.bsdf(), scene
         si_m = hit
     else:
-        r = mi.Point3f(px, py, f - (px * px + py * py) / (4.0 * f))
-        n_m = dr.normalize(mi.Vector3f(-px / (2.0 * f), -py / (2.0 * f), -1.0))
-        si_m = dr.zeros(mi.SurfaceInteraction3f, dr.width(px))
-        si_m.p, si_m.n, si_m.sh_frame = r, n_m, mi.Frame3f(n_m)
+        r, n_m, si_m = _paraboloid(px, py, f)
         m_bsdf, test = mirror_bsdf, occluders
     delta = r - si.p
     dist2 = dr.squared_norm(delta)
     dn = delta * dr.rsqrt(dist2)
     si_m.wi = si_m.to_local(-dn)
     ok &= dr.dot(n_m, dn) < 0
-    beam = si_m.spawn_ray(down)
-    beam.maxt = dr.maximum(r.z - z_lens, 0.0) * 0.999
-    ok &= ~test.ray_test(beam, ok)
-    m_val = m_bsdf.eval(ctx, si_m, si_m.to_local(down), ok)[0]
-    geo = dr.abs(dr.dot(n_m, dn)) / (dist2 * dr.maximum(dr.abs(n_m.z), 1e-6))
+    ok, m_val, geo = _beam_at(ctx, si_m, n_m, m_bsdf, test, ok, dn, dist2, z_lens)
     off = v.ok & (si.shape != mirror_ptr)
-    bval = dr.select(ok & off, (v.w if v.wc is None else v.wc) * bw[0] * m_val, 0.0)
+    bval = dr.select(ok & off, v.weight * bw * m_val, 0.0)
     out = Vertex(v.si, v.bsdf, v.w, v.ok, v.wc, off, px, py, bval, bs.pdf * geo)
     dr.eval(out.off, out.bx, out.by, out.bval, out.bpdf)
     return out
@@ -361,12 +385,9 @@ def _split(scene, si, bsdf, ctx, valid, stream, n: int, mirror) -> Vertex:
     total = mi.Float(0.0)
     chosen = dr.zeros(mi.Vector3f, dr.width(valid))
     for _ in range(n):
-        bs, bw = bsdf.sample(ctx, si, stream.next_1d(), stream.next_2d(), valid)
-        ok = valid & (bs.pdf > 0) & mi.has_flag(bs.sampled_type, mi.BSDFFlags.Smooth)
-        d = si.to_world(bs.wo)
-        hit = scene.ray_intersect(si.spawn_ray(d), ok)
-        ok &= hit.is_valid() & (hit.shape != mirror) & (bw[0] > 0)
-        wt = dr.select(ok, bw[0], 0.0)
+        _, bw, d, hit, ok = _bsdf_ray(scene, si, bsdf, ctx, stream, valid)
+        ok &= (hit.shape != mirror) & (bw > 0)
+        wt = dr.select(ok, bw, 0.0)
         total += wt
         u = stream.next_1d()
         take = ok & (u * total < wt)  # keeps each candidate with probability wt / Σ
@@ -392,7 +413,7 @@ def _merge(a: Vertex, b: Vertex, u) -> Vertex:
     cost a lane whether it is live or not, and the object's own vertices (a split's hit, the
     walk's last direction beside the branch) are live on a few per cent of the lanes:
     merged, they take the lanes the other leaves, at no further cost."""
-    wa = a.w if a.wc is None else a.wc
+    wa = a.weight
     live_a, live_b = a.ok & (wa > 0), b.ok & (b.wc > 0)
     both = live_a & live_b
     pick_a = live_a & (~live_b | (u >= MERGE_KEEP))
@@ -440,15 +461,11 @@ def scatter_chain(scene, si, bsdf, ctx, valid, stream, n: int, mirror_ptr=None,
     branch = toward is not None and mirror_ptr is None
     mirror, region, z_lens = toward if branch else (None, None, None)
     for step in range(n - 1):
-        bs, bw = cur_bsdf.sample(ctx, cur_si, stream.next_1d(), stream.next_2d(), ok)
         ok_prev, w_prev = ok, w
-        ok = ok & (bs.pdf > 0) & mi.has_flag(bs.sampled_type, mi.BSDFFlags.Smooth)
-        d = cur_si.to_world(bs.wo)
-        nxt = scene.ray_intersect(cur_si.spawn_ray(d), ok)
-        ok &= nxt.is_valid()
+        _, bw, d, nxt, ok = _bsdf_ray(scene, cur_si, cur_bsdf, ctx, stream, ok)
         if mirror_ptr is not None:
             ok &= nxt.shape == mirror_ptr
-        w = dr.select(ok, w * bw[0], 0.0)
+        w = dr.select(ok, w * bw, 0.0)
         wc = None
         split = None
         if branch and splits and step == 0:
