@@ -44,6 +44,7 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.transport_events --out out/bench --sizes 32,48,96
 	$(PY) -m benchmarks.light_tracer_events --out out/bench
 	$(PY) -m benchmarks.design_budget --out out/bench
+	$(PY) -m benchmarks.design_instances --out out/bench
 	$(PY) -m benchmarks.render_rates --out out/bench
 
 # docs/benchmarks.md from the benchmark JSON kept in benchmarks/results/

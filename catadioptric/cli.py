@@ -280,8 +280,10 @@ def build_parser() -> argparse.ArgumentParser:
     dg = sub.add_parser("design", help="design k projector patterns for a basis series' "
                                        "classes, the camera and a photon budget; write "
                                        "weights that 'render --patterns' takes")
-    dg.add_argument("--series", required=True, help="a labelled basis series .exr (render "
-                                                    "--patterns basis:N)")
+    dg.add_argument("--series", required=True, nargs="+", metavar="SERIES",
+                    help="labelled basis series .exr (render --patterns basis:N): one, or "
+                         "several instances of the part (other boards, other parts from "
+                         "production) rendered with the same basis")
     dg.add_argument("--captures", type=_positive_int, required=True,
                     help="captured images k (a ± pair counts two)")
     dg.add_argument("--out", required=True, help="output .json")
@@ -291,6 +293,22 @@ def build_parser() -> argparse.ArgumentParser:
     dg.add_argument("--class-weight", choices=["size", "balanced"], default="size",
                     help="classes weighed by their pixels or equally (small classes such "
                          "as defects)")
+    dg.add_argument("--instances", choices=["pooled", "nuisance", "mean", "worst"],
+                    default="nuisance",
+                    help="with several series: how the criterion sees the instances — "
+                         "their pixels pooled, pooled with the class means' shift between "
+                         "instances weighed --instance-weight times (nuisance, the "
+                         "default), the mean of the instances' criteria, or the worst")
+    dg.add_argument("--instance-weight", type=_finite(0), default=10.0,
+                    help="nuisance: the weight of the between-instance scatter (default 10; "
+                         "1 is the pooled scatter)")
+    dg.add_argument("--objective", choices=["fisher", "worst_pair"], default="fisher",
+                    help="Fisher's criterion of all classes (default), or its worst class "
+                         "pair: no class — a rare defect — traded for the others")
+    dg.add_argument("--holdout", nargs="+", metavar="SERIES", default=None,
+                    help="basis series of instances the design never sees: accuracy and "
+                         "per-class recall on them, beside FDA, the noise-aware FDA and "
+                         "uniform light")
     _capture_flags(dg, what="designed for")
     dg.add_argument("--budget", type=_finite(0, open_lo=True), default=60.0,
                     help="total exposure of the k captures [t_FW: the time in which the "

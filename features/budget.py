@@ -22,6 +22,8 @@ feature s⁺c⁺ − s⁻c⁻, eqs. 14–16); ``fs``: forward selection of k bas
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from sklearn.model_selection import StratifiedKFold
 
@@ -43,11 +45,14 @@ METHODS = ("uniform", "fda", "fda_balanced", "fda_noise", "pca", "fs", "design",
 
 
 def plan(method: str, X, y, *, captures: int, sensor: Sensor, budget: float, r_ref: float,
-         projector=None, seed: int = 0):
+         projector=None, seed: int = 0, groups=None, design_options: dict | None = None):
     """(P, M) of ``method`` fitted on (X, y) for ``captures`` captures (module docstring);
     ``uniform`` returns None (its one capture is the ``u`` column). The designs see the
     ``projector`` (their patterns are its levels); the other methods' patterns are what
-    they ask for, which :func:`captured_features` shows through it."""
+    they ask for, which :func:`captured_features` shows through it. ``groups`` (the
+    instance of every row) and ``design_options`` (:class:`~.design.PatternDesign`'s
+    ``instances``, ``objective``, ``instance_weight``, ``class_weight``): the designs'
+    view of several instances; the other methods pool the rows."""
     k = captures
     c = np.unique(y).size
     cam = dict(full_well=sensor.full_well, read_noise=sensor.read_noise,
@@ -73,7 +78,8 @@ def plan(method: str, X, y, *, captures: int, sensor: Sensor, budget: float, r_r
         return np.eye(X.shape[1])[:, sel], np.eye(k)
     if method in ("design", "design_signed"):
         d = PatternDesign(captures=k, signed=method == "design_signed", seed=seed,
-                          projector=projector, **cam).fit(X, y)
+                          projector=projector, **cam, **(design_options or {})
+                          ).fit(X, y, None if groups is None else np.asarray(groups))
         return d.patterns_, d.combination_
     raise InputError(f"unknown method {method!r}: one of {', '.join(METHODS)}")
 
@@ -94,10 +100,13 @@ def captured_features(X, u, P, M, *, sensor: Sensor, budget: float, r_ref: float
 
 
 def budget_accuracy(X, y, u, method: str, *, captures: int, sensor: Sensor, budget: float,
-                    r_ref: float, projector=None, n_splits: int = 10, seed: int = 0) -> dict:
+                    r_ref: float, projector=None, n_splits: int = 10, seed: int = 0,
+                    groups=None, design_options: dict | None = None) -> dict:
     """Cross-validated accuracy and per-class recall of ``method`` at the budget (module
     docstring), the patterns shown through ``projector`` (None: ideal): ``{"kmeans": acc,
-    "linear": acc, "recall": {class: recall (k-means)}, "captures": images captured}``."""
+    "linear": acc, "recall": {class: recall (k-means)}, "recall_linear": {…},
+    "captures": images captured}``. ``groups``, ``design_options``: :func:`plan`'s (the
+    folds split the pooled rows; each fold's design sees its training rows' instances)."""
     X = np.asarray(X, float)
     y = np.asarray(y)
     u = np.asarray(u, float)
@@ -111,7 +120,9 @@ def budget_accuracy(X, y, u, method: str, *, captures: int, sensor: Sensor, budg
     folds = StratifiedKFold(n_splits=n_splits, shuffle=True, random_state=seed)
     for train, test in folds.split(X, y):
         pl = plan(method, X[train], y[train], captures=captures, sensor=sensor,
-                  budget=budget, r_ref=r_ref, projector=projector, seed=seed)
+                  budget=budget, r_ref=r_ref, projector=projector, seed=seed,
+                  groups=None if groups is None else np.asarray(groups)[train],
+                  design_options=design_options)
         P, M = pl if pl is not None else (None, None)
         used = 1 if P is None else P.shape[1]
         F = captured_features(X, u, P, M, sensor=sensor, budget=budget, r_ref=r_ref, rng=rng,
@@ -123,7 +134,69 @@ def budget_accuracy(X, y, u, method: str, *, captures: int, sensor: Sensor, budg
     return {"kmeans": float(np.mean(pred["kmeans"] == y)),
             "linear": float(np.mean(pred["linear"] == y)),
             "recall": {int(c): float(np.mean(pred["kmeans"][y == c] == c)) for c in classes},
+            "recall_linear": {int(c): float(np.mean(pred["linear"][y == c] == c))
+                              for c in classes},
             "captures": int(used)}
 
 
-__all__ = ["METHODS", "PROJECTOR", "budget_accuracy", "captured_features", "plan", "pm_plan"]
+def holdout_accuracy(X, y, u, held, method: str, *, captures: int, sensor: Sensor,
+                     budget: float, r_ref: float, projector=None, seed: int = 0,
+                     groups=None, design_options: dict | None = None,
+                     captured_held=None) -> dict:
+    """``method``'s accuracy on instances it never saw: the plan fitted on every row of
+    (X, y) (its instances ``groups``), one noisy capture of every pattern of the training
+    rows and of the held-out ones ``held`` = (X_h, y_h, u_h) at the budget, k-means and
+    the linear classifier fitted on the training rows' features and applied to the
+    held-out rows'. ``captured_held(P)`` (optional): the held-out rows' noiseless captures
+    under the patterns P (m × k) as the projector shows them, from elsewhere — rendered
+    through the device — instead of X_h·P. Returns the accuracies and per-class recalls of
+    both classifiers with their binomial standard errors over the held-out pixels, and the
+    plan (``patterns``, ``combination``); with ``captured_held``, also ``image_space``: the
+    same plan and classifiers judged on X_h·P (another draw of the noise)."""
+    X, y, u = np.asarray(X, float), np.asarray(y), np.asarray(u, float)
+    Xh, yh, uh = (np.asarray(held[0], float), np.asarray(held[1]), np.asarray(held[2], float))
+    if Xh.shape[1] != X.shape[1]:
+        raise InputError(f"the held-out rows have {Xh.shape[1]} basis images, the "
+                         f"training rows {X.shape[1]}")
+    classes = np.unique(y)
+    unknown = np.setdiff1d(np.unique(yh), classes)
+    if unknown.size:
+        raise InputError(f"the held-out rows have classes {unknown.tolist()} the training "
+                         "rows do not")
+    rng = np.random.default_rng(seed)
+    pl = plan(method, X, y, captures=captures, sensor=sensor, budget=budget, r_ref=r_ref,
+              projector=projector, seed=seed, groups=groups, design_options=design_options)
+    P, M = pl if pl is not None else (None, None)
+    kw = dict(sensor=sensor, budget=budget, r_ref=r_ref, rng=rng, projector=projector)
+    F = captured_features(X, u, P, M, **kw)
+    fitted = [(name, clf.fit(F, y)) for name, clf in (
+        ("kmeans", KMeansClassifier(classes.size, seed=seed)), ("linear", _linear_classifier(seed)))]
+
+    def judged(Fh):
+        out = {"captures": 1 if P is None else int(P.shape[1]), "pixels": int(yh.size)}
+        for name, clf in fitted:
+            pred = clf.predict(Fh)
+            a = float(np.mean(pred == yh))
+            out[name] = {"accuracy": a, "se": math.sqrt(max(a * (1 - a), 0.0) / yh.size),
+                         "recall": {int(c): float(np.mean(pred[yh == c] == c))
+                                    for c in classes if np.any(yh == c)}}
+        return out
+    image_space = judged(captured_features(Xh, uh, P, M, **kw))
+    if P is not None and captured_held is not None:
+        C = np.asarray(captured_held(shown(P, projector)), float)
+        if C.shape != (yh.size, P.shape[1]):
+            raise InputError(f"the rendered held-out captures have shape {C.shape}, not "
+                             f"{(yh.size, P.shape[1])}")
+        out = judged(np.stack([capture(C[:, j], t=budget / P.shape[1], sensor=sensor,
+                                       r_ref=r_ref, rng=rng)[0]
+                               for j in range(P.shape[1])], 1) @ M)
+        out["image_space"] = image_space
+    else:
+        out = image_space
+    if P is not None:
+        out["patterns"], out["combination"] = P, M
+    return out
+
+
+__all__ = ["METHODS", "PROJECTOR", "budget_accuracy", "captured_features", "holdout_accuracy",
+           "plan", "pm_plan"]

@@ -66,6 +66,22 @@ from catadioptric.simulator.errors import InputError
 from .linear import FDA, PCA, _fix_signs, _Linear, check_classes_of
 
 CLASS_WEIGHTS = ("size", "balanced")
+#: How a design sees several instances of the part (:func:`criterion_terms`): their pixels
+#: pooled; pooled with the between-instance scatter of the class means weighted up
+#: (``nuisance``); the mean of the per-instance criteria; their worst case.
+INSTANCE_CRITERIA = ("pooled", "nuisance", "mean", "worst")
+#: What a design maximises per instance: Fisher's criterion (the classes' scatter, weighted
+#: by ``class_weight``), or its worst class pair (every pair's two-class Fisher ratio, the
+#: smallest: no pair of classes, a rare defect against the good part included, is given up
+#: for the others).
+OBJECTIVES = ("fisher", "worst_pair")
+#: ``nuisance``'s default weight λ of the between-instance scatter (S_W,inst + λ·S_I; λ = 1
+#: is the pooled scatter).
+INSTANCE_WEIGHT = 10.0
+#: The power of the generalised mean that stands for a minimum while optimising
+#: (M_p = (mean J_t^p)^(1/p), p < 0: smooth and scale-free, → min J_t as p → −∞); the
+#: result is judged by the exact minimum.
+SOFT_MIN_POWER = -12.0
 #: The most frames one capture may be split into (a budget that fills the well more often
 #: is refused: every frame is a camera read, and simulating them takes their time).
 MAX_FRAMES = 10_000
@@ -172,6 +188,146 @@ def scatter(X, y, class_weight: str = "size"):
     return sw, sb, g
 
 
+def instance_scatter(X, y, groups, class_weight: str = "size"):
+    """(S_W,inst, S_I): the within-class scatter within each instance (averaged over the
+    instances by their pixels of each class) and the between-instance scatter of each
+    class's mean, both weighted over the classes as :func:`scatter`; their sum is the
+    pooled S_W (the law of total covariance), which the tests check."""
+    classes, yi = check_classes_of(y, "a design")
+    groups = np.asarray(groups)
+    c = classes.size
+    counts = np.bincount(yi, minlength=c).astype(float)
+    w = counts / counts.sum() if class_weight == "size" else np.full(c, 1.0 / c)
+    m = X.shape[1]
+    sw, si = np.zeros((m, m)), np.zeros((m, m))
+    for k in range(c):
+        rows = yi == k
+        mu = X[rows].mean(axis=0)
+        for gname in np.unique(groups[rows]):
+            sel = rows & (groups == gname)
+            mu_g = X[sel].mean(axis=0)
+            d = X[sel] - mu_g
+            share = sel.sum() / counts[k]
+            sw += w[k] * d.T @ d / counts[k]
+            si += w[k] * share * np.outer(mu_g - mu, mu_g - mu)
+    return sw, si
+
+
+def _pair_scatters(X, y):
+    """(μ_a − μ_b)(μ_a − μ_b)ᵀ for every pair of classes a < b: each pair's between-class
+    scatter of a two-class Fisher ratio."""
+    classes, yi = check_classes_of(y, "a design")
+    means = [X[yi == k].mean(axis=0) for k in range(classes.size)]
+    return [np.outer(means[a] - means[b], means[a] - means[b])
+            for a in range(classes.size) for b in range(a + 1, classes.size)]
+
+
+def check_instances(y, groups) -> np.ndarray:
+    """The instance of every row, checked: one per row, at least two instances, every class
+    in every instance (a per-instance criterion needs each class's mean there)."""
+    groups = np.asarray(groups)
+    if groups.shape != (len(y),):
+        raise InputError(f"groups must give one instance per row ({len(y)}), got shape "
+                         f"{groups.shape}")
+    names = np.unique(groups)
+    if names.size < 2:
+        raise InputError("a design across instances needs at least two instances")
+    classes = np.unique(y)
+    for gname in names:
+        missing = np.setdiff1d(classes, np.unique(np.asarray(y)[groups == gname]))
+        if missing.size:
+            raise InputError(f"instance {gname!r} has no pixels of class(es) "
+                             f"{missing.tolist()}: every class must be in every instance")
+    return groups
+
+
+def criterion_terms(X, y, groups=None, *, class_weight: str = "size",
+                    instances: str = "pooled", objective: str = "fisher",
+                    instance_weight: float = INSTANCE_WEIGHT):
+    """The Fisher ratios a design aggregates: a list over instances of lists of (S_W, S_B,
+    ḡ), and how each level is aggregated (``"sum"``, ``"mean"`` or ``"min"``).
+
+    - one instance, or ``pooled``: the scatter of all rows (the current design);
+      ``nuisance``: S_W,inst + λ·S_I (:func:`instance_scatter`; λ = ``instance_weight``),
+      the direction in which the class means move from instance to instance counted as
+      λ times noise (nuisance-attribute projection as λ → ∞);
+    - ``mean`` and ``worst``: each instance's own scatter, the criteria averaged or their
+      minimum taken (a robust Fisher criterion over the instances given);
+    - ``objective = worst_pair``: within an instance (or the pooled rows), every class
+      pair's own ratio, their minimum; ``fisher``: S_B, one ratio.
+    """
+    if instances not in INSTANCE_CRITERIA:
+        raise InputError(f"instances must be one of {INSTANCE_CRITERIA}, got {instances!r}")
+    if objective not in OBJECTIVES:
+        raise InputError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+    if not (math.isfinite(instance_weight) and instance_weight >= 0):
+        raise InputError(f"instance_weight must be a finite number >= 0, got "
+                         f"{instance_weight!r}")
+    if groups is not None:
+        groups = check_instances(y, groups)
+
+    def ratios(Xs, ys, sw=None):
+        sw0, sb, g = scatter(Xs, ys, class_weight)
+        sw = sw0 if sw is None else sw
+        if objective == "fisher":
+            return [(sw, sb, g)]
+        return [(sw, b, g) for b in _pair_scatters(Xs, ys)]
+    inner = "sum" if objective == "fisher" else "min"
+    if groups is None or instances == "pooled":
+        return [ratios(X, y)], ("sum", inner)
+    if instances == "nuisance":
+        sw_inst, s_i = instance_scatter(X, y, groups, class_weight)
+        return [ratios(X, y, sw_inst + instance_weight * s_i)], ("sum", inner)
+    terms = [ratios(X[groups == gname], np.asarray(y)[groups == gname])
+             for gname in np.unique(groups)]
+    return terms, ("mean" if instances == "mean" else "min", inner)
+
+
+def _aggregate(values, how: str, soft: bool):
+    """(the aggregate of ``values``, its derivative with respect to each): their sum, mean,
+    or minimum (``soft``: :data:`SOFT_MIN_POWER`'s generalised mean, differentiable)."""
+    v = np.asarray(values, dtype=np.float64)
+    if how == "sum" or v.size == 1:
+        return float(v.sum()), np.ones_like(v)
+    if how == "mean":
+        return float(v.mean()), np.full_like(v, 1.0 / v.size)
+    if not soft:
+        i = int(np.argmin(v))
+        return float(v[i]), np.eye(v.size)[i]
+    if np.any(v <= 0):
+        i = int(np.argmin(v))
+        return float(v[i]), np.eye(v.size)[i]
+    p = SOFT_MIN_POWER
+    base = v.min()
+    r = (v / base) ** p
+    mean = r.mean()
+    agg = base * mean ** (1.0 / p)
+    return float(agg), (agg / v) * r / (v.size * mean)
+
+
+def aggregate_objective(P, terms, how, M, noise: "CaptureNoise", X=None, *,
+                        relaxed: bool = True, soft: bool = True):
+    """(J, ∂J/∂P) of a design's terms (:func:`criterion_terms`): each ratio's
+    :func:`objective`, aggregated over pairs, then over instances (``how``); ``soft``:
+    minima as :data:`SOFT_MIN_POWER`'s generalised mean (the optimiser's), else exact."""
+    outer, inner = how
+    per, grads = [], []
+    for group in terms:
+        vals = [objective(P, sw, sb, g, M, noise, X, relaxed=relaxed) for sw, sb, g in group]
+        j, dj = _aggregate([v[0] for v in vals], inner, soft)
+        per.append(j)
+        grads.append(sum(d * v[1] for d, v in zip(dj, vals)))
+    J, dJ = _aggregate(per, outer, soft)
+    return J, sum(d * g for d, g in zip(dJ, grads))
+
+
+def per_instance(P, terms, how, M, noise: "CaptureNoise", X=None) -> list[float]:
+    """Each instance's criterion (exact: frames with their ceiling, exact minima) of
+    patterns P: the terms' inner aggregate per instance."""
+    return [_aggregate([objective(P, sw, sb, g, M, noise, X, relaxed=False)[0]
+                        for sw, sb, g in group], how[1], False)[0] for group in terms]
+
+
 def combination(captures: int, signed: bool) -> np.ndarray:
     """M (k × l): features from captures — the identity, or ± pairs (c₁ − c₂, c₃ − c₄, …)."""
     if not signed:
@@ -253,7 +409,8 @@ def _starts(X, y, captures, signed, rng, restarts):
 
 def design(X, y, *, captures: int, noise: CaptureNoise, signed: bool = False,
            class_weight: str = "size", projector=None, seed: int = 0, restarts: int = 4,
-           maxiter: int = 500) -> dict:
+           maxiter: int = 500, groups=None, instances: str = "pooled",
+           objective: str = "fisher", instance_weight: float = INSTANCE_WEIGHT) -> dict:
     """Maximise J over P ∈ [0, 1]^{m×k} (module docstring), each capture's frames from its
     brightest pixel among the rows of X (relaxed, without the ceiling, while optimising).
     ``projector`` (a :class:`~catadioptric.simulator.capture.camera.ProjectorModel`, None:
@@ -262,11 +419,23 @@ def design(X, y, *, captures: int, noise: CaptureNoise, signed: bool = False,
     combination and J are those of what it shows. Returns ``patterns`` (m × k: what the
     projector shows, each weight one of its levels), ``combination`` (k × l': M times
     :func:`discriminants`, the captures' features), ``objective`` J (exact frames) and
-    ``starts``: J (relaxed) from every start."""
+    ``starts``: J (relaxed) from every start.
+
+    ``groups`` (the instance of every row), ``instances``, ``objective``,
+    ``instance_weight``: what the criterion sees (:func:`criterion_terms`); a minimum (the
+    worst instance, the worst pair) is optimised as :data:`SOFT_MIN_POWER`'s generalised
+    mean from the starts and from the optimum of the mean (of the instances' criteria,
+    of the pairs' ratios), and judged by the exact minimum, so that it is never below what
+    the mean's optimum gives its worst term. Also returned: ``per_instance``, each
+    instance's criterion at the patterns shown (None for one instance)."""
     if not np.all(np.isfinite(np.asarray(X, dtype=np.float64))):
         raise InputError("the series holds non-finite values")
     X, y = check_X_y(X, y, dtype=np.float64)
-    sw, sb, g = scatter(X, y, class_weight)
+    terms, how = criterion_terms(X, y, groups, class_weight=class_weight,
+                                 instances=instances, objective=objective,
+                                 instance_weight=instance_weight)
+    sw, sb, g = _effective_scatter(X, y, groups, class_weight, instances, objective,
+                                   instance_weight)
     M = combination(captures, signed)
     if captures > X.shape[1] and not signed:
         raise InputError(f"captures ({captures}) must be at most the m = {X.shape[1]} basis "
@@ -281,17 +450,17 @@ def design(X, y, *, captures: int, noise: CaptureNoise, signed: bool = False,
     rows = [_peak_candidates(X)]
     cand = [X[rows[0]]]  # their values, gathered when rows change, not at every evaluation
 
-    def f(v):
-        J, G = objective(v.reshape(m, k), sw, sb, g, M, noise, cand[0])
+    def f(v, aim):
+        J, G = aggregate_objective(v.reshape(m, k), terms, aim, M, noise, cand[0])
         return -J, -G.ravel()
 
-    def run(P0):
+    def run(P0, aim=how):
         """L-BFGS-B from P0 over the candidate rows, then (the frames depending on the
         brightest pixel) the check over every row: a capture whose brightest pixel lies
         outside the candidates and needs more than one frame adds it, and the run goes on
         from there. Returns the optimum and its relaxed J over every row."""
         for _ in range(PEAK_ROUNDS):
-            r = scipy.optimize.minimize(f, P0, jac=True, method="L-BFGS-B",
+            r = scipy.optimize.minimize(f, P0, args=(aim,), jac=True, method="L-BFGS-B",
                                         bounds=[(0.0, 1.0)] * (m * k),
                                         options={"maxiter": maxiter})
             if noise.frames_per_radiance == 0:
@@ -305,21 +474,47 @@ def design(X, y, *, captures: int, noise: CaptureNoise, signed: bool = False,
             rows[0] = np.union1d(rows[0], np.argmax(C[:, missed], axis=0))
             cand[0] = X[rows[0]]
             P0 = r.x
-        return r.x, objective(r.x.reshape(m, k), sw, sb, g, M, noise, X)[0]
+        return r.x, aggregate_objective(r.x.reshape(m, k), terms, how, M, noise, X,
+                                        soft=False)[0]
+    starts = [P0.ravel() for P0 in _starts(X, y, captures, signed, rng, restarts)]
+    mean_how = tuple("mean" if h == "min" else h for h in how)
+    if mean_how != how:  # a minimum: also from the optimum of the mean
+        starts.append(max((run(P0, mean_how) for P0 in starts), key=lambda t: (
+            np.isfinite(t[1]), aggregate_objective(t[0].reshape(m, k), terms, mean_how, M,
+                                                   noise, X, soft=False)[0]))[0])
     best, best_J, results = None, -np.inf, []
-    for P0 in _starts(X, y, captures, signed, rng, restarts):
-        x, J = run(P0.ravel())
-        results.append(float(J))
-        if np.isfinite(J) and (best is None or J > best_J):
-            best, best_J = x, J
+    for P0 in starts:
+        candidates = [run(P0)]
+        if mean_how != how and P0 is starts[-1]:  # the mean's optimum itself
+            candidates.append((P0, aggregate_objective(P0.reshape(m, k), terms, how, M,
+                                                       noise, X, soft=False)[0]))
+        for x, J in candidates:
+            results.append(float(J))
+            if np.isfinite(J) and (best is None or J > best_J):
+                best, best_J = x, J
     if best is None:
         raise InputError("the design's criterion is not finite from any start (no light, "
                          "or no noise and no within-class variance)")
     P = shown(best.reshape(m, k), projector)
-    J = objective(P, sw, sb, g, M, noise, X, relaxed=False)[0]
+    J = aggregate_objective(P, terms, how, M, noise, X, relaxed=False, soft=False)[0]
     return {"patterns": P, "combination": M @ discriminants(P, sw, sb, g, M, noise,
                                                           np.unique(y).size, X),
-            "objective": J, "starts": results}
+            "objective": J, "starts": results,
+            "per_instance": (per_instance(P, terms, how, M, noise, X) if len(terms) > 1
+                             else None)}
+
+
+def _effective_scatter(X, y, groups, class_weight, instances, objective, instance_weight):
+    """(S_W, S_B, ḡ) whose discriminants combine a design's captures into features
+    (:func:`discriminants`): the pooled rows' (``nuisance``: S_W,inst + λ·S_I), S_B with
+    every class the same for ``worst_pair`` (no pair weighed by its classes' sizes)."""
+    sw, sb, g = scatter(X, y, class_weight)
+    if objective == "worst_pair":
+        sb = scatter(X, y, "balanced")[1]
+    if groups is not None and instances == "nuisance":
+        sw_inst, s_i = instance_scatter(X, y, check_instances(y, groups), class_weight)
+        sw = sw_inst + instance_weight * s_i
+    return sw, sb, g
 
 
 #: Rows under each cap, and under all of them, among which the optimiser looks for each
@@ -372,11 +567,13 @@ class PatternDesign(_Linear):
     ``adc_bits``, ``budget`` [t_FW] (the total exposure, split over the k captures);
     ``r_ref`` (None: :func:`reference_radiance` of the training rows); ``projector`` (a
     :class:`~catadioptric.simulator.capture.camera.ProjectorModel`; None: ideal); ``seed``,
-    ``restarts``.
+    ``restarts``; across instances (``fit(X, y, groups)``) and for the rarest class:
+    ``instances``, ``objective``, ``instance_weight`` (:func:`criterion_terms`).
 
     Fitted: ``patterns_`` (m × k, in [0, 1]: what the projector shows, one column per
     capture, each weight one of its levels), ``combination_`` (k × l': the features from
-    the captures, M times :func:`discriminants`), ``loadings_`` = patterns_·combination_
+    the captures, M times :func:`discriminants`), ``per_instance_`` (each instance's
+    criterion, with ``groups``), ``loadings_`` = patterns_·combination_
     (m × l': the features over the basis, ``transform(X) = X·loadings_``), ``objective_``,
     ``noise_``.
     """
@@ -384,8 +581,12 @@ class PatternDesign(_Linear):
     def __init__(self, captures: int = 2, *, signed: bool = False, class_weight: str = "size",
                  full_well: float = 1e4, read_noise: float = 8.0, adc_bits: int = 12,
                  budget: float = 1.0, r_ref: float | None = None, projector=None,
-                 seed: int = 0, restarts: int = 4):
+                 seed: int = 0, restarts: int = 4, instances: str = "pooled",
+                 objective: str = "fisher", instance_weight: float = INSTANCE_WEIGHT):
         self.captures = captures
+        self.instances = instances
+        self.objective = objective
+        self.instance_weight = instance_weight
         self.signed = signed
         self.class_weight = class_weight
         self.full_well = full_well
@@ -402,7 +603,9 @@ class PatternDesign(_Linear):
         tags.target_tags.required = True  # designed for the classes' labels
         return tags
 
-    def fit(self, X, y):
+    def fit(self, X, y, groups=None):
+        """Design for the rows X (n × m) of classes y; ``groups``: the instance of every
+        row (several instances of the part: ``instances`` says how they count)."""
         from threadpoolctl import threadpool_limits
         X, y = check_X_y(X, y, dtype=np.float64)
         self.noise_, self.r_ref_ = _camera_noise(self, X, self.captures)
@@ -411,8 +614,11 @@ class PatternDesign(_Linear):
         with threadpool_limits(1):
             d = design(X, y, captures=self.captures, noise=self.noise_, signed=self.signed,
                        class_weight=self.class_weight, projector=self.projector,
-                       seed=self.seed, restarts=self.restarts)
+                       seed=self.seed, restarts=self.restarts, groups=groups,
+                       instances=self.instances, objective=self.objective,
+                       instance_weight=self.instance_weight)
         self.patterns_, self.combination_ = d["patterns"], d["combination"]
+        self.per_instance_ = d["per_instance"]
         self.objective_, self.starts_ = d["objective"], d["starts"]
         self.loadings_ = self.patterns_ @ self.combination_
         self.n_features_in_ = X.shape[1]
@@ -482,6 +688,7 @@ class NoiseAwareFDA(_Linear):
         return self
 
 
-__all__ = ["CaptureNoise", "NoiseAwareFDA", "PatternDesign", "capture_variance", "combination",
-           "design", "discriminants", "objective", "pm_plan", "reference_radiance", "scatter",
-           "shown"]
+__all__ = ["CaptureNoise", "INSTANCE_CRITERIA", "NoiseAwareFDA", "OBJECTIVES", "PatternDesign",
+           "aggregate_objective", "capture_variance", "combination", "criterion_terms",
+           "design", "discriminants", "instance_scatter", "objective", "per_instance",
+           "pm_plan", "reference_radiance", "scatter", "shown"]

@@ -113,11 +113,15 @@ class KMeansClassifier:
 CLASSIFIERS = ("kmeans", "linear")
 
 
-def _linear_classifier(seed: int):
+def _linear_classifier(seed: int, class_weight: str | None = None):
+    """Multinomial logistic regression on standardised features; ``class_weight``
+    ``"balanced"``: every class weighs the same (a rare defect is not traded for the good
+    part's pixels)."""
     from sklearn.linear_model import LogisticRegression
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
-    return make_pipeline(StandardScaler(), LogisticRegression(max_iter=2000, random_state=seed))
+    return make_pipeline(StandardScaler(), LogisticRegression(
+        max_iter=2000, random_state=seed, class_weight=class_weight))
 
 
 def cross_validated_predictions(X: np.ndarray, y: np.ndarray,

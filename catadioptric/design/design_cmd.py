@@ -41,6 +41,31 @@ def read_basis_series(path: str):
     return X, y, meta
 
 
+def read_instances(paths, flag: str = "--series"):
+    """(X, y, groups, meta, records) of one or several labelled basis series of the same
+    basis and classes (instances of the part): their scored pixels stacked, the index of
+    the series of every row, the first series' metadata and each file's provenance (path,
+    SHA-256, pixels)."""
+    from catadioptric.pipeline.captured import _sha256
+    parts = []
+    for p in paths:
+        X, y, meta = read_basis_series(p)
+        if parts:
+            first, meta0 = paths[0], parts[0][2]
+            if meta["patterns"]["basis"] != meta0["patterns"]["basis"]:
+                raise InputError(f"{flag} {p}: rendered with another basis than {first}")
+            if meta.get("classes") != meta0.get("classes"):
+                raise InputError(f"{flag} {p}: its classes {meta.get('classes')} differ "
+                                 f"from {first}'s {meta0.get('classes')}")
+        parts.append((X, y, meta))
+    X = np.vstack([q[0] for q in parts])
+    y = np.concatenate([q[1] for q in parts])
+    groups = np.concatenate([np.full(q[1].size, i) for i, q in enumerate(parts)])
+    records = [{"path": os.path.abspath(p), "sha256": _sha256(p), "pixels": int(q[1].size)}
+               for p, q in zip(paths, parts)]
+    return X, y, groups, parts[0][2], records
+
+
 def check_design_args(args, m: int | None = None):
     """One-line errors for impossible requests (with ``m``: what the series makes
     impossible), before any work."""
@@ -77,8 +102,21 @@ def cmd_design(args) -> int:
     sensor = Sensor(**cam)
     # the frames a capture needs depend on the budget alone (R_ref cancels): checked now
     CaptureNoise.at_budget(sensor, budget=args.budget, captures=args.captures, r_ref=1.0)
-    X, y, meta = read_basis_series(args.series)
+    X, y, groups, meta, instances = read_instances(args.series)
+    several = len(instances) > 1
+    held = None
+    if args.holdout:
+        held = read_instances(args.holdout, "--holdout")
+        if held[3]["patterns"]["basis"] != meta["patterns"]["basis"]:
+            raise InputError(f"--holdout {args.holdout[0]}: rendered with another basis "
+                             f"than --series {args.series[0]}")
+        if held[3].get("classes") != meta.get("classes"):
+            raise InputError(f"--holdout {args.holdout[0]}: its classes differ from "
+                             f"--series {args.series[0]}'s")
     check_design_args(args, X.shape[1])
+    options = {"objective": args.objective}
+    if several:
+        options.update(instances=args.instances, instance_weight=args.instance_weight)
     basis = BasisPatterns.from_dict(meta["patterns"]["basis"])
     r_ref = reference_radiance(X)
     if not r_ref > 0:
@@ -94,14 +132,16 @@ def cmd_design(args) -> int:
                                class_weight=args.class_weight, sensor=sensor,
                                budget=args.budget, r_ref=r_ref, projector=projector,
                                seed=args.seed, classes=meta.get("classes"),
-                               sources={"sensor": cam_source, "projector": projector_source})
+                               sources={"sensor": cam_source, "projector": projector_source},
+                               groups=groups if several else None, design_options=options)
     check_no_dark(est)
     names, classes = info["names"], info["classes"]
     record = info["capture_model"]
     evaluation = None
     if not args.no_evaluation:
         kw = dict(captures=args.captures, sensor=sensor, budget=args.budget, r_ref=r_ref,
-                  projector=projector, n_splits=args.folds, seed=args.seed)
+                  projector=projector, n_splits=args.folds, seed=args.seed,
+                  groups=groups if several else None, design_options=options)
         methods = ["design_signed" if args.signed else "design", "fda", "fda_noise"]
         evaluation = {"protocol": (f"{args.folds}-fold stratified CV (seed {args.seed}); "
                                    "patterns designed or fitted on the training folds only; "
@@ -114,17 +154,30 @@ def cmd_design(args) -> int:
             say(f"  evaluating {meth} ({args.folds} folds) …")
             r = budget_accuracy(X, y, X.sum(1), meth, **kw)
             r["recall"] = named_recall(r["recall"], classes)
+            r["recall_linear"] = named_recall(r["recall_linear"], classes)
             evaluation["methods"][meth] = r
+    holdout = None
+    if held is not None:
+        holdout = holdout_evaluation(X, y, groups if several else None, held, args,
+                                     sensor=sensor, r_ref=r_ref, projector=projector,
+                                     options=options, classes=classes, say=say)
     optical = None
     if check:
         say("the optical check: the designed captures rendered through the device …")
         ev = (evaluation or {}).get("methods", {}).get(
             "design_signed" if args.signed else "design")
-        optical = optical_check_of(args.series, meta, info, evaluation=ev,
+        optical = optical_check_of(args.series[0], meta, info, evaluation=ev,
                                    seed=args.seed, quiet=args.quiet)
     write_json(out, {
         "method": "design", **info, "optical_check": optical, "m": int(X.shape[1]), "basis": basis.to_dict(),
-        "series": os.path.abspath(args.series), "series_render": series_render(meta),
+        "series": os.path.abspath(args.series[0]), "series_render": series_render(meta),
+        "instances": {"design": instances, "holdout": None if held is None else held[4],
+                      "criterion": args.instances if several else "one instance",
+                      "instance_weight": (args.instance_weight
+                                          if several and args.instances == "nuisance"
+                                          else None),
+                      "per_instance_objective": est.per_instance_},
+        "objective_kind": args.objective, "holdout": holdout,
         "captures": args.captures, "signed": bool(args.signed),
         "class_weight": args.class_weight,
         "design_noise": {"shot": est.noise_.shot, "read_per_frame": est.noise_.read,
@@ -145,6 +198,8 @@ def cmd_design(args) -> int:
               f"{args.budget / args.captures:g} t_FW in {frames} frame(s)", file=sys.stderr)
         if evaluation:
             print(design_table(evaluation, classes, args.captures), file=sys.stderr)
+        if holdout:
+            print(holdout_table(holdout, classes), file=sys.stderr)
         if optical:
             from catadioptric.output.results import optical_table
             print(optical_table({}, optical), file=sys.stderr)
@@ -223,6 +278,53 @@ def optical_check_of(path: str, meta: dict, info: dict, *, evaluation, seed: int
                                            "seed": int(meta.get("seed", 0)) + SECOND_SEED},
                     "captures": desc}
     return r
+
+
+def holdout_evaluation(X, y, groups, held, args, *, sensor, r_ref, projector, options,
+                       classes, say) -> dict:
+    """Every method fitted on the design's instances and judged on the held-out ones
+    (:func:`catadioptric.features.budget.holdout_accuracy`): k-means and the linear
+    classifier, accuracy ± SE and recall per class."""
+    from catadioptric.features.budget import holdout_accuracy
+    from catadioptric.output.results import named_recall
+    hX, hy, _, _, records = held
+    methods = ["design_signed" if args.signed else "design", "fda", "fda_noise", "uniform"]
+    out = {"series": records, "pixels": int(hy.size),
+           "protocol": ("patterns and classifiers fitted on every pixel of the design's "
+                        "series; one noisy capture of every pattern of both at the budget, "
+                        f"as the projector shows it (noise seed {args.seed}); the held-out "
+                        "captures are G·p of their series (render them through the device "
+                        "for the optical route: benchmarks/design_instances.py); SE "
+                        "binomial over the held-out pixels"), "methods": {}}
+    for meth in methods:
+        if meth.startswith("fda") and args.captures % 2:
+            continue
+        say(f"  held-out instances: {meth} …")
+        r = holdout_accuracy(X, y, X.sum(1), (hX, hy, hX.sum(1)), meth,
+                             captures=args.captures, sensor=sensor, budget=args.budget,
+                             r_ref=r_ref, projector=projector, seed=args.seed,
+                             groups=groups,
+                             design_options=options if meth.startswith("design") else None)
+        r.pop("patterns", None)
+        r.pop("combination", None)
+        for c in ("kmeans", "linear"):
+            r[c]["recall"] = named_recall(r[c]["recall"], classes)
+        out["methods"][meth] = r
+    return out
+
+
+def holdout_table(holdout: dict, classes) -> str:
+    names = [str(c) for c in (classes or [])]
+    rows = []
+    for meth, r in holdout["methods"].items():
+        rec = r["kmeans"]["recall"]
+        rows.append([meth, str(r["captures"]),
+                     f"{r['kmeans']['accuracy']:.3f} ± {r['kmeans']['se']:.3f}",
+                     f"{r['linear']['accuracy']:.3f} ± {r['linear']['se']:.3f}",
+                     " / ".join(f"{v:.2f}" for v in rec.values())])
+    return table(["method", "captures", "k-means", "linear",
+                  "recall (k-means): " + " / ".join(names)], rows,
+                 f"on {holdout['pixels']} pixels of held-out instances the design never saw")
 
 
 def design_table(evaluation: dict, classes, captures: int) -> str:

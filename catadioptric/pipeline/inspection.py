@@ -105,19 +105,23 @@ def recorded_classifier(X, y, info: dict, basis, *, classes, seed: int) -> dict:
 
 def design_weights(X, y, basis, *, captures: int, sensor, budget: float, r_ref: float,
                    projector, seed: int, classes, sources: dict, signed: bool = False,
-                   class_weight: str = "size", r_ref_is: str | None = None):
+                   class_weight: str = "size", r_ref_is: str | None = None,
+                   groups=None, design_options: dict | None = None):
     """Patterns designed for the pixels X (n × m) of a basis series at the budget
     (:class:`catadioptric.features.design.PatternDesign`) and the weights file's content:
     one row per capture (what the projector shows, projected as it is: ``scale_rows``
     false), the combination, the capture model and the recorded classifiers. Returns
-    (the fitted design, the content)."""
+    (the fitted design, the content). ``groups`` (the instance of every row) and
+    ``design_options`` (``instances``, ``objective``, ``instance_weight``): a design across
+    instances, for the rarest class."""
     from catadioptric.features.design import PatternDesign
 
     from catadioptric.pipeline.pattern_files import capture_model_record
     est = PatternDesign(captures=captures, signed=signed, class_weight=class_weight,
                         full_well=sensor.full_well, read_noise=sensor.read_noise,
                         adc_bits=sensor.adc_bits, budget=budget, r_ref=r_ref,
-                        projector=projector, seed=seed).fit(X, y)
+                        projector=projector, seed=seed, **(design_options or {})
+                        ).fit(X, y, groups)
     names = [f"design_{i + 1}" for i in range(est.patterns_.shape[1])]
     info = {"weights": est.patterns_.T.tolist(), "names": names, "scale_rows": False,
             "combination": est.combination_.tolist(), "classes": classes,

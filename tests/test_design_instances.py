@@ -1,0 +1,243 @@
+"""Designs across instances and for the rarest class (features.design: ``groups``,
+``instances``, ``objective``; features.budget.holdout_accuracy; ``design --series A B
+--holdout C``) against independent oracles: the closed-form Fisher direction of a stated
+scatter, the law of total covariance, scikit-learn's own classifiers on the same features,
+and the per-instance criteria the mean design reaches."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from catadioptric.features.budget import holdout_accuracy
+from catadioptric.features.design import (
+    CaptureNoise,
+    aggregate_objective,
+    criterion_terms,
+    combination,
+    design,
+    instance_scatter,
+    scatter,
+)
+from catadioptric.simulator.capture.budget import Sensor
+from catadioptric.simulator.errors import InputError
+from test_design import _angle_deg
+
+
+def _instances(shifts, n=3000, m=6, seed=0):
+    """Two Gaussian classes (covariance 0.01·I, means 1 and 1 + (0.5, 0.3, 0, …)), one
+    instance per shift: class 1's mean moved by shift·w₁ in that instance, w₁ the one-
+    instance optimum (the mean difference, the covariance being isotropic)."""
+    rng = np.random.default_rng(seed)
+    dmu = np.zeros(m)
+    dmu[:2] = (0.5, 0.3)
+    w1 = dmu / np.linalg.norm(dmu)
+    X, y, g = [], [], []
+    for i, a in enumerate(shifts):
+        for c in (0, 1):
+            mu = 1.0 + c * (dmu + a * w1 + 0.05 * a * np.eye(m)[2])
+            X.append(mu + 0.1 * rng.standard_normal((n, m)))
+            y += [c] * n
+            g += [i] * n
+    return np.vstack(X), np.array(y), np.array(g), w1
+
+
+def test_instance_scatter_is_the_pooled_scatter_split():
+    """S_W,inst + S_I = the pooled within-class scatter (the law of total covariance), for
+    both class weightings; S_I is the class means' sampling scatter alone when the
+    instances are the same draw (entries ≈ σ²/n = 0.01/3000 ≈ 3·10⁻⁶; bound 20×)."""
+    X, y, g, _ = _instances((-1.0, 0.0, 1.0))
+    for cw in ("size", "balanced"):
+        sw_i, s_i = instance_scatter(X, y, g, cw)
+        assert np.allclose(sw_i + s_i, scatter(X, y, cw)[0], atol=1e-12)
+    X0, y0, g0, _ = _instances((0.0, 0.0))
+    assert np.abs(instance_scatter(X0, y0, g0)[1]).max() < 20 * 0.01 / 3000
+
+
+def test_the_multi_instance_design_turns_away_from_the_shift():
+    """The instances move class 1 along the one-instance optimum w₁. Without capture noise
+    and with one ± pair, the design with the shift counted λ times is Fisher's direction of
+    S_W,inst + λ·S_I, the closed form (to 0.05°), and lies further from w₁ than the design
+    on one instance, which is w₁'s own direction (within 2°)."""
+    X, y, g, w1 = _instances((-1.0, 0.0, 1.0))
+    one = design(X[g == 1], y[g == 1], captures=2, signed=True, noise=CaptureNoise())
+    w_one = (one["patterns"] @ one["combination"])[:, 0]
+    assert _angle_deg(w_one, w1) < 2.0
+    sw_i, s_i = instance_scatter(X, y, g)
+    mu = np.array([X[y == c].mean(0) for c in (0, 1)])
+    for lam in (1.0, 10.0):
+        d = design(X, y, captures=2, signed=True, noise=CaptureNoise(), groups=g,
+                   instances="nuisance", instance_weight=lam)
+        w = (d["patterns"] @ d["combination"])[:, 0]
+        closed = np.linalg.solve(sw_i + lam * s_i, mu[1] - mu[0])
+        assert _angle_deg(w, closed) < 0.05
+    assert _angle_deg(w, w1) > _angle_deg(w_one, w1) + 10.0
+
+
+def test_the_worst_case_is_never_below_the_means_worst_instance():
+    """Over instances whose best directions differ, the worst-case design's smallest
+    per-instance criterion is at least that of the mean design (which it starts from), and
+    its exact objective is that smallest criterion."""
+    X, y, g, _ = _instances((-2.0, 0.0, 0.5, 3.0), n=1500)
+    noise = CaptureNoise(shot=0.002, read=1e-5)
+    kw = dict(captures=2, signed=False, noise=noise, groups=g, restarts=2, seed=3)
+    mean = design(X, y, instances="mean", **kw)
+    worst = design(X, y, instances="worst", **kw)
+    assert min(worst["per_instance"]) >= min(mean["per_instance"]) * (1 - 1e-9)
+    assert worst["objective"] == pytest.approx(min(worst["per_instance"]), rel=1e-9)
+    assert mean["objective"] == pytest.approx(np.mean(mean["per_instance"]), rel=1e-9)
+
+
+def test_the_soft_minimums_gradient_agrees_with_finite_differences():
+    rng = np.random.default_rng(5)
+    n, m, k = 1200, 5, 2
+    y = rng.integers(0, 3, n)
+    g = rng.integers(0, 2, n)
+    X = 0.3 * rng.random((n, m)) + np.eye(3)[y] @ rng.random((3, m)) + 0.2 * g[:, None]
+    terms, how = criterion_terms(X, y, g, instances="worst", objective="worst_pair")
+    assert how == ("min", "min") and len(terms) == 2 and len(terms[0]) == 3
+    M = combination(k, False)
+    noise = CaptureNoise(shot=0.01, read=0.002)
+    P = rng.random((m, k))
+    J, grad = aggregate_objective(P, terms, how, M, noise)
+    h = 1e-6
+    num = np.zeros_like(P)
+    for i in range(m):
+        for j in range(k):
+            E = np.zeros_like(P)
+            E[i, j] = h
+            num[i, j] = (aggregate_objective(P + E, terms, how, M, noise)[0]
+                         - aggregate_objective(P - E, terms, how, M, noise)[0]) / (2 * h)
+    assert np.abs(num - grad).max() <= 1e-5 * np.abs(grad).max()
+    # the soft minimum lies between the exact minimum and the mean of the terms
+    exact = aggregate_objective(P, terms, how, M, noise, soft=False)[0]
+    assert exact <= J <= aggregate_objective(P, terms, ("mean", "mean"), M, noise)[0]
+
+
+def _rare_defect(n=20_000, seed=0):
+    """A good part (93 %), a scratch (5 %) and a dent (2 %) in 4 basis images: the dent
+    differs from the good part by 0.4 along a direction of large within-class variance
+    (σ 0.14), the scratch by 0.12 along a quiet one (σ 0.045)."""
+    rng = np.random.default_rng(seed)
+    y = rng.choice(3, n, p=(0.93, 0.05, 0.02))
+    cov = np.diag([0.02, 0.002, 0.02, 0.002])
+    means = np.array([[1.0, 1.0, 1.0, 1.0], [1.0, 1.12, 1.0, 1.0], [1.4, 1.0, 1.0, 1.0]])
+    X = means[y] + rng.standard_normal((n, 4)) @ np.sqrt(cov)
+    return X, y
+
+
+def test_the_worst_pair_protects_the_worst_class():
+    """One ± pair (one feature) for three classes: the size-weighted Fisher design gives
+    the worst-separated pair up for the others; the worst-pair design's smallest pairwise
+    ratio is larger (its own optimum), and on fresh pixels of the same parts the worst
+    class's recall under the class-balanced linear classifier rises by more than 0.1
+    (measured: 0.42 → 0.66; the rare dent's 0.51 → 0.86)."""
+    X, y = _rare_defect()
+    Xt, yt = _rare_defect(seed=1)
+    noise = CaptureNoise(shot=1e-4, read=1e-7)
+    kw = dict(captures=2, signed=True, noise=noise, restarts=2, seed=0)
+    fisher = design(X, y, **kw)
+    pair = design(X, y, objective="worst_pair", **kw)
+    terms, how = criterion_terms(X, y, objective="worst_pair")
+    M = combination(2, True)
+
+    def worst_pair(d):
+        return aggregate_objective(d["patterns"], terms, how, M, noise, soft=False)[0]
+    assert worst_pair(pair) >= worst_pair(fisher)
+    from catadioptric.features.evaluation import _linear_classifier
+
+    def recalls(d):
+        W = d["patterns"] @ d["combination"]
+        pred = _linear_classifier(0, "balanced").fit(X @ W, y).predict(Xt @ W)
+        return np.array([np.mean(pred[yt == c] == c) for c in range(3)])
+    assert recalls(pair).min() > recalls(fisher).min() + 0.1
+    assert recalls(pair)[2] > recalls(fisher)[2]
+
+
+def test_holdout_is_judged_on_the_held_out_rows_by_the_fitted_classifiers():
+    """holdout_accuracy's linear accuracy equals scikit-learn's logistic regression fitted on
+    the same noisy training features and applied to the held-out ones (the same noise
+    draws: the oracle recomputes them from the plan), and its SE is binomial."""
+    X, y, g, _ = _instances((0.0, 0.5), n=800)
+    Xh, yh, _, _ = _instances((0.25,), n=500, seed=7)
+    sensor = Sensor(full_well=1e4, read_noise=8.0, adc_bits=12)
+    kw = dict(captures=2, sensor=sensor, budget=60.0, r_ref=float(np.percentile(X.sum(1), 99)),
+              seed=2)
+    r = holdout_accuracy(X, y, X.sum(1), (Xh, yh, Xh.sum(1)), "design", groups=g,
+                         design_options={"instances": "nuisance"}, **kw)
+    a = r["linear"]["accuracy"]
+    assert r["linear"]["se"] == pytest.approx(math.sqrt(a * (1 - a) / yh.size))
+    from catadioptric.features.budget import captured_features
+    from catadioptric.features.evaluation import _linear_classifier
+    rng = np.random.default_rng(2)
+    ck = dict(sensor=sensor, budget=60.0, r_ref=kw["r_ref"], rng=rng)
+    F = captured_features(X, X.sum(1), r["patterns"], r["combination"], **ck)
+    Fh = captured_features(Xh, Xh.sum(1), r["patterns"], r["combination"], **ck)
+    pred = _linear_classifier(2).fit(F, y).predict(Fh)
+    assert a == pytest.approx(float(np.mean(pred == yh)), abs=1e-12)
+    assert a > 0.9
+    with pytest.raises(InputError, match="held-out rows have 3 basis images"):
+        holdout_accuracy(X, y, X.sum(1), (Xh[:, :3], yh, Xh.sum(1)), "fda", **kw)
+
+
+def test_bad_instances_are_refused():
+    X, y, g, _ = _instances((0.0, 1.0), n=200)
+    with pytest.raises(InputError, match="at least two instances"):
+        design(X, y, captures=2, noise=CaptureNoise(), groups=np.zeros(y.size))
+    g2 = g.copy()
+    g2[(g == 1) & (y == 1)] = 0  # instance 1 without class 1
+    with pytest.raises(InputError, match="no pixels of class"):
+        design(X, y, captures=2, noise=CaptureNoise(), groups=g2)
+    with pytest.raises(InputError, match="instances must be one of"):
+        criterion_terms(X, y, g, instances="median")
+    with pytest.raises(InputError, match="objective must be one of"):
+        criterion_terms(X, y, g, objective="recall")
+
+
+def test_design_command_across_instances_with_a_holdout(tmp_path):
+    """``design --series A B --holdout C``: the weights file records the instances it was
+    designed on and tested on (path, SHA-256, pixels), each instance's criterion, and the
+    held-out accuracy of the design beside FDA, the noise-aware FDA and uniform light, both
+    classifiers; a held-out series of another basis is refused in one line naming it."""
+    import hashlib
+
+    from clirun import run_cli
+    from test_scenes import _two_plates
+    toml = _two_plates(tmp_path, res=16)
+    common = ["--scene", str(toml), "--res", "16", "--delta", "25", "--rung", "distant",
+              "--quiet"]
+    paths = []
+    for seed in (1, 2, 3):
+        p = tmp_path / f"s{seed}.exr"
+        r = run_cli("render", "--patterns", "basis:12", "--spp", "16", "--seed", str(seed),
+                    "--out", p, *common)
+        assert r.returncode == 0, r.stderr
+        paths.append(p)
+    w = tmp_path / "w.json"
+    r = run_cli("design", "--series", paths[0], paths[1], "--holdout", paths[2],
+                "--captures", "2", "--signed", "--folds", "3", "--instances", "worst",
+                "--out", w)
+    assert r.returncode == 0, r.stderr
+    assert "held-out instances" in r.stderr
+    d = json.loads(w.read_text())
+    inst = d["instances"]
+    assert [i["sha256"] for i in inst["design"]] == [
+        hashlib.sha256(p.read_bytes()).hexdigest() for p in paths[:2]]
+    assert inst["holdout"][0]["path"] == str(paths[2]) and inst["criterion"] == "worst"
+    assert len(inst["per_instance_objective"]) == 2
+    assert d["objective"] == pytest.approx(min(inst["per_instance_objective"]), rel=1e-9)
+    ho = d["holdout"]["methods"]
+    assert set(ho) == {"design_signed", "fda", "fda_noise", "uniform"}
+    for meth, res in ho.items():
+        for clf in ("kmeans", "linear"):
+            assert 0 <= res[clf]["accuracy"] <= 1 and res[clf]["se"] >= 0
+            assert set(res[clf]["recall"]) == set(d["classes"]), (meth, res)
+    assert ho["design_signed"]["kmeans"]["accuracy"] > 0.9
+    other = tmp_path / "other.exr"
+    r = run_cli("render", "--patterns", "basis:8", "--spp", "4", "--out", other, *common)
+    assert r.returncode == 0, r.stderr
+    bad = tmp_path / "bad.json"
+    r = run_cli("design", "--series", paths[0], "--holdout", other, "--captures", "2",
+                "--out", bad)
+    assert r.returncode != 0 and "another basis" in r.stderr and str(other) in r.stderr
+    assert not bad.exists()
