@@ -189,7 +189,21 @@ def light_tracer_events_section(d: dict, source: str) -> list[str]:
     return out + ["", f"Source: `{source}`", ""]
 
 
+def design_instances_section(d: dict, source: str) -> list[str]:
+    """``benchmarks.design_instances``: designs judged on held-out instances."""
+    from .design_instances import table
+    return ["## Designs on instances they never saw (`benchmarks.design_instances`)", "",
+            "Each variant fitted on 4 training instances of the scene (or the first alone: "
+            "design/one) and judged on 2 held-out ones: its patterns rendered through the "
+            "device on them (device) and their G·p (image space); accuracy ± binomial SE "
+            "over the held-out pixels, recall per class in the scene's class order.", "",
+            f"**Machine:** {machine_words(d['machine'])}; **measured:** {d.get('created', '')}.",
+            "", f"Reproduce: `{d.get('command', '')}`", "", table(d), "",
+            f"Source: `{source}`", ""]
+
+
 SECTIONS = {"render_rates.json": render_rates_section,
+            "design_instances.json": design_instances_section,
             "transport_events.json": transport_events_section,
             "full_transport.json": full_transport_section,
             "light_tracer_events.json": light_tracer_events_section}
