@@ -30,18 +30,26 @@ import numpy as np
 SCENES = ("brushed_aluminium", "pcb", "scratched_part")
 #: name → (method of :mod:`catadioptric.features.budget`, the design's options, whether it
 #: sees every training instance or the first only); ``design/one``: the design of today,
-#: on the first instance alone
+#: on the first instance alone; ``relative``: designed for an error of the captures that is
+#: not the camera's (``relative_error``; the per-pattern renders' own noise here)
 VARIANTS = {
     "uniform": ("uniform", None, True),
     "fda": ("fda", None, True),
     "fda_noise": ("fda_noise", None, True),
     "design/one": ("design", {}, False),
+    "design/one, relative 1 %": ("design", {"relative_error": 0.01}, False),
+    "design/one, relative 5 %": ("design", {"relative_error": 0.05}, False),
+    "design/one, relative 20 %": ("design", {"relative_error": 0.2}, False),
     "design/pooled": ("design", {"instances": "pooled"}, True),
     "design/nuisance": ("design", {"instances": "nuisance"}, True),
     "design/mean": ("design", {"instances": "mean"}, True),
     "design/worst": ("design", {"instances": "worst"}, True),
     "design/nuisance+worst_pair": ("design", {"instances": "nuisance",
                                               "objective": "worst_pair"}, True),
+    "design/nuisance, relative 20 %": ("design", {"instances": "nuisance",
+                                                  "relative_error": 0.2}, True),
+    "design_signed/balanced_logistic": ("design_signed", {"objective": "balanced_logistic"},
+                                        True),
 }
 HELD_OUT = (101, 102)
 
@@ -111,7 +119,7 @@ def main(argv=None) -> int:
     ap.add_argument("--res", type=int, default=48)
     ap.add_argument("--train", type=int, default=4, help="training instances")
     ap.add_argument("--captures", default="2,4")
-    ap.add_argument("--variants", default=",".join(VARIANTS))
+    ap.add_argument("--variants", default=";".join(VARIANTS), help="';'-separated")
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
     log = lambda *m: print(*m, file=sys.stderr, flush=True)  # noqa: E731
@@ -146,7 +154,7 @@ def main(argv=None) -> int:
         rendered = rendered_captures(setup, settings, HELD_OUT, settings.seed + 500)
         res = {}
         for k in (int(v) for v in a.captures.split(",")):
-            for vname in a.variants.split(","):
+            for vname in a.variants.split(";"):
                 method, options, every = VARIANTS[vname]
                 sel = slice(None) if every else groups == 0
                 kw = dict(captures=k, sensor=sensor, budget=60.0, r_ref=r_ref,
@@ -178,8 +186,9 @@ def main(argv=None) -> int:
 
 def table(result) -> str:
     lines = ["| scene | k | variant | k-means (device) | linear (device) | k-means (G·p) | "
-             "recall per class, k-means (device) | recall per class, linear (device) |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "recall per class, k-means (device) | recall per class, linear (device) | "
+             "recall per class, linear balanced (device) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for name, sc in result["scenes"].items():
         cls = sc["classes"]
         for k, by_v in sc["results"].items():
@@ -193,7 +202,9 @@ def table(result) -> str:
                     f"| {name} | {k} | {vname} | {d['kmeans']['accuracy']:.3f} ± "
                     f"{d['kmeans']['se']:.3f} | {d['linear']['accuracy']:.3f} | "
                     f"{out['image_space']['kmeans']['accuracy']:.3f} | "
-                    f"{rec(d['kmeans']['recall'])} | {rec(d['linear']['recall'])} |")
+                    f"{rec(d['kmeans']['recall'])} | {rec(d['linear']['recall'])} | "
+                    + (f"{rec(d['linear_balanced']['recall'])} |"
+                       if "linear_balanced" in d else "— |"))
     return "\n".join(lines)
 
 

@@ -302,9 +302,16 @@ def build_parser() -> argparse.ArgumentParser:
     dg.add_argument("--instance-weight", type=_finite(0), default=10.0,
                     help="nuisance: the weight of the between-instance scatter (default 10; "
                          "1 is the pooled scatter)")
-    dg.add_argument("--objective", choices=["fisher", "worst_pair"], default="fisher",
-                    help="Fisher's criterion of all classes (default), or its worst class "
-                         "pair: no class — a rare defect — traded for the others")
+    dg.add_argument("--objective", choices=["fisher", "worst_pair", "balanced_logistic"],
+                    default="fisher",
+                    help="Fisher's criterion of all classes (default); its worst class pair "
+                         "(no class — a rare defect — traded for the others); or the "
+                         "directions of a class-balanced linear classifier of the basis "
+                         "images, as ± pairs (--signed, 2(c − 1) captures at most)")
+    dg.add_argument("--relative-error", type=_finite(0, hi=0.99), default=0.0,
+                    help="an error of every capture that is not the camera's, relative to "
+                         "its radiance (projector drift and flicker, the model's error): "
+                         "designed for and evaluated with it (default 0)")
     dg.add_argument("--holdout", nargs="+", metavar="SERIES", default=None,
                     help="basis series of instances the design never sees: accuracy and "
                          "per-class recall on them, beside FDA, the noise-aware FDA and "

@@ -85,28 +85,39 @@ def plan(method: str, X, y, *, captures: int, sensor: Sensor, budget: float, r_r
 
 
 def captured_features(X, u, P, M, *, sensor: Sensor, budget: float, r_ref: float, rng,
-                      projector=None):
+                      projector=None, relative: float = 0.0):
     """The features of every row from one noisy capture of each pattern as the projector
     shows it (:func:`shown`), combined by M: (n, l). ``P`` None: one capture of ``u``
     (uniform light, every cap at full output: a level of any projector) with the whole
-    budget."""
+    budget. ``relative`` [1]: an error of every capture that is not the camera's, Gaussian
+    of standard deviation relative·c, independent per capture and pixel
+    (:class:`~.design.CaptureNoise`'s ``relative``), drawn after the camera's."""
     if P is None:
-        return capture(u, t=budget, sensor=sensor, r_ref=r_ref, rng=rng)[0][:, None]
+        return _relative(capture(u, t=budget, sensor=sensor, r_ref=r_ref, rng=rng)[0],
+                         relative, rng)[:, None]
     P = shown(P, projector)
     k = P.shape[1]
-    C = np.stack([capture(X @ P[:, j], t=budget / k, sensor=sensor, r_ref=r_ref, rng=rng)[0]
+    C = np.stack([_relative(capture(X @ P[:, j], t=budget / k, sensor=sensor, r_ref=r_ref,
+                                    rng=rng)[0], relative, rng)
                   if np.any(P[:, j]) else np.zeros(X.shape[0]) for j in range(k)], 1)
     return C @ M
 
 
+def _relative(c, relative: float, rng):
+    return c if not relative else c * (1.0 + relative * rng.standard_normal(c.shape))
+
+
 def budget_accuracy(X, y, u, method: str, *, captures: int, sensor: Sensor, budget: float,
                     r_ref: float, projector=None, n_splits: int = 10, seed: int = 0,
-                    groups=None, design_options: dict | None = None) -> dict:
+                    groups=None, design_options: dict | None = None,
+                    relative: float = 0.0) -> dict:
     """Cross-validated accuracy and per-class recall of ``method`` at the budget (module
     docstring), the patterns shown through ``projector`` (None: ideal): ``{"kmeans": acc,
-    "linear": acc, "recall": {class: recall (k-means)}, "recall_linear": {…},
-    "captures": images captured}``. ``groups``, ``design_options``: :func:`plan`'s (the
-    folds split the pooled rows; each fold's design sees its training rows' instances)."""
+    "linear": acc, "linear_balanced": acc (every class weighing the same),
+    "recall": {class: recall (k-means)}, "recall_linear": {…}, "recall_linear_balanced":
+    {…}, "captures": images captured}``. ``groups``, ``design_options``: :func:`plan`'s (the
+    folds split the pooled rows; each fold's design sees its training rows' instances).
+    ``relative``: the captures' error that is not the camera's (:func:`captured_features`)."""
     X = np.asarray(X, float)
     y = np.asarray(y)
     u = np.asarray(u, float)
@@ -115,7 +126,8 @@ def budget_accuracy(X, y, u, method: str, *, captures: int, sensor: Sensor, budg
         raise InputError(f"{n_splits}-fold cross-validation needs at least {n_splits} pixels "
                          f"in every class; the smallest has {counts.min()}")
     rng = np.random.default_rng(seed)
-    pred = {"kmeans": np.empty_like(y), "linear": np.empty_like(y)}
+    pred = {"kmeans": np.empty_like(y), "linear": np.empty_like(y),
+            "linear_balanced": np.empty_like(y)}
     used = 1
     folds = StratifiedKFold(n_splits=n_splits, shuffle=True, random_state=seed)
     for train, test in folds.split(X, y):
@@ -126,33 +138,41 @@ def budget_accuracy(X, y, u, method: str, *, captures: int, sensor: Sensor, budg
         P, M = pl if pl is not None else (None, None)
         used = 1 if P is None else P.shape[1]
         F = captured_features(X, u, P, M, sensor=sensor, budget=budget, r_ref=r_ref, rng=rng,
-                              projector=projector)
+                              projector=projector, relative=relative)
         km = KMeansClassifier(classes.size, seed=seed).fit(F[train], y[train])
         pred["kmeans"][test] = km.predict(F[test])
         lin = _linear_classifier(seed).fit(F[train], y[train])
         pred["linear"][test] = lin.predict(F[test])
+        bal = _linear_classifier(seed, "balanced").fit(F[train], y[train])
+        pred["linear_balanced"][test] = bal.predict(F[test])
     return {"kmeans": float(np.mean(pred["kmeans"] == y)),
             "linear": float(np.mean(pred["linear"] == y)),
             "recall": {int(c): float(np.mean(pred["kmeans"][y == c] == c)) for c in classes},
+            "linear_balanced": float(np.mean(pred["linear_balanced"] == y)),
             "recall_linear": {int(c): float(np.mean(pred["linear"][y == c] == c))
                               for c in classes},
+            "recall_linear_balanced": {int(c): float(np.mean(pred["linear_balanced"][y == c]
+                                                             == c)) for c in classes},
             "captures": int(used)}
 
 
 def holdout_accuracy(X, y, u, held, method: str, *, captures: int, sensor: Sensor,
                      budget: float, r_ref: float, projector=None, seed: int = 0,
                      groups=None, design_options: dict | None = None,
-                     captured_held=None) -> dict:
+                     captured_held=None, relative: float = 0.0) -> dict:
     """``method``'s accuracy on instances it never saw: the plan fitted on every row of
     (X, y) (its instances ``groups``), one noisy capture of every pattern of the training
     rows and of the held-out ones ``held`` = (X_h, y_h, u_h) at the budget, k-means and
     the linear classifier fitted on the training rows' features and applied to the
-    held-out rows'. ``captured_held(P)`` (optional): the held-out rows' noiseless captures
+    held-out rows' (and the linear classifier with every class weighing the same,
+    ``linear_balanced``). ``captured_held(P)`` (optional): the held-out rows' noiseless captures
     under the patterns P (m × k) as the projector shows them, from elsewhere — rendered
     through the device — instead of X_h·P. Returns the accuracies and per-class recalls of
     both classifiers with their binomial standard errors over the held-out pixels, and the
     plan (``patterns``, ``combination``); with ``captured_held``, also ``image_space``: the
-    same plan and classifiers judged on X_h·P (another draw of the noise)."""
+    same plan and classifiers judged on X_h·P (another draw of the noise). ``relative``:
+    the captures' error that is not the camera's (:func:`captured_features`; not added to
+    rendered captures, which bring their own)."""
     X, y, u = np.asarray(X, float), np.asarray(y), np.asarray(u, float)
     Xh, yh, uh = (np.asarray(held[0], float), np.asarray(held[1]), np.asarray(held[2], float))
     if Xh.shape[1] != X.shape[1]:
@@ -167,10 +187,12 @@ def holdout_accuracy(X, y, u, held, method: str, *, captures: int, sensor: Senso
     pl = plan(method, X, y, captures=captures, sensor=sensor, budget=budget, r_ref=r_ref,
               projector=projector, seed=seed, groups=groups, design_options=design_options)
     P, M = pl if pl is not None else (None, None)
-    kw = dict(sensor=sensor, budget=budget, r_ref=r_ref, rng=rng, projector=projector)
+    kw = dict(sensor=sensor, budget=budget, r_ref=r_ref, rng=rng, projector=projector,
+              relative=relative)
     F = captured_features(X, u, P, M, **kw)
     fitted = [(name, clf.fit(F, y)) for name, clf in (
-        ("kmeans", KMeansClassifier(classes.size, seed=seed)), ("linear", _linear_classifier(seed)))]
+        ("kmeans", KMeansClassifier(classes.size, seed=seed)), ("linear", _linear_classifier(seed)),
+        ("linear_balanced", _linear_classifier(seed, "balanced")))]
 
     def judged(Fh):
         out = {"captures": 1 if P is None else int(P.shape[1]), "pixels": int(yh.size)}

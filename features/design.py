@@ -73,8 +73,11 @@ INSTANCE_CRITERIA = ("pooled", "nuisance", "mean", "worst")
 #: What a design maximises per instance: Fisher's criterion (the classes' scatter, weighted
 #: by ``class_weight``), or its worst class pair (every pair's two-class Fisher ratio, the
 #: smallest: no pair of classes, a rare defect against the good part included, is given up
-#: for the others).
-OBJECTIVES = ("fisher", "worst_pair")
+#: for the others), or ``balanced_logistic``: not a Fisher ratio but the deployed
+#: classifier's own directions — a multinomial logistic regression on the basis images with
+#: every class weighing the same, its logit differences projected as ± pairs
+#: (:func:`logistic_loadings`).
+OBJECTIVES = ("fisher", "worst_pair", "balanced_logistic")
 #: ``nuisance``'s default weight λ of the between-instance scatter (S_W,inst + λ·S_I; λ = 1
 #: is the pooled scatter).
 INSTANCE_WEIGHT = 10.0
@@ -100,11 +103,18 @@ class CaptureNoise:
     ``shot`` [W/(sr·m²)]: R_ref/(FW·t); ``read`` [(W/(sr·m²))²]: per frame,
     (σ_r² + Δ²/12)·shot² (Δ the ADC step in e⁻); ``frames_per_radiance``
     [1/(W/(sr·m²))]: t/(0.95·R_ref), so that n(peak) = max(1, ⌈peak·frames_per_radiance⌉)
-    (0: one frame whatever the peak). All 0: no noise."""
+    (0: one frame whatever the peak); ``relative`` [1]: the error not the camera's (its
+    field). All 0: no noise."""
 
     shot: float = 0.0
     read: float = 0.0
     frames_per_radiance: float = 0.0
+    #: the relative error of a capture's radiance that is not the camera's [1]: independent
+    #: from capture to capture and pixel to pixel, Var = (relative·c)² — what the
+    #: projector's drift and flicker and a model's error (the simulator's own Monte Carlo
+    #: noise) add; a feature that is the small difference of two large captures amplifies
+    #: it, which the camera's noise alone does not show (:func:`capture_variance`)
+    relative: float = 0.0
 
     @classmethod
     def at_budget(cls, sensor: Sensor, *, budget: float, captures: int, r_ref: float
@@ -245,7 +255,8 @@ def criterion_terms(X, y, groups=None, *, class_weight: str = "size",
                     instances: str = "pooled", objective: str = "fisher",
                     instance_weight: float = INSTANCE_WEIGHT):
     """The Fisher ratios a design aggregates: a list over instances of lists of (S_W, S_B,
-    ḡ), and how each level is aggregated (``"sum"``, ``"mean"`` or ``"min"``).
+    ḡ, R) (R: the rows' second moment, :func:`second_moment`), and how each level is
+    aggregated (``"sum"``, ``"mean"`` or ``"min"``).
 
     - one instance, or ``pooled``: the scatter of all rows (the current design);
       ``nuisance``: S_W,inst + λ·S_I (:func:`instance_scatter`; λ = ``instance_weight``),
@@ -258,8 +269,9 @@ def criterion_terms(X, y, groups=None, *, class_weight: str = "size",
     """
     if instances not in INSTANCE_CRITERIA:
         raise InputError(f"instances must be one of {INSTANCE_CRITERIA}, got {instances!r}")
-    if objective not in OBJECTIVES:
-        raise InputError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+    if objective not in OBJECTIVES[:2]:
+        raise InputError(f"objective must be one of {OBJECTIVES[:2]} (a Fisher criterion), "
+                         f"got {objective!r}")
     if not (math.isfinite(instance_weight) and instance_weight >= 0):
         raise InputError(f"instance_weight must be a finite number >= 0, got "
                          f"{instance_weight!r}")
@@ -268,10 +280,11 @@ def criterion_terms(X, y, groups=None, *, class_weight: str = "size",
 
     def ratios(Xs, ys, sw=None):
         sw0, sb, g = scatter(Xs, ys, class_weight)
+        r = second_moment(sw0, sb, g)
         sw = sw0 if sw is None else sw
         if objective == "fisher":
-            return [(sw, sb, g)]
-        return [(sw, b, g) for b in _pair_scatters(Xs, ys)]
+            return [(sw, sb, g, r)]
+        return [(sw, b, g, r) for b in _pair_scatters(Xs, ys)]
     inner = "sum" if objective == "fisher" else "min"
     if groups is None or instances == "pooled":
         return [ratios(X, y)], ("sum", inner)
@@ -313,7 +326,8 @@ def aggregate_objective(P, terms, how, M, noise: "CaptureNoise", X=None, *,
     outer, inner = how
     per, grads = [], []
     for group in terms:
-        vals = [objective(P, sw, sb, g, M, noise, X, relaxed=relaxed) for sw, sb, g in group]
+        vals = [objective(P, sw, sb, g, M, noise, X, relaxed=relaxed, moment=r)
+                for sw, sb, g, r in group]
         j, dj = _aggregate([v[0] for v in vals], inner, soft)
         per.append(j)
         grads.append(sum(d * v[1] for d, v in zip(dj, vals)))
@@ -324,8 +338,8 @@ def aggregate_objective(P, terms, how, M, noise: "CaptureNoise", X=None, *,
 def per_instance(P, terms, how, M, noise: "CaptureNoise", X=None) -> list[float]:
     """Each instance's criterion (exact: frames with their ceiling, exact minima) of
     patterns P: the terms' inner aggregate per instance."""
-    return [_aggregate([objective(P, sw, sb, g, M, noise, X, relaxed=False)[0]
-                        for sw, sb, g in group], how[1], False)[0] for group in terms]
+    return [_aggregate([objective(P, sw, sb, g, M, noise, X, relaxed=False, moment=r)[0]
+                        for sw, sb, g, r in group], how[1], False)[0] for group in terms]
 
 
 def combination(captures: int, signed: bool) -> np.ndarray:
@@ -341,11 +355,14 @@ def combination(captures: int, signed: bool) -> np.ndarray:
     return M
 
 
-def capture_variance(P, g, noise: CaptureNoise, X=None, *, relaxed: bool = False):
+def capture_variance(P, g, noise: CaptureNoise, X=None, *, relaxed: bool = False,
+                     moment=None):
     """(D, peak, active): the mean noise variance over the pixels of each capture of P
     (m × k), D_j = shot·ḡᵀp_j + n_j·read, n_j the frames of its brightest pixel among the
     rows of X (n × m; None: one frame each), and what the gradient needs: the index of that
-    pixel per capture and whether its frames grow with it (relaxed n_j > 1)."""
+    pixel per capture and whether its frames grow with it (relaxed n_j > 1). With
+    ``noise.relative`` also relative²·p_jᵀRp_j, R = ``moment`` the pixels' second moment
+    E[x xᵀ] (weighted as ḡ; :func:`second_moment`): the mean of (relative·c)²."""
     k = P.shape[1]
     n, idx, active = np.ones(k), None, np.zeros(k, bool)
     if X is not None and noise.frames_per_radiance > 0:
@@ -354,18 +371,29 @@ def capture_variance(P, g, noise: CaptureNoise, X=None, *, relaxed: bool = False
         peak = C[idx, np.arange(k)]
         n = noise.frames(peak, relaxed=relaxed)
         active = peak * noise.frames_per_radiance > 1.0
-    return noise.shot * (g @ P) + noise.read * n, idx, active
+    d = noise.shot * (g @ P) + noise.read * n
+    if noise.relative:
+        if moment is None:
+            raise InputError("a relative capture error needs the pixels' second moment")
+        d = d + noise.relative ** 2 * np.einsum("ij,ik,kj->j", P, moment, P)
+    return d, idx, active
+
+
+def second_moment(sw, sb, g):
+    """E[x xᵀ] of the rows, weighted as :func:`scatter` weighs them: S_W + S_B + ḡḡᵀ."""
+    return sw + sb + np.outer(g, g)
 
 
 def objective(P, sw, sb, g, M, noise: CaptureNoise, X=None, *, relaxed: bool = True,
-              ridge: float = 1e-12):
+              ridge: float = 1e-12, moment=None):
     """(J, ∂J/∂P): the noise-aware Fisher criterion of patterns P (m × k) and its gradient
     (module docstring). X (n × m, or None): the pixels whose brightest one sets each
     capture's frames; ``relaxed``: their count without the ceiling (continuous in P, what
     the optimiser maximises; the ceiling's steps have no gradient). ``ridge`` (relative to
-    tr A) keeps A invertible when the noise is off and a feature vanishes."""
+    tr A) keeps A invertible when the noise is off and a feature vanishes. ``moment``: the
+    pixels' second moment, for ``noise.relative`` (:func:`capture_variance`)."""
     Q = P @ M
-    d, idx, active = capture_variance(P, g, noise, X, relaxed=relaxed)
+    d, idx, active = capture_variance(P, g, noise, X, relaxed=relaxed, moment=moment)
     A = Q.T @ sw @ Q + M.T @ np.diag(d) @ M
     A = A + ridge * max(np.trace(A), 1e-300) * np.eye(A.shape[0])
     B = Q.T @ sb @ Q
@@ -375,6 +403,8 @@ def objective(P, sw, sb, g, M, noise: CaptureNoise, X=None, *, relaxed: bool = T
     dD = np.diag(M @ K @ M.T)  # −∂J/∂D_jj
     grad = 2.0 * (sb @ Q @ Ai - sw @ Q @ K) @ M.T
     grad -= noise.shot * np.outer(g, dD)
+    if noise.relative:
+        grad -= 2.0 * noise.relative ** 2 * (moment @ P) * dD
     if relaxed:
         for j in np.flatnonzero(active):  # n_j = peak_j·rate: ∂n_j/∂p_j = rate·x_peak
             grad[:, j] -= noise.read * dD[j] * noise.frames_per_radiance * X[idx[j]]
@@ -497,11 +527,36 @@ def design(X, y, *, captures: int, noise: CaptureNoise, signed: bool = False,
                          "or no noise and no within-class variance)")
     P = shown(best.reshape(m, k), projector)
     J = aggregate_objective(P, terms, how, M, noise, X, relaxed=False, soft=False)[0]
-    return {"patterns": P, "combination": M @ discriminants(P, sw, sb, g, M, noise,
-                                                          np.unique(y).size, X),
+    return {"patterns": P, "combination": M @ discriminants(
+                P, sw, sb, g, M, noise, np.unique(y).size, X,
+                moment=second_moment(*scatter(X, y, class_weight))),
             "objective": J, "starts": results,
             "per_instance": (per_instance(P, terms, how, M, noise, X) if len(terms) > 1
                              else None)}
+
+
+def logistic_loadings(X, y, l: int, *, seed: int = 0) -> np.ndarray:
+    """W (m × l): the logit differences of a multinomial logistic regression fitted on the
+    rows X (standardised, every class weighing the same: ``class_weight="balanced"``),
+    w_c − w_ref for the classes c other than the largest (ref, the good part), the rarest
+    first, in the rows' own units: the directions in which the balanced linear classifier
+    of all m basis images decides, which l = c − 1 ± pairs reproduce exactly (without
+    noise)."""
+    from sklearn.linear_model import LogisticRegression
+    classes, yi = check_classes_of(y, "a design")
+    c = classes.size
+    if not 1 <= l <= c - 1:
+        raise InputError(f"balanced_logistic: {l} ± pair(s) for {c} classes; at most c − 1 "
+                         f"= {c - 1}")
+    mu, sd = X.mean(axis=0), X.std(axis=0)
+    sd = np.where(sd > 0, sd, 1.0)
+    lr = LogisticRegression(max_iter=5000, class_weight="balanced", random_state=seed)
+    lr.fit((X - mu) / sd, yi)
+    coef = lr.coef_ / sd if c > 2 else np.vstack([np.zeros(X.shape[1]), lr.coef_[0] / sd])
+    counts = np.bincount(yi, minlength=c)
+    ref = int(np.argmax(counts))
+    others = sorted((k for k in range(c) if k != ref), key=lambda k: counts[k])
+    return _fix_signs(np.stack([coef[k] - coef[ref] for k in others[:l]], 1))
 
 
 def _effective_scatter(X, y, groups, class_weight, instances, objective, instance_weight):
@@ -533,7 +588,8 @@ def _peak_candidates(X) -> np.ndarray:
     return np.union1d(cols, tot)
 
 
-def discriminants(P, sw, sb, g, M, noise: CaptureNoise, classes: int, X=None) -> np.ndarray:
+def discriminants(P, sw, sb, g, M, noise: CaptureNoise, classes: int, X=None, *,
+                  moment=None) -> np.ndarray:
     """V (l × l'): the features C·M combined into the generalised eigenvectors of (B, A) at
     P (the frames exact, from the brightest of the rows of X), the largest
     l' = min(l, c − 1) (the others carry no between-class scatter), scaled
@@ -541,7 +597,7 @@ def discriminants(P, sw, sb, g, M, noise: CaptureNoise, classes: int, X=None) ->
     its loadings, which k-means needs (it clusters in the features' own metric). J is
     unchanged: it is the sum of these eigenvalues."""
     Q = P @ M
-    A = Q.T @ sw @ Q + M.T @ np.diag(capture_variance(P, g, noise, X)[0]) @ M
+    A = Q.T @ sw @ Q + M.T @ np.diag(capture_variance(P, g, noise, X, moment=moment)[0]) @ M
     A = A + 1e-12 * max(np.trace(A), 1e-300) * np.eye(A.shape[0])
     B = Q.T @ sb @ Q
     vals, vecs = scipy.linalg.eigh(B, A)
@@ -568,7 +624,10 @@ class PatternDesign(_Linear):
     ``r_ref`` (None: :func:`reference_radiance` of the training rows); ``projector`` (a
     :class:`~catadioptric.simulator.capture.camera.ProjectorModel`; None: ideal); ``seed``,
     ``restarts``; across instances (``fit(X, y, groups)``) and for the rarest class:
-    ``instances``, ``objective``, ``instance_weight`` (:func:`criterion_terms`).
+    ``instances``, ``objective``, ``instance_weight`` (:func:`criterion_terms`);
+    ``relative_error`` [1]: the error of a capture that is not the camera's (projector
+    drift and flicker, a model's or a simulation's error; :class:`CaptureNoise`'s
+    ``relative``), which keeps the features from small differences of large captures.
 
     Fitted: ``patterns_`` (m × k, in [0, 1]: what the projector shows, one column per
     capture, each weight one of its levels), ``combination_`` (k × l': the features from
@@ -582,8 +641,10 @@ class PatternDesign(_Linear):
                  full_well: float = 1e4, read_noise: float = 8.0, adc_bits: int = 12,
                  budget: float = 1.0, r_ref: float | None = None, projector=None,
                  seed: int = 0, restarts: int = 4, instances: str = "pooled",
-                 objective: str = "fisher", instance_weight: float = INSTANCE_WEIGHT):
+                 objective: str = "fisher", instance_weight: float = INSTANCE_WEIGHT,
+                 relative_error: float = 0.0):
         self.captures = captures
+        self.relative_error = relative_error
         self.instances = instances
         self.objective = objective
         self.instance_weight = instance_weight
@@ -609,6 +670,12 @@ class PatternDesign(_Linear):
         from threadpoolctl import threadpool_limits
         X, y = check_X_y(X, y, dtype=np.float64)
         self.noise_, self.r_ref_ = _camera_noise(self, X, self.captures)
+        rel = self.relative_error
+        if not (isinstance(rel, (int, float)) and math.isfinite(rel) and 0 <= rel < 1):
+            raise InputError(f"relative_error must be a number in [0, 1), got {rel!r}")
+        self.noise_ = dataclasses.replace(self.noise_, relative=float(rel))
+        if self.objective == "balanced_logistic":
+            return self._fit_logistic(X, y)
         # one BLAS thread: L-BFGS-B's path depends on the last bits of the products, so a
         # design is the same for a seed whatever the machine's thread count
         with threadpool_limits(1):
@@ -621,6 +688,28 @@ class PatternDesign(_Linear):
         self.per_instance_ = d["per_instance"]
         self.objective_, self.starts_ = d["objective"], d["starts"]
         self.loadings_ = self.patterns_ @ self.combination_
+        self.n_features_in_ = X.shape[1]
+        return self
+
+
+    def _fit_logistic(self, X, y):
+        """``objective = balanced_logistic``: the ± pairs of :func:`logistic_loadings`, as
+        the projector shows them; ``objective_`` is their noise-aware Fisher criterion
+        (what the other objectives maximise), for comparison."""
+        from threadpoolctl import threadpool_limits
+        if not self.signed or self.captures % 2:
+            raise InputError("objective balanced_logistic projects ± pairs: --signed, an "
+                             "even number of captures")
+        with threadpool_limits(1):
+            W = logistic_loadings(X, y, self.captures // 2, seed=self.seed)
+        P, M = pm_plan(W)
+        P = shown(P, self.projector)
+        terms, how = criterion_terms(X, y, class_weight=self.class_weight)
+        self.patterns_, self.combination_ = P, M
+        self.objective_ = aggregate_objective(P, terms, how, M, self.noise_, X,
+                                              relaxed=False, soft=False)[0]
+        self.starts_, self.per_instance_ = [], None
+        self.loadings_ = P @ M
         self.n_features_in_ = X.shape[1]
         return self
 
@@ -690,5 +779,5 @@ class NoiseAwareFDA(_Linear):
 
 __all__ = ["CaptureNoise", "INSTANCE_CRITERIA", "NoiseAwareFDA", "OBJECTIVES", "PatternDesign",
            "aggregate_objective", "capture_variance", "combination", "criterion_terms",
-           "design", "discriminants", "instance_scatter", "objective", "per_instance",
-           "pm_plan", "reference_radiance", "scatter", "shown"]
+           "design", "discriminants", "instance_scatter", "logistic_loadings", "objective", "per_instance",
+           "pm_plan", "reference_radiance", "scatter", "second_moment", "shown"]

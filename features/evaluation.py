@@ -255,21 +255,23 @@ def feature_sides(Z, y, *, classes=None) -> list[dict]:
 # ---------------------------------------------------------------------------------------
 # the classifier a design or fit records, and applies again to another capture
 # ---------------------------------------------------------------------------------------
-def record_classifiers(F, y, *, classes=None, seed: int = 0) -> dict:
+def record_classifiers(F, y, *, classes=None, seed: int = 0,
+                       class_weight: str | None = None) -> dict:
     """The two classifiers of this module fitted on features F (n × l) of labelled pixels,
     as plain values that :func:`recorded_predict` applies to another capture without
     refitting (what an inspection line does): ``kmeans`` (k = classes: the centres in the
     features' own coordinates and the class of each, matched by the Hungarian algorithm on
     these pixels) and ``linear`` (standardisation, then multinomial logistic regression:
-    mean, scale, coefficients, intercepts). Labels are recorded as class names where
-    ``classes`` (label → name) is given."""
+    mean, scale, coefficients, intercepts; ``class_weight`` ``"balanced"``: fitted with
+    every class weighing the same, for a rare defect). Labels are recorded as class names
+    where ``classes`` (label → name) is given."""
     F = np.asarray(F, dtype=np.float64)
     y = np.asarray(y)
     labels = np.unique(y)
     km = KMeansClassifier(labels.size, seed=seed).fit(F, y)
     centre_labels = [int(km.classes_[c]) if c < km.classes_.size else -1
                      for c in km.mapping_]
-    lin = _linear_classifier(seed).fit(F, y)
+    lin = _linear_classifier(seed, class_weight).fit(F, y)
     scaler, logreg = lin.steps[0][1], lin.steps[1][1]
 
     def name(label):
@@ -280,7 +282,8 @@ def record_classifiers(F, y, *, classes=None, seed: int = 0) -> dict:
                        "centre_labels": centre_labels},
             "linear": {"mean": scaler.mean_.tolist(), "scale": scaler.scale_.tolist(),
                        "coef": logreg.coef_.tolist(), "intercept": logreg.intercept_.tolist(),
-                       "labels": [int(c) for c in logreg.classes_]}}
+                       "labels": [int(c) for c in logreg.classes_],
+                       "class_weight": class_weight or "none"}}
 
 
 def recorded_predict(record: dict, F, classifier: str) -> np.ndarray:

@@ -24,6 +24,17 @@ from catadioptric.simulator.errors import InputError
 from test_design import _angle_deg
 
 
+def central_differences(f, P, h=1e-6):
+    """∂f/∂P by central differences (error O(h²) times f's third derivative): the oracle of
+    the analytic gradients."""
+    num = np.zeros_like(P)
+    for idx in np.ndindex(P.shape):
+        E = np.zeros_like(P)
+        E[idx] = h
+        num[idx] = (f(P + E) - f(P - E)) / (2 * h)
+    return num
+
+
 def _instances(shifts, n=3000, m=6, seed=0):
     """Two Gaussian classes (covariance 0.01·I, means 1 and 1 + (0.5, 0.3, 0, …)), one
     instance per shift: class 1's mean moved by shift·w₁ in that instance, w₁ the one-
@@ -100,14 +111,7 @@ def test_the_soft_minimums_gradient_agrees_with_finite_differences():
     noise = CaptureNoise(shot=0.01, read=0.002)
     P = rng.random((m, k))
     J, grad = aggregate_objective(P, terms, how, M, noise)
-    h = 1e-6
-    num = np.zeros_like(P)
-    for i in range(m):
-        for j in range(k):
-            E = np.zeros_like(P)
-            E[i, j] = h
-            num[i, j] = (aggregate_objective(P + E, terms, how, M, noise)[0]
-                         - aggregate_objective(P - E, terms, how, M, noise)[0]) / (2 * h)
+    num = central_differences(lambda Q: aggregate_objective(Q, terms, how, M, noise)[0], P)
     assert np.abs(num - grad).max() <= 1e-5 * np.abs(grad).max()
     # the soft minimum lies between the exact minimum and the mean of the terms
     exact = aggregate_objective(P, terms, how, M, noise, soft=False)[0]
@@ -195,7 +199,8 @@ def test_bad_instances_are_refused():
 
 
 def test_design_command_across_instances_with_a_holdout(tmp_path):
-    """``design --series A B --holdout C``: the weights file records the instances it was
+    """``design --series A B --holdout C --relative-error``: the weights file records the
+    relative error and the instances it was
     designed on and tested on (path, SHA-256, pixels), each instance's criterion, and the
     held-out accuracy of the design beside FDA, the noise-aware FDA and uniform light, both
     classifiers; a held-out series of another basis is refused in one line naming it."""
@@ -216,7 +221,7 @@ def test_design_command_across_instances_with_a_holdout(tmp_path):
     w = tmp_path / "w.json"
     r = run_cli("design", "--series", paths[0], paths[1], "--holdout", paths[2],
                 "--captures", "2", "--signed", "--folds", "3", "--instances", "worst",
-                "--out", w)
+                "--relative-error", "0.02", "--out", w)
     assert r.returncode == 0, r.stderr
     assert "held-out instances" in r.stderr
     d = json.loads(w.read_text())
@@ -224,6 +229,7 @@ def test_design_command_across_instances_with_a_holdout(tmp_path):
     assert [i["sha256"] for i in inst["design"]] == [
         hashlib.sha256(p.read_bytes()).hexdigest() for p in paths[:2]]
     assert inst["holdout"][0]["path"] == str(paths[2]) and inst["criterion"] == "worst"
+    assert d["relative_error"] == 0.02
     assert len(inst["per_instance_objective"]) == 2
     assert d["objective"] == pytest.approx(min(inst["per_instance_objective"]), rel=1e-9)
     ho = d["holdout"]["methods"]
@@ -241,3 +247,88 @@ def test_design_command_across_instances_with_a_holdout(tmp_path):
                 "--out", bad)
     assert r.returncode != 0 and "another basis" in r.stderr and str(other) in r.stderr
     assert not bad.exists()
+
+
+def test_the_relative_error_is_the_mean_square_of_the_captures_and_its_gradient_agrees():
+    """capture_variance's relative term is relative²·mean((X p_j)²) over the rows (size
+    weights: the plain mean; the oracle computes it from the rows), and the criterion's
+    gradient with it agrees with central differences."""
+    from catadioptric.features.design import capture_variance, objective, second_moment
+    rng = np.random.default_rng(4)
+    n, m, k = 2000, 5, 3
+    y = rng.integers(0, 3, n)
+    X = 0.3 * rng.random((n, m)) + np.eye(3)[y] @ rng.random((3, m))
+    sw, sb, g = scatter(X, y)
+    R = second_moment(sw, sb, g)
+    P = rng.random((m, k))
+    noise = CaptureNoise(relative=0.07)
+    d, _, _ = capture_variance(P, g, noise, moment=R)
+    assert np.allclose(d, 0.07 ** 2 * np.mean((X @ P) ** 2, axis=0), rtol=1e-10)
+    with pytest.raises(InputError, match="second moment"):
+        capture_variance(P, g, noise)
+    noise = CaptureNoise(shot=0.01, read=0.002, relative=0.05)
+    M = combination(k, False)
+    J, grad = objective(P, sw, sb, g, M, noise, X, moment=R)
+    num = central_differences(lambda Q: objective(Q, sw, sb, g, M, noise, X, moment=R)[0], P)
+    assert np.abs(num - grad).max() <= 1e-6 * np.abs(grad).max()
+
+
+def test_a_design_for_a_relative_error_leaves_the_small_difference_of_bright_captures():
+    """Two bright images that differ by 1 % between the classes (their common brightness
+    varies and cancels in their difference: d' ≈ 7 without error) and a dim one that
+    differs by 2σ. Designed without a relative error, the ± pair is the bright difference;
+    designed for a 5 % relative error, it turns to the dim image, and with that error drawn
+    on fresh pixels it is the better one by more than 0.2 in accuracy (LDA, an oracle
+    outside the design)."""
+    from sklearn.discriminant_analysis import LinearDiscriminantAnalysis
+
+    def parts(n, seed):
+        rng = np.random.default_rng(seed)
+        y = np.arange(n) % 2
+        s = 1.0 + 0.1 * rng.standard_normal(n)
+        X = np.stack([s + 0.01 * y + 0.001 * rng.standard_normal(n),
+                      s + 0.001 * rng.standard_normal(n),
+                      0.1 + 0.02 * y + 0.01 * rng.standard_normal(n)], 1)
+        return X, y
+    X, y = parts(4000, 0)
+    Xt, yt = parts(4000, 1)
+    plain = design(X, y, captures=2, signed=True, noise=CaptureNoise(), restarts=2)
+    robust = design(X, y, captures=2, signed=True, noise=CaptureNoise(relative=0.05),
+                    restarts=2)
+    w_plain = (plain["patterns"] @ plain["combination"])[:, 0]
+    w_robust = (robust["patterns"] @ robust["combination"])[:, 0]
+    assert abs(w_plain[2]) < 0.1 * np.abs(w_plain[:2]).max()
+    assert abs(w_robust[2]) > 0.9 * np.abs(w_robust).max()
+    rng = np.random.default_rng(9)
+
+    def accuracy(d):
+        def feats(A):
+            C = A @ d["patterns"]
+            return (C * (1 + 0.05 * rng.standard_normal(C.shape))) @ d["combination"]
+        lda = LinearDiscriminantAnalysis().fit(feats(X), y)
+        return float(np.mean(lda.predict(feats(Xt)) == yt))
+    assert accuracy(robust) > accuracy(plain) + 0.2
+
+
+def test_the_balanced_logistic_pairs_decide_as_the_classifier_of_all_basis_images():
+    """objective balanced_logistic: c − 1 ± pairs whose features, without noise, let a
+    class-balanced linear classifier decide as the same classifier on all m basis images
+    (scikit-learn's, fitted on the rows themselves): the same label on ≥ 99 % of fresh
+    pixels. (On these equal-covariance Gaussian classes Fisher's two discriminants span
+    the same plane, so no advantage is asserted here; on the scratched part it is
+    measured: benchmarks/design_instances.py.)"""
+    from catadioptric.features.design import PatternDesign
+    from catadioptric.features.evaluation import _linear_classifier
+    X, y = _rare_defect()
+    Xt, yt = _rare_defect(seed=1)
+    kw = dict(captures=4, signed=True, full_well=1e9, read_noise=0.0, adc_bits=0,
+              budget=1e3, restarts=1)
+    est = PatternDesign(objective="balanced_logistic", **kw).fit(X, y)
+    assert est.patterns_.shape == (4, 4) and est.combination_.shape == (4, 2)
+    F, Ft = X @ est.loadings_, Xt @ est.loadings_
+    ours = _linear_classifier(0, "balanced").fit(F, y).predict(Ft)
+    oracle = _linear_classifier(0, "balanced").fit(X, y).predict(Xt)
+    assert np.mean(ours == oracle) >= 0.99
+    assert est.patterns_.min() >= 0 and est.patterns_.max() <= 1
+    with pytest.raises(InputError, match="± pairs"):
+        PatternDesign(objective="balanced_logistic", captures=2).fit(X, y)

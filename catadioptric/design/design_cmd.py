@@ -114,7 +114,7 @@ def cmd_design(args) -> int:
             raise InputError(f"--holdout {args.holdout[0]}: its classes differ from "
                              f"--series {args.series[0]}'s")
     check_design_args(args, X.shape[1])
-    options = {"objective": args.objective}
+    options = {"objective": args.objective, "relative_error": args.relative_error}
     if several:
         options.update(instances=args.instances, instance_weight=args.instance_weight)
     basis = BasisPatterns.from_dict(meta["patterns"]["basis"])
@@ -141,7 +141,7 @@ def cmd_design(args) -> int:
     if not args.no_evaluation:
         kw = dict(captures=args.captures, sensor=sensor, budget=args.budget, r_ref=r_ref,
                   projector=projector, n_splits=args.folds, seed=args.seed,
-                  groups=groups if several else None, design_options=options)
+                  groups=groups if several else None, relative=args.relative_error)
         methods = ["design_signed" if args.signed else "design", "fda", "fda_noise"]
         evaluation = {"protocol": (f"{args.folds}-fold stratified CV (seed {args.seed}); "
                                    "patterns designed or fitted on the training folds only; "
@@ -152,9 +152,11 @@ def cmd_design(args) -> int:
             if meth.startswith("fda") and args.captures % 2:
                 continue  # FDA projects ± pairs
             say(f"  evaluating {meth} ({args.folds} folds) …")
-            r = budget_accuracy(X, y, X.sum(1), meth, **kw)
+            r = budget_accuracy(X, y, X.sum(1), meth, **kw, design_options=(
+                options if meth.startswith("design") else None))
             r["recall"] = named_recall(r["recall"], classes)
             r["recall_linear"] = named_recall(r["recall_linear"], classes)
+            r["recall_linear_balanced"] = named_recall(r["recall_linear_balanced"], classes)
             evaluation["methods"][meth] = r
     holdout = None
     if held is not None:
@@ -177,7 +179,8 @@ def cmd_design(args) -> int:
                                           if several and args.instances == "nuisance"
                                           else None),
                       "per_instance_objective": est.per_instance_},
-        "objective_kind": args.objective, "holdout": holdout,
+        "objective_kind": args.objective, "relative_error": args.relative_error,
+        "holdout": holdout,
         "captures": args.captures, "signed": bool(args.signed),
         "class_weight": args.class_weight,
         "design_noise": {"shot": est.noise_.shot, "read_per_frame": est.noise_.read,
@@ -303,11 +306,11 @@ def holdout_evaluation(X, y, groups, held, args, *, sensor, r_ref, projector, op
         r = holdout_accuracy(X, y, X.sum(1), (hX, hy, hX.sum(1)), meth,
                              captures=args.captures, sensor=sensor, budget=args.budget,
                              r_ref=r_ref, projector=projector, seed=args.seed,
-                             groups=groups,
+                             groups=groups, relative=args.relative_error,
                              design_options=options if meth.startswith("design") else None)
         r.pop("patterns", None)
         r.pop("combination", None)
-        for c in ("kmeans", "linear"):
+        for c in ("kmeans", "linear", "linear_balanced"):
             r[c]["recall"] = named_recall(r[c]["recall"], classes)
         out["methods"][meth] = r
     return out
@@ -318,12 +321,15 @@ def holdout_table(holdout: dict, classes) -> str:
     rows = []
     for meth, r in holdout["methods"].items():
         rec = r["kmeans"]["recall"]
+        bal = r["linear_balanced"]["recall"]
         rows.append([meth, str(r["captures"]),
                      f"{r['kmeans']['accuracy']:.3f} ± {r['kmeans']['se']:.3f}",
                      f"{r['linear']['accuracy']:.3f} ± {r['linear']['se']:.3f}",
-                     " / ".join(f"{v:.2f}" for v in rec.values())])
+                     " / ".join(f"{v:.2f}" for v in rec.values()),
+                     " / ".join(f"{v:.2f}" for v in bal.values())])
     return table(["method", "captures", "k-means", "linear",
-                  "recall (k-means): " + " / ".join(names)], rows,
+                  "recall (k-means): " + " / ".join(names),
+                  "recall (linear, balanced)"], rows,
                  f"on {holdout['pixels']} pixels of held-out instances the design never saw")
 
 

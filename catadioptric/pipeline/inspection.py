@@ -85,16 +85,18 @@ def series_features(X, info: dict, basis, *, seed: int, overrides: dict | None =
     return simulate_captures(X, P, names, cameras, projector, seed=seed) @ M, used
 
 
-def recorded_classifier(X, y, info: dict, basis, *, classes, seed: int) -> dict:
+def recorded_classifier(X, y, info: dict, basis, *, classes, seed: int,
+                        class_weight: str | None = None) -> dict:
     """The classifiers an inspection line deploys with the weights ``info``, fitted on the
     pixels X (n × m) of the series they were made on, captured once with their capture
     model (:func:`series_features`, noise ``seed``;
     :func:`catadioptric.features.evaluation.record_classifiers`), and their accuracy
-    there (``training``): what ``inspect --series`` of the same series and seed gives."""
+    there (``training``): what ``inspect --series`` of the same series and seed gives.
+    ``class_weight``: the linear classifier's (``"balanced"``: for a rare class)."""
     from catadioptric.features.evaluation import (CLASSIFIERS, accuracy_report,
                                                   record_classifiers, recorded_predict)
     F, _ = series_features(X, info, basis, seed=seed)
-    rec = record_classifiers(F, y, classes=classes, seed=seed)
+    rec = record_classifiers(F, y, classes=classes, seed=seed, class_weight=class_weight)
     pred = {c: recorded_predict(rec, F, c) for c in CLASSIFIERS}
     rec["training"] = {**accuracy_report(y, pred, classes=classes), "noise_seed": seed,
                        "is": "the recorded classifiers on the pixels they were fitted on, "
@@ -130,7 +132,12 @@ def design_weights(X, y, basis, *, captures: int, sensor, budget: float, r_ref: 
                 projector=projector, sources=sources,
                 **({"r_ref_is": r_ref_is} if r_ref_is else {}))}
     if est.patterns_.max(axis=0).min() > 0:  # a dark capture: the command refuses it
-        info["classifier"] = recorded_classifier(X, y, info, basis, classes=classes, seed=seed)
+        # a design for the rarest class deploys the linear classifier that weighs every
+        # class the same
+        rare = (class_weight == "balanced"
+                or (design_options or {}).get("objective", "fisher") != "fisher")
+        info["classifier"] = recorded_classifier(X, y, info, basis, classes=classes, seed=seed,
+                                                 class_weight="balanced" if rare else None)
     return est, info
 
 
