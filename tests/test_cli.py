@@ -52,7 +52,8 @@ def test_demo_end_to_end(small_demo):
     assert set(s["accuracy"]) == {"uniform", "fda", "pca", "nmf", "fs", "basis_all"}
     assert len(s["accuracy"]["fs"]) == 3 and len(s["accuracy"]["nmf"]) == 2  # l = 1..3, 1..2
     assert {c["claim"] for c in s["claims"]} >= {"optical and image-space scores agree"}
-    assert set(s["cross_object"]["accuracy"]) >= {"fda", "pca", "fs", "uniform", "design"}
+    assert set(s["cross_object"]["accuracy"]) >= {"fda", "pca", "fs", "uniform", "design",
+                                                  "design_instances"}
     assert s["timings_s"]["report_demo_or_reuse"] < 5  # the demo's series was reused
     # the budget study: every method at 2 and 4 captures, with no more captures than allowed
     st = s["budget_study"]

@@ -119,7 +119,8 @@ def run_report(out: str, *, scene: str | None = None, cfg: ReportConfig = Report
     with timings.stage("second_object"):
         log("a second object of the same design …")
         cross = second_object(setup, X, y, uniform, settings, cfg,
-                              design=budget["designs"]["2"], log=log)
+                              design=budget["designs"]["2"], camera=budget["camera"],
+                              log=log)
     log(outputs.accuracy_table(cross["accuracy"], n=cross["pixels"],
                                title="second object, inspected with the first one's patterns"))
     claims = check_claims(acc, n, summary["optical_vs_digital"], summary.get("optical_design"))

@@ -164,10 +164,14 @@ def accuracy_curves(X, y, uniform, basis, settings, cfg: ReportConfig, *,
 
 
 def second_object(setup, X, y, uniform1, settings, cfg: ReportConfig, *, design: dict,
-                  log=lambda *a: None) -> dict:
+                  camera: dict | None = None, log=lambda *a: None) -> dict:
     """Train on the first object, inspect a second of the same design (module docstring).
     ``design``: the budget study's 2-capture design of the first object
-    (:func:`budget_study`'s ``designs["2"]``: ``patterns``, k × m, and ``combination``)."""
+    (:func:`budget_study`'s ``designs["2"]``: ``patterns``, k × m, and ``combination``);
+    ``camera`` (its ``camera``): also the 2-capture design made across instances — the
+    first object and a third (``another(2)``), the between-instance scatter counted as
+    noise (``instances = "nuisance"``) — inspecting the second the same way
+    (``design_instances``)."""
     s = settings
     other = setup.obj.another(1)
     setup2 = build_setup(setup.cfg, rung=setup.rung, obj=other)
@@ -214,6 +218,12 @@ def second_object(setup, X, y, uniform1, settings, cfg: ReportConfig, *, design:
     C2 = rend2.render(caps).reshape(len(caps), -1)[:, m2].T
     out["design"] = {"2": inspect(X @ P @ comb, C2 @ comb)}
     image_space["design"] = {"2": inspect(X @ P @ comb, X2 @ P @ comb)}
+    if camera is not None:
+        Pm, cm = _design_across(setup, X, y, s, cfg, camera, log)
+        caps_m = [Pattern(f"design_instances_{j + 1}", Pm[:, j]) for j in range(Pm.shape[1])]
+        C2m = rend2.render(caps_m).reshape(len(caps_m), -1)[:, m2].T
+        out["design_instances"] = {"2": inspect(X @ Pm @ cm, C2m @ cm)}
+        image_space["design_instances"] = {"2": inspect(X @ Pm @ cm, X2 @ Pm @ cm)}
     # forward selection picks basis patterns: their captures are the second object's
     # basis images
     n_fs = min(10, X.shape[1])
@@ -228,11 +238,33 @@ def second_object(setup, X, y, uniform1, settings, cfg: ReportConfig, *, design:
             "pixels": int(m2.sum()), "object": other.describe(),
             "protocol": ("patterns, k-means centres and cluster labels from all scored pixels "
                          "of the first object; the second captured optically under the FDA "
-                         "and PCA patterns and the 2 designed capture patterns "
+                         "and PCA patterns and the 2 designed capture patterns (designed "
+                         "on the first object, and across it and a third: "
+                         "design_instances) "
                          f"({s.emitter_samples} light samples, spp {s.spp}); "
                          "FS and the full basis use the second object's basis images; NMF is "
                          "not inspected across objects (its patterns are fitted per level); "
                          "'image_space' gives G₂·W for comparison")}
+
+
+def _design_across(setup, X, y, s, cfg: ReportConfig, camera: dict, log):
+    """(P, combination) of the 2-capture design across two instances: the first object
+    (X, y) and a third one rendered here (``another(2)``, the second object's samples),
+    ``instances = "nuisance"``, at the budget study's camera."""
+    from catadioptric.features.budget import PROJECTOR
+    from catadioptric.features.design import PatternDesign
+    third = setup.obj.another(2)
+    setup3 = build_setup(setup.cfg, rung=setup.rung, obj=third)
+    log("  rendering a third object for the design across instances …")
+    G3 = Renderers(setup3, s).series(s.seed + 300, cfg.second_spp).render_basis()
+    X3, y3 = G3.reshape(G3.shape[0], -1).T[setup3.mask], setup3.y
+    groups = np.concatenate([np.zeros(y.size, int), np.ones(y3.size, int)])
+    d = PatternDesign(captures=2, full_well=camera["full_well_e"],
+                      read_noise=camera["read_noise_e"], adc_bits=camera["adc_bits"],
+                      budget=camera["budget_t_fw"], r_ref=camera["r_ref"],
+                      projector=PROJECTOR, seed=s.seed, instances="nuisance").fit(
+        np.vstack([X, X3]), np.concatenate([y, y3]), groups)
+    return d.patterns_, d.combination_
 
 
 def check_claims(acc: dict, n: int, optical_vs_digital: dict,
