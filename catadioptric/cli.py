@@ -280,10 +280,22 @@ def build_parser() -> argparse.ArgumentParser:
     dg = sub.add_parser("design", help="design k projector patterns for a basis series' "
                                        "classes, the camera and a photon budget; write "
                                        "weights that 'render --patterns' takes")
-    dg.add_argument("--series", required=True, nargs="+", metavar="SERIES",
+    dg.add_argument("--series", nargs="+", metavar="SERIES",
                     help="labelled basis series .exr (render --patterns basis:N): one, or "
                          "several instances of the part (other boards, other parts from "
                          "production) rendered with the same basis")
+    dg.add_argument("--train-instances", type=_positive_int, default=None,
+                    help="instead of --series: design on instances 0 … N − 1 of the "
+                         "--scene file's object (its variation seeds moved on: another part "
+                         "from production; 0: the scene's own), rendered as basis series "
+                         "and cached by hash")
+    dg.add_argument("--holdout-instances", type=_nonneg_int, default=0,
+                    help="with --scene: judge on K further instances (100 …) never seen")
+    dg.add_argument("--res", type=_positive_int, default=None,
+                    help="with --scene: the camera's resolution [px] (default: the scene's)")
+    dg.add_argument("--instances-cache", default=None,
+                    help="with --scene: where the instances' series are kept (default: "
+                         "OUT.instances/ beside --out)")
     dg.add_argument("--captures", type=_positive_int, required=True,
                     help="captured images k (a ± pair counts two)")
     dg.add_argument("--out", required=True, help="output .json")

@@ -332,3 +332,43 @@ def test_the_balanced_logistic_pairs_decide_as_the_classifier_of_all_basis_image
     assert est.patterns_.min() >= 0 and est.patterns_.max() <= 1
     with pytest.raises(InputError, match="± pairs"):
         PatternDesign(objective="balanced_logistic", captures=2).fit(X, y)
+
+
+def test_design_renders_a_scenes_instances_once_and_judges_on_held_out_ones(tmp_path):
+    """``design --scene S --train-instances 2 --holdout-instances 1``: the instances (the
+    scene's object with its variation seeds moved on) are rendered as basis series into the
+    cache, named by the hash of what changes their pixels; they differ from one another
+    (another part, not another noise draw); the design records them and its held-out
+    accuracy; a second run renders nothing (the same files, untouched) and writes the same
+    weights; the flags that go with --train-instances are refused without it."""
+    from clirun import run_cli
+    from test_scenes import _two_plates
+
+    from catadioptric.simulator.files.exr import read_series
+    toml = _two_plates(tmp_path, res=16)
+    w = tmp_path / "w.json"
+    args = ["design", "--scene", toml, "--train-instances", "2", "--holdout-instances", "1",
+            "--res", "16", "--captures", "2", "--signed", "--folds", "3",
+            "--check-optical", "off", "--no-evaluation", "--out", w]
+    r = run_cli(*args)
+    assert r.returncode == 0, r.stderr
+    cache = tmp_path / "w.instances"
+    files = sorted(cache.glob("instance_*.exr"), key=lambda f: int(f.name.split("_")[1]))
+    assert [f.name.split("_")[1] for f in files] == ["0", "1", "100"]
+    imgs = {f.name.split("_")[1]: read_series(f) for f in files}
+    assert imgs["0"][3]["instance"] == 0 and imgs["100"][3]["instance"] == 100
+    assert not np.allclose(imgs["0"][0], imgs["1"][0])
+    d = json.loads(w.read_text())
+    assert [i["path"] for i in d["instances"]["design"]] == [str(f) for f in files[:2]]
+    assert d["instances"]["holdout"][0]["path"] == str(files[2])
+    assert d["holdout"]["methods"]["design_signed"]["kmeans"]["accuracy"] > 0.9
+    stamps = [f.stat().st_mtime_ns for f in files]
+    w2 = tmp_path / "w2.json"
+    r = run_cli(*args[:-1], w2, "--instances-cache", cache)
+    assert r.returncode == 0, r.stderr
+    assert "(cached)" in r.stderr and "rendering the basis series" not in r.stderr
+    assert [f.stat().st_mtime_ns for f in files] == stamps
+    assert json.loads(w2.read_text())["weights"] == d["weights"]
+    r = run_cli("design", "--series", files[0], "--holdout-instances", "2", "--captures",
+                "2", "--out", tmp_path / "bad.json")
+    assert r.returncode != 0 and "go with --train-instances" in r.stderr

@@ -66,6 +66,54 @@ def read_instances(paths, flag: str = "--series"):
     return X, y, groups, parts[0][2], records
 
 
+def design_camera(args):
+    """The camera designed for (:func:`capture_camera`); for a scene's instances
+    (``--train-instances``) whose camera is ideal (full_well 0: the rendered series), the
+    flags or the defaults, as for ``--series``."""
+    if args.scene is not None and args.train_instances:
+        import argparse
+
+        from catadioptric.pipeline.settings import load_scene_config
+        if not load_scene_config(args.scene).camera.full_well > 0:
+            return capture_camera(argparse.Namespace(**{**vars(args), "scene": None}))
+    return capture_camera(args)
+
+
+def say_to(args):
+    return (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr,
+                                                                  flush=True))
+
+
+def design_inputs(args, out: str, *, say) -> tuple:
+    """(series, holdout series) paths: ``--series`` and ``--holdout`` as given, or with
+    ``--scene`` the instances it renders (:func:`catadioptric.pipeline.instances.
+    instance_series`, cached)."""
+    scene_flags = [f for f, v in (("--holdout-instances", args.holdout_instances),
+                                  ("--res", args.res),
+                                  ("--instances-cache", args.instances_cache)) if v]
+    if not args.train_instances:
+        if not args.series:
+            raise InputError("give --series (basis series files), or --scene with "
+                             "--train-instances")
+        if scene_flags:
+            raise InputError(f"{', '.join(scene_flags)} go with --train-instances")
+        return args.series, args.holdout
+    if args.series or args.holdout:
+        raise InputError("--train-instances renders the instances itself: not with --series "
+                         "or --holdout")
+    if args.scene is None:
+        raise InputError("--train-instances: the instances of which --scene?")
+    from catadioptric.pipeline.instances import HOLDOUT_FROM, instance_series
+    from catadioptric.pipeline.request import scene_config
+    cfg = scene_config(args)
+    cache = args.instances_cache or os.path.splitext(out)[0] + ".instances"
+    say(f"the instances of {args.scene} (cache {cache}) …")
+    train = instance_series(cfg, range(args.train_instances), cache=cache, log=say)
+    held = instance_series(cfg, [HOLDOUT_FROM + j for j in range(args.holdout_instances)],
+                           cache=cache, log=say) if args.holdout_instances else None
+    return train, held
+
+
 def check_design_args(args, m: int | None = None):
     """One-line errors for impossible requests (with ``m``: what the series makes
     impossible), before any work."""
@@ -97,11 +145,12 @@ def cmd_design(args) -> int:
 
     out = check_output_file(args.out, suffix=".json", what="--out")
     check_design_args(args)
-    cam, cam_source = capture_camera(args)
+    cam, cam_source = design_camera(args)
     projector, projector_source = capture_projector(args)
     sensor = Sensor(**cam)
     # the frames a capture needs depend on the budget alone (R_ref cancels): checked now
     CaptureNoise.at_budget(sensor, budget=args.budget, captures=args.captures, r_ref=1.0)
+    args.series, args.holdout = design_inputs(args, out, say=say_to(args))
     X, y, groups, meta, instances = read_instances(args.series)
     several = len(instances) > 1
     held = None
