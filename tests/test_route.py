@@ -96,6 +96,10 @@ def test_the_readme_route_runs_as_written(tmp_path):
     train = d["classifier"]["training"]
     assert own["accuracy"] == train["accuracy"] and own["recall"] == train["recall"]
     assert d["optical_check"]["passed"], d["optical_check"]
+    # the renders' own noise against the capture noise, per feature of the design
+    ratio = d["optical_check"]["render_to_capture_noise"]
+    assert len(ratio) == len(d["combination"][0]) and all(r > 0 for r in ratio), ratio
+    assert d["optical_check"]["render_noise_dominates"] == any(r > 1 for r in ratio)
     assert (tmp_path / "scores" / "segmentation_kmeans.png").stat().st_size > 1000
     b2 = json.loads((tmp_path / "board2" / "inspect.json").read_text())
     assert b2["inspected"]["how"].startswith("captures rendered")

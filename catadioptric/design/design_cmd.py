@@ -184,6 +184,7 @@ def cmd_design(args) -> int:
                                sources={"sensor": cam_source, "projector": projector_source},
                                groups=groups if several else None, design_options=options)
     check_no_dark(est)
+    info["relative_error"] = args.relative_error  # the error designed for (the check's too)
     names, classes = info["names"], info["classes"]
     record = info["capture_model"]
     evaluation = None
@@ -228,8 +229,7 @@ def cmd_design(args) -> int:
                                           if several and args.instances == "nuisance"
                                           else None),
                       "per_instance_objective": est.per_instance_},
-        "objective_kind": args.objective, "relative_error": args.relative_error,
-        "holdout": holdout,
+        "objective_kind": args.objective, "holdout": holdout,
         "captures": args.captures, "signed": bool(args.signed),
         "class_weight": args.class_weight,
         "design_noise": {"shot": est.noise_.shot, "read_per_frame": est.noise_.read,

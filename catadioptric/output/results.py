@@ -169,6 +169,13 @@ def optical_table(check: dict, design: dict | None = None) -> str:
                 + f"; the renders alone {a['optical']['value']:.4f}, its evaluation "
                 f"{a['evaluation']['value']:.4f} ± {a['evaluation']['se']:.4f} ("
                 + ("within" if a["within_1_se"] else "not within") + " 1 SE)")
+        if design.get("render_noise_dominates"):
+            ratios = ", ".join(f"{r:.3g}" for r in design["render_to_capture_noise"]
+                               if r is not None)
+            lines.append(f"note: the renders' own noise is {ratios} × the capture noise in "
+                         "the features (variance): through the device the renders decide, "
+                         "not the camera; render with more samples, or design for that "
+                         "error (--relative-error)")
         out += "\n" + "\n".join(lines)
     return out
 

@@ -210,8 +210,26 @@ def compare_design(info: dict, opt_a, opt_b, series: Series, setup: Setup, *,
             "optical": a, "digital": digital["accuracy"][clf],
             "evaluation": {"value": round(ev, 4), "se": round(se(ev, n), 4)},
             "within_1_se": bool(abs(a["value"] - ev) <= se(ev, n))}
+    # the renders' own noise in the features (the half-difference of two renders has the
+    # noise of their mean) against the capture noise there (one draw of the capture model
+    # on the renders' mean): above 1, the rendered route judges the renders, not the camera
+    def feature_power(images):
+        F = np.tensordot(M.T, np.stack(images), axes=1)
+        return [float(np.mean(f[mask] ** 2)) for f in F]
+    render_power = feature_power([od for _, od in half])
+    capture_power = feature_power([cap(o, nm) - np.clip(o, 0.0, None)
+                                   for (o, _), nm in zip(half, names)])
+    rel = float(info.get("relative_error") or 0.0)  # what the design was made for beside it
+    if rel:
+        F2 = np.tensordot((M ** 2).T, np.stack([(rel * o) ** 2 for o, _ in half]), axes=1)
+        capture_power = [c + float(np.mean(f[mask])) for c, f in zip(capture_power, F2)]
+    render_ratio = [round(r / c, 4) if c > 0 else None
+                    for r, c in zip(render_power, capture_power)]
     return {"captures": captures, "accuracy": accuracy, "recall_optical": optical["recall"],
             "pixels": n, "capture_model": used,
+            "render_to_capture_noise": render_ratio,
+            "render_noise_dominates": bool(any(r is not None and r > 1.0
+                                               for r in render_ratio)),
             "passed": bool(all(c["passed"] for c in captures.values())
                            and accuracy["kmeans"]["matched"]["agree"]),
             "protocol": ("each capture rendered twice through the device (per pattern, the ± "
@@ -221,4 +239,9 @@ def compare_design(info: dict, opt_a, opt_b, series: Series, setup: Setup, *,
                          "digital at the same Monte Carlo noise on the same pixels ('matched': "
                          f"McNemar's exact test at {P_DESIGN:g}; k-means decides), and the "
                          "optical captures against the design's "
-                         "cross-validated evaluation ('evaluation', ± its binomial SE)")}
+                         "cross-validated evaluation ('evaluation', ± its binomial SE); "
+                         "'render_to_capture_noise': per feature, the variance of the "
+                         "renders' own noise over that of the capture noise (with the "
+                         "relative error the design was made for, if any; above 1 the "
+                         "renders, not the camera, decide the optical route: more samples, "
+                         "or a design for it, --relative-error)")}
