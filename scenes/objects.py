@@ -8,7 +8,8 @@ A scene file lists them as ``[[object]]`` entries::
     units = "mm"                  # mm (default), um, cm, m, in
     transform = { translate_mm = [0, 0, 0], rotate_deg = [0, 0, 30], scale = 1.0 }
     material = "aluminium_brushed"  # a library name, or an inline BSDF table
-    variation = { albedo_rel_std = 0.1, alpha_log_std = 0.3, scale_mm = 0.3, seed = 1 }
+    variation = { albedo_rel_std = 0.1, alpha_log_std = 0.3, scale_mm = 0.3, seed = 1,
+                  pose_jitter_deg = 1.0, pose_jitter_mm = 0.2 }  # from part to part
     brush_direction_deg = 45      # tangent direction (α_u of anisotropic BSDFs) [deg]
     label = "brushed_45"          # class name; no label = background, not scored
     name = "plate"                # shape id (default object_<i>)
@@ -35,7 +36,8 @@ from . import materials
 UNITS = {"mm": 1.0, "um": 1e-3, "cm": 10.0, "m": 1000.0, "in": 25.4}
 KEYS = {"mesh", "units", "transform", "material", "variation", "label", "name", "smooth",
         "brush_direction_deg", "albedo"}
-VARIATION_KEYS = {"albedo_rel_std", "alpha_log_std", "scale_mm", "seed"}
+VARIATION_KEYS = {"albedo_rel_std", "alpha_log_std", "scale_mm", "seed", "pose_jitter_deg",
+                  "pose_jitter_mm"}
 TRANSFORM_KEYS = {"translate_mm", "rotate_deg", "scale", "matrix"}
 #: meshes above this are refused (memory: ≈ 100 bytes per face in trimesh and Mitsuba)
 MAX_FACES = 20_000_000
@@ -45,6 +47,9 @@ MAX_FILE_BYTES = 2 << 30
 #: Types and ranges of the variation table's keys (also used by [gerber.variation]).
 VARIATION_CHECKS = {"albedo_rel_std": ck.num(0, 1), "alpha_log_std": ck.num(0, 3),
                     "scale_mm": ck.num(0, 100, open_lo=True), "seed": ck.seed()}
+#: A mesh object's pose from part to part (:meth:`MeshObjects.another`): the standard
+#: deviation of a rotation about the optical axis [deg] and of a shift across it [mm].
+POSE_CHECKS = {"pose_jitter_deg": ck.num(0, 45), "pose_jitter_mm": ck.num(0, 10)}
 #: |translation| ≤ 1 m, |angle| ≤ 10 turns, scale ≤ 10⁴, matrix entries ≤ 10⁶.
 TRANSFORM_CHECKS = {"translate_mm": ck.num_list(-1000, 1000, n=3),
                     "rotate_deg": ck.num_list(-3600, 3600, n=3),
@@ -115,7 +120,7 @@ def normalise(entries, *, base: str) -> dict:
         var = e.get("variation", {})
         if not isinstance(var, dict) or set(var) - VARIATION_KEYS:
             raise _err(i, f"variation must be a table of {sorted(VARIATION_KEYS)}")
-        _check(var, VARIATION_CHECKS, i, "variation.")
+        _check(var, {**VARIATION_CHECKS, **POSE_CHECKS}, i, "variation.")
         label = e.get("label")
         name = e.get("name", f"object_{i}")
         if name in names:
@@ -150,6 +155,22 @@ def _matrix(t: dict, unit: float) -> np.ndarray:
         m = r @ m
     m[:3, 3] += t.get("translate_mm", [0.0, 0.0, 0.0])
     return m
+
+
+def _jittered(o: dict, seed: int, k: int) -> dict:
+    """The transform of object ``o`` with the pose of instance k composed after it: a
+    rotation about z (the optical axis, through F) and a shift in x and y, drawn from
+    (seed, k). Returns (the transform, the rotation [deg])."""
+    rng = np.random.default_rng([seed, k, 0x905E])
+    var = o["variation"]
+    a = math.radians(rng.normal(0.0, float(var.get("pose_jitter_deg", 0.0))))
+    dx, dy = rng.normal(0.0, float(var.get("pose_jitter_mm", 0.0)), 2)
+    j = np.eye(4)
+    j[0, 0], j[0, 1], j[1, 0], j[1, 1] = math.cos(a), -math.sin(a), math.sin(a), math.cos(a)
+    j[0, 3], j[1, 3] = dx, dy
+    unit = UNITS[o["units"]]
+    m = j @ _matrix(o["transform"], unit) @ np.diag([1 / unit, 1 / unit, 1 / unit, 1.0])
+    return {"matrix": [float(x) for x in m.ravel()]}, math.degrees(a)
 
 
 def load_mesh(path: str):
@@ -237,8 +258,18 @@ class MeshObjects:
         return out
 
     def another(self, k: int = 1) -> "MeshObjects":
-        """The same design with other variation seeds (another part from production)."""
-        spec = {**self.spec, "objects": [
-            {**o, "variation": {**o["variation"], "seed": int(o["variation"].get("seed", i))
-                                + 1000 * k}} for i, o in enumerate(self.spec["objects"])]}
-        return MeshObjects(spec)
+        """The same design with other variation seeds (another part from production) and,
+        where an object's variation states it, another pose: rotated about the optical
+        axis by N(0, pose_jitter_deg) [deg] and shifted across it by N(0, pose_jitter_mm)
+        [mm] in x and y, drawn from its seed and k (k = 0: the object as given)."""
+        objects = []
+        for i, o in enumerate(self.spec["objects"]):
+            seed = int(o["variation"].get("seed", i))
+            o = {**o, "variation": {**o["variation"], "seed": seed + 1000 * k}}
+            if k and (o["variation"].get("pose_jitter_deg") or
+                      o["variation"].get("pose_jitter_mm")):
+                # the brushing turns with the part (texture coordinates are planar in x, y)
+                o["transform"], turn = _jittered(o, seed, k)
+                o["brush_direction_deg"] = o["brush_direction_deg"] + turn
+            objects.append(o)
+        return MeshObjects({**self.spec, "objects": objects})

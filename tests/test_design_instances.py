@@ -372,3 +372,44 @@ def test_design_renders_a_scenes_instances_once_and_judges_on_held_out_ones(tmp_
     r = run_cli("design", "--series", files[0], "--holdout-instances", "2", "--captures",
                 "2", "--out", tmp_path / "bad.json")
     assert r.returncode != 0 and "go with --train-instances" in r.stderr
+
+
+def test_another_part_is_placed_anew_where_its_variation_says_so(tmp_path):
+    """A mesh object with pose_jitter_deg / pose_jitter_mm: another(k) moves it rigidly
+    (every pairwise distance kept, z unchanged) by a rotation about the optical axis and a
+    shift across it, the same for the same k and other for another k; its brushing
+    direction turns by the rotation measured from the vertices (Procrustes, an oracle
+    outside the draw); k = 0, and an object without the keys, stay where they are."""
+    from catadioptric.scenes.objects import MeshObjects, normalise
+    from test_scenes import _plate
+    _plate(tmp_path / "a.ply", -8, -8, 0, 8)
+    _plate(tmp_path / "b.ply", 0, -8, 8, 8)
+    spec = normalise([
+        {"mesh": "a.ply", "label": "left", "material": "aluminium_brushed",
+         "variation": {"seed": 3, "pose_jitter_deg": 5.0, "pose_jitter_mm": 0.5}},
+        {"mesh": "b.ply", "label": "right", "variation": {"seed": 4}}], base=str(tmp_path))
+    part = MeshObjects(spec)
+    v0 = [np.asarray(m.vertices) for m in part.meshes]
+    assert all(np.array_equal(a, np.asarray(m.vertices))
+               for a, m in zip(v0, part.another(0).meshes))
+    one, again, two = part.another(1), part.another(1), part.another(2)
+    v1 = np.asarray(one.meshes[0].vertices)
+    assert np.array_equal(v1, np.asarray(again.meshes[0].vertices))
+    assert not np.allclose(v1, np.asarray(two.meshes[0].vertices))
+    assert np.array_equal(v0[1], np.asarray(one.meshes[1].vertices))  # no jitter keys
+
+    def dists(v):
+        return np.linalg.norm(v[:, None] - v[None], axis=-1)
+    assert np.allclose(dists(v1), dists(v0[0]), atol=1e-9)
+    assert np.allclose(v1[:, 2], v0[0][:, 2], atol=1e-12)
+    a, b = v0[0][:, :2] - v0[0][:, :2].mean(0), v1[:, :2] - v1[:, :2].mean(0)
+    u, _, vt = np.linalg.svd(a.T @ b)
+    r = (u @ vt).T
+    turn = math.degrees(math.atan2(r[1, 0], r[0, 0]))
+    assert 0 < abs(turn) < 30 and np.linalg.norm(v1.mean(0) - v0[0].mean(0)) > 0
+    got = one.spec["objects"][0]["brush_direction_deg"] - part.spec["objects"][0][
+        "brush_direction_deg"]
+    assert got == pytest.approx(turn, abs=1e-6)
+    with pytest.raises(ValueError, match="pose_jitter_deg"):
+        normalise([{"mesh": "a.ply", "label": "l", "variation": {"pose_jitter_deg": 90}},
+                   {"mesh": "b.ply", "label": "r"}], base=str(tmp_path))
