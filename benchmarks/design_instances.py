@@ -14,7 +14,8 @@ fitted on the training instances and judged on the held-out ones
 device* on each held-out instance (one render per pattern at the samples of the scene's
 ± patterns, ``optical_spp`` and ``optical_emitter_samples``)
 and captured once with the capture noise, k-means and the linear classifier fitted on the
-training instances' noisy captures. Beside each: the same judged on the held-out
+training instances' noisy captures (and, for the scratched part, the linear classifier
+with the dent's recall floor 0.9: :data:`RECALL_FLOOR`). Beside each: the same judged on the held-out
 instances' G·p (image space), whose difference from the rendered route is the optical
 check's. Writes ``OUT/design_instances.json`` and prints the README's table.
 """
@@ -52,6 +53,9 @@ VARIANTS = {
                                         True),
 }
 HELD_OUT = (101, 102)
+#: scene → (class, floor): the recall floor of the linear classifier reported beside the
+#: others (``linear_floor``: the rare defect's miss rate bounded on the training pixels)
+RECALL_FLOOR = {"scratched_part": ("dent", 0.9)}
 
 
 def scene_setup(name: str, res: int):
@@ -152,6 +156,8 @@ def main(argv=None) -> int:
               np.concatenate([d["u"] for d in held]))
         r_ref = float(np.percentile(u, 99))
         rendered = rendered_captures(setup, settings, HELD_OUT, settings.seed + 500)
+        floor = RECALL_FLOOR.get(name)
+        floor = None if floor is None else (list(setup.classes).index(floor[0]), floor[1])
         res = {}
         for k in (int(v) for v in a.captures.split(",")):
             for vname in a.variants.split(";"):
@@ -160,7 +166,7 @@ def main(argv=None) -> int:
                 kw = dict(captures=k, sensor=sensor, budget=60.0, r_ref=r_ref,
                           projector=PROJECTOR, seed=a.seed,
                           groups=groups[sel] if every and options is not None else None,
-                          design_options=options)
+                          design_options=options, recall_floor=floor)
                 t1 = time.perf_counter()
                 r = holdout_accuracy(X[sel], y[sel], u[sel], hX, method,
                                      captured_held=rendered, **kw)
@@ -187,8 +193,9 @@ def main(argv=None) -> int:
 def table(result) -> str:
     lines = ["| scene | k | variant | k-means (device) | linear (device) | k-means (G·p) | "
              "recall per class, k-means (device) | recall per class, linear (device) | "
-             "recall per class, linear balanced (device) |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "recall per class, linear balanced (device) | recall per class, linear with the "
+             "recall floor (device) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for name, sc in result["scenes"].items():
         cls = sc["classes"]
         for k, by_v in sc["results"].items():
@@ -204,7 +211,9 @@ def table(result) -> str:
                     f"{out['image_space']['kmeans']['accuracy']:.3f} | "
                     f"{rec(d['kmeans']['recall'])} | {rec(d['linear']['recall'])} | "
                     + (f"{rec(d['linear_balanced']['recall'])} |"
-                       if "linear_balanced" in d else "— |"))
+                       if "linear_balanced" in d else "— |")
+                    + (f" {rec(d['linear_floor']['recall'])} |"
+                       if "linear_floor" in d else " — |"))
     return "\n".join(lines)
 
 

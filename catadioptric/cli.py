@@ -320,6 +320,11 @@ def build_parser() -> argparse.ArgumentParser:
                          "(no class — a rare defect — traded for the others); or the "
                          "directions of a class-balanced linear classifier of the basis "
                          "images, as ± pairs (--signed, 2(c − 1) captures at most)")
+    dg.add_argument("--recall-floor", default=None, metavar="CLASS=F",
+                    help="the recorded linear classifier finds at least this share F of "
+                         "class CLASS's training pixels (its logit raised: a bound on the "
+                         "miss rate, paid in false alarms); reported on the held-out "
+                         "instances as linear_floor")
     dg.add_argument("--relative-error", type=_finite(0, hi=0.99), default=0.0,
                     help="an error of every capture that is not the camera's, relative to "
                          "its radiance (projector drift and flicker, the model's error): "

@@ -32,7 +32,7 @@ from catadioptric.simulator.capture.camera import ProjectorModel
 from catadioptric.simulator.errors import InputError
 
 from .design import NoiseAwareFDA, PatternDesign, pm_plan, shown
-from .evaluation import KMeansClassifier, _linear_classifier
+from .evaluation import KMeansClassifier, _linear_classifier, with_recall_floor
 from .linear import FDA, PCA
 from .selection import ForwardSelection
 
@@ -159,7 +159,8 @@ def budget_accuracy(X, y, u, method: str, *, captures: int, sensor: Sensor, budg
 def holdout_accuracy(X, y, u, held, method: str, *, captures: int, sensor: Sensor,
                      budget: float, r_ref: float, projector=None, seed: int = 0,
                      groups=None, design_options: dict | None = None,
-                     captured_held=None, relative: float = 0.0) -> dict:
+                     captured_held=None, relative: float = 0.0,
+                     recall_floor: tuple | None = None) -> dict:
     """``method``'s accuracy on instances it never saw: the plan fitted on every row of
     (X, y) (its instances ``groups``), one noisy capture of every pattern of the training
     rows and of the held-out ones ``held`` = (X_h, y_h, u_h) at the budget, k-means and
@@ -172,7 +173,10 @@ def holdout_accuracy(X, y, u, held, method: str, *, captures: int, sensor: Senso
     plan (``patterns``, ``combination``); with ``captured_held``, also ``image_space``: the
     same plan and classifiers judged on X_h·P (another draw of the noise). ``relative``:
     the captures' error that is not the camera's (:func:`captured_features`; not added to
-    rendered captures, which bring their own)."""
+    rendered captures, which bring their own). ``recall_floor`` = (label, floor): also
+    ``linear_floor``, the linear classifier with that class's logit raised until the
+    training pixels' recall of it is at least the floor
+    (:func:`~.evaluation.with_recall_floor`)."""
     X, y, u = np.asarray(X, float), np.asarray(y), np.asarray(u, float)
     Xh, yh, uh = (np.asarray(held[0], float), np.asarray(held[1]), np.asarray(held[2], float))
     if Xh.shape[1] != X.shape[1]:
@@ -193,6 +197,9 @@ def holdout_accuracy(X, y, u, held, method: str, *, captures: int, sensor: Senso
     fitted = [(name, clf.fit(F, y)) for name, clf in (
         ("kmeans", KMeansClassifier(classes.size, seed=seed)), ("linear", _linear_classifier(seed)),
         ("linear_balanced", _linear_classifier(seed, "balanced")))]
+    if recall_floor is not None:
+        fitted.append(("linear_floor", with_recall_floor(
+            _linear_classifier(seed).fit(F, y), F, y, *recall_floor)[0]))
 
     def judged(Fh):
         out = {"captures": 1 if P is None else int(P.shape[1]), "pixels": int(yh.size)}

@@ -124,6 +124,36 @@ def _linear_classifier(seed: int, class_weight: str | None = None):
         max_iter=2000, random_state=seed, class_weight=class_weight))
 
 
+def with_recall_floor(clf, F, y, label, floor: float):
+    """The fitted linear classifier ``clf`` (:func:`_linear_classifier`) with the logit of
+    class ``label`` raised just enough that at least ``floor`` of that class's rows of F are
+    assigned to it — a Neyman–Pearson operating point: the class's miss rate bounded on the
+    training pixels, paid for in false alarms on the others (never lowered: a floor already
+    met leaves the classifier as it is). Returns (clf, the shift of the logit)."""
+    if not 0 < floor < 1:
+        raise InputError(f"a recall floor must lie in (0, 1), got {floor!r}")
+    y = np.asarray(y)
+    scaler, logreg = clf.steps[0][1], clf.steps[1][1]
+    classes = list(logreg.classes_)
+    if label not in classes:
+        raise InputError(f"the recall floor's class {label!r} is not among {classes}")
+    c = classes.index(label)
+    rows = np.asarray(F, float)[y == label]
+    if rows.shape[0] == 0:
+        raise InputError(f"no training pixels of class {label!r} for its recall floor")
+    d = logreg.decision_function(scaler.transform(rows))
+    if d.ndim == 1:  # two classes: one logit, of classes[1] against classes[0]
+        d = np.stack([np.zeros_like(d), d], 1)
+    margin = np.max(np.delete(d, c, axis=1), axis=1) - d[:, c]
+    shift = max(0.0, float(np.quantile(margin, floor, method="higher")) + 1e-9)
+    if logreg.intercept_.size == 1:
+        logreg.intercept_ = logreg.intercept_ + (shift if c == 1 else -shift)
+    else:
+        logreg.intercept_ = logreg.intercept_.copy()
+        logreg.intercept_[c] += shift
+    return clf, shift
+
+
 def cross_validated_predictions(X: np.ndarray, y: np.ndarray,
                                 features: Callable[[np.ndarray, np.ndarray], Callable],
                                 *, n_splits: int = 10, seed: int = 0,
@@ -256,15 +286,17 @@ def feature_sides(Z, y, *, classes=None) -> list[dict]:
 # the classifier a design or fit records, and applies again to another capture
 # ---------------------------------------------------------------------------------------
 def record_classifiers(F, y, *, classes=None, seed: int = 0,
-                       class_weight: str | None = None) -> dict:
+                       class_weight: str | None = None,
+                       recall_floor: tuple | None = None) -> dict:
     """The two classifiers of this module fitted on features F (n × l) of labelled pixels,
     as plain values that :func:`recorded_predict` applies to another capture without
     refitting (what an inspection line does): ``kmeans`` (k = classes: the centres in the
     features' own coordinates and the class of each, matched by the Hungarian algorithm on
     these pixels) and ``linear`` (standardisation, then multinomial logistic regression:
     mean, scale, coefficients, intercepts; ``class_weight`` ``"balanced"``: fitted with
-    every class weighing the same, for a rare defect). Labels are recorded as class names
-    where ``classes`` (label → name) is given."""
+    every class weighing the same, for a rare defect; ``recall_floor`` = (label, floor):
+    that class's logit raised to the floor on these pixels, :func:`with_recall_floor`).
+    Labels are recorded as class names where ``classes`` (label → name) is given."""
     F = np.asarray(F, dtype=np.float64)
     y = np.asarray(y)
     labels = np.unique(y)
@@ -272,6 +304,9 @@ def record_classifiers(F, y, *, classes=None, seed: int = 0,
     centre_labels = [int(km.classes_[c]) if c < km.classes_.size else -1
                      for c in km.mapping_]
     lin = _linear_classifier(seed, class_weight).fit(F, y)
+    shift = None
+    if recall_floor is not None:
+        lin, shift = with_recall_floor(lin, F, y, *recall_floor)
     scaler, logreg = lin.steps[0][1], lin.steps[1][1]
 
     def name(label):
@@ -283,7 +318,10 @@ def record_classifiers(F, y, *, classes=None, seed: int = 0,
             "linear": {"mean": scaler.mean_.tolist(), "scale": scaler.scale_.tolist(),
                        "coef": logreg.coef_.tolist(), "intercept": logreg.intercept_.tolist(),
                        "labels": [int(c) for c in logreg.classes_],
-                       "class_weight": class_weight or "none"}}
+                       "class_weight": class_weight or "none",
+                       "recall_floor": None if recall_floor is None else {
+                           "label": int(recall_floor[0]), "floor": float(recall_floor[1]),
+                           "logit_shift": shift}}}
 
 
 def recorded_predict(record: dict, F, classifier: str) -> np.ndarray:

@@ -221,7 +221,7 @@ def test_design_command_across_instances_with_a_holdout(tmp_path):
     w = tmp_path / "w.json"
     r = run_cli("design", "--series", paths[0], paths[1], "--holdout", paths[2],
                 "--captures", "2", "--signed", "--folds", "3", "--instances", "worst",
-                "--relative-error", "0.02", "--out", w)
+                "--relative-error", "0.02", "--recall-floor", "right=0.97", "--out", w)
     assert r.returncode == 0, r.stderr
     assert "held-out instances" in r.stderr
     d = json.loads(w.read_text())
@@ -239,6 +239,12 @@ def test_design_command_across_instances_with_a_holdout(tmp_path):
             assert 0 <= res[clf]["accuracy"] <= 1 and res[clf]["se"] >= 0
             assert set(res[clf]["recall"]) == set(d["classes"]), (meth, res)
     assert ho["design_signed"]["kmeans"]["accuracy"] > 0.9
+    floor = d["classifier"]["linear"]["recall_floor"]
+    assert floor["floor"] == 0.97 and floor["label"] == d["classes"].index("right")
+    assert set(ho["design_signed"]["linear_floor"]["recall"]) == set(d["classes"])
+    r = run_cli("design", "--series", paths[0], "--captures", "2", "--recall-floor",
+                "dent=0.9", "--out", tmp_path / "bad.json")
+    assert r.returncode != 0 and "no class 'dent'" in r.stderr
     other = tmp_path / "other.exr"
     r = run_cli("render", "--patterns", "basis:8", "--spp", "4", "--out", other, *common)
     assert r.returncode == 0, r.stderr
@@ -413,3 +419,32 @@ def test_another_part_is_placed_anew_where_its_variation_says_so(tmp_path):
     with pytest.raises(ValueError, match="pose_jitter_deg"):
         normalise([{"mesh": "a.ply", "label": "l", "variation": {"pose_jitter_deg": 90}},
                    {"mesh": "b.ply", "label": "r"}], base=str(tmp_path))
+
+
+def test_the_recall_floor_is_honoured():
+    """with_recall_floor on the rare-defect data: the dent (2 %), which the plain linear
+    classifier of a worst-pair design finds in 13 % of fresh pixels, is found in at least
+    the floor's 90 % of the training pixels (exactly: the quantile) and of fresh ones within
+    3 binomial SE of it, paid for in the good part's recall; a floor already met changes
+    nothing; a floor outside (0, 1) or an unknown class is refused."""
+    from catadioptric.features.evaluation import _linear_classifier, with_recall_floor
+    X, y = _rare_defect()
+    Xt, yt = _rare_defect(seed=1)
+    d = design(X, y, captures=2, signed=True, noise=CaptureNoise(shot=1e-4, read=1e-7),
+               restarts=2, objective="worst_pair")
+    W = d["patterns"] @ d["combination"]
+    F, Ft = X @ W, Xt @ W
+    plain = _linear_classifier(0).fit(F, y)
+    assert np.mean(plain.predict(Ft)[yt == 2] == 2) < 0.5
+    clf, shift = with_recall_floor(_linear_classifier(0).fit(F, y), F, y, 2, 0.9)
+    assert shift > 0
+    assert np.mean(clf.predict(F)[y == 2] == 2) >= 0.9
+    n = int(np.sum(yt == 2))
+    assert np.mean(clf.predict(Ft)[yt == 2] == 2) >= 0.9 - 3 * math.sqrt(0.9 * 0.1 / n)
+    assert np.mean(clf.predict(Ft)[yt == 0] == 0) < np.mean(plain.predict(Ft)[yt == 0] == 0)
+    same, none = with_recall_floor(_linear_classifier(0).fit(F, y), F, y, 0, 0.5)
+    assert none == 0.0 and np.array_equal(same.predict(Ft), plain.predict(Ft))
+    with pytest.raises(InputError, match="recall floor must lie"):
+        with_recall_floor(plain, F, y, 2, 1.0)
+    with pytest.raises(InputError, match="not among"):
+        with_recall_floor(plain, F, y, 7, 0.9)

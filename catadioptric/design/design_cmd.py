@@ -79,6 +79,27 @@ def design_camera(args):
     return capture_camera(args)
 
 
+def recall_floor_of(spec, classes, y):
+    """``--recall-floor CLASS=F`` → (label, F), CLASS a class name (or label) of the
+    series; None without it."""
+    if spec is None:
+        return None
+    name, sep, value = str(spec).partition("=")
+    try:
+        floor = float(value)
+    except ValueError:
+        floor = float("nan")
+    if not sep or not 0 < floor < 1:
+        raise InputError(f"--recall-floor {spec}: expected CLASS=F with 0 < F < 1")
+    names = [str(c) for c in (classes or [])]
+    if name in names:
+        return names.index(name), floor
+    if name.lstrip("-").isdigit() and int(name) in set(np.unique(y).tolist()):
+        return int(name), floor
+    raise InputError(f"--recall-floor {spec}: no class {name!r} (the series' classes: "
+                     f"{names or sorted(set(np.unique(y).tolist()))})")
+
+
 def say_to(args):
     return (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr,
                                                                   flush=True))
@@ -163,6 +184,7 @@ def cmd_design(args) -> int:
             raise InputError(f"--holdout {args.holdout[0]}: its classes differ from "
                              f"--series {args.series[0]}'s")
     check_design_args(args, X.shape[1])
+    floor = recall_floor_of(args.recall_floor, meta.get("classes"), y)
     options = {"objective": args.objective, "relative_error": args.relative_error}
     if several:
         options.update(instances=args.instances, instance_weight=args.instance_weight)
@@ -182,7 +204,8 @@ def cmd_design(args) -> int:
                                budget=args.budget, r_ref=r_ref, projector=projector,
                                seed=args.seed, classes=meta.get("classes"),
                                sources={"sensor": cam_source, "projector": projector_source},
-                               groups=groups if several else None, design_options=options)
+                               groups=groups if several else None, design_options=options,
+                               recall_floor=floor)
     check_no_dark(est)
     info["relative_error"] = args.relative_error  # the error designed for (the check's too)
     names, classes = info["names"], info["classes"]
@@ -212,7 +235,8 @@ def cmd_design(args) -> int:
     if held is not None:
         holdout = holdout_evaluation(X, y, groups if several else None, held, args,
                                      sensor=sensor, r_ref=r_ref, projector=projector,
-                                     options=options, classes=classes, say=say)
+                                     options=options, classes=classes, say=say,
+                                     recall_floor=floor)
     optical = None
     if check:
         say("the optical check: the designed captures rendered through the device …")
@@ -333,7 +357,7 @@ def optical_check_of(path: str, meta: dict, info: dict, *, evaluation, seed: int
 
 
 def holdout_evaluation(X, y, groups, held, args, *, sensor, r_ref, projector, options,
-                       classes, say) -> dict:
+                       classes, say, recall_floor=None) -> dict:
     """Every method fitted on the design's instances and judged on the held-out ones
     (:func:`catadioptric.features.budget.holdout_accuracy`): k-means and the linear
     classifier, accuracy ± SE and recall per class."""
@@ -356,11 +380,13 @@ def holdout_evaluation(X, y, groups, held, args, *, sensor, r_ref, projector, op
                              captures=args.captures, sensor=sensor, budget=args.budget,
                              r_ref=r_ref, projector=projector, seed=args.seed,
                              groups=groups, relative=args.relative_error,
+                             recall_floor=recall_floor,
                              design_options=options if meth.startswith("design") else None)
         r.pop("patterns", None)
         r.pop("combination", None)
-        for c in ("kmeans", "linear", "linear_balanced"):
-            r[c]["recall"] = named_recall(r[c]["recall"], classes)
+        for c in ("kmeans", "linear", "linear_balanced", "linear_floor"):
+            if c in r:
+                r[c]["recall"] = named_recall(r[c]["recall"], classes)
         out["methods"][meth] = r
     return out
 
@@ -371,14 +397,18 @@ def holdout_table(holdout: dict, classes) -> str:
     for meth, r in holdout["methods"].items():
         rec = r["kmeans"]["recall"]
         bal = r["linear_balanced"]["recall"]
+        floor = r.get("linear_floor", {}).get("recall")
         rows.append([meth, str(r["captures"]),
                      f"{r['kmeans']['accuracy']:.3f} ± {r['kmeans']['se']:.3f}",
                      f"{r['linear']['accuracy']:.3f} ± {r['linear']['se']:.3f}",
                      " / ".join(f"{v:.2f}" for v in rec.values()),
-                     " / ".join(f"{v:.2f}" for v in bal.values())])
+                     " / ".join(f"{v:.2f}" for v in bal.values())]
+                    + ([" / ".join(f"{v:.2f}" for v in floor.values())] if floor else []))
+    extra = ["recall (linear, recall floor)"] if any(
+        "linear_floor" in r for r in holdout["methods"].values()) else []
     return table(["method", "captures", "k-means", "linear",
                   "recall (k-means): " + " / ".join(names),
-                  "recall (linear, balanced)"], rows,
+                  "recall (linear, balanced)"] + extra, rows,
                  f"on {holdout['pixels']} pixels of held-out instances the design never saw")
 
 

@@ -86,17 +86,20 @@ def series_features(X, info: dict, basis, *, seed: int, overrides: dict | None =
 
 
 def recorded_classifier(X, y, info: dict, basis, *, classes, seed: int,
-                        class_weight: str | None = None) -> dict:
+                        class_weight: str | None = None,
+                        recall_floor: tuple | None = None) -> dict:
     """The classifiers an inspection line deploys with the weights ``info``, fitted on the
     pixels X (n × m) of the series they were made on, captured once with their capture
     model (:func:`series_features`, noise ``seed``;
     :func:`catadioptric.features.evaluation.record_classifiers`), and their accuracy
     there (``training``): what ``inspect --series`` of the same series and seed gives.
-    ``class_weight``: the linear classifier's (``"balanced"``: for a rare class)."""
+    ``class_weight``: the linear classifier's (``"balanced"``: for a rare class);
+    ``recall_floor`` = (label, floor): its logit of that class raised to the floor."""
     from catadioptric.features.evaluation import (CLASSIFIERS, accuracy_report,
                                                   record_classifiers, recorded_predict)
     F, _ = series_features(X, info, basis, seed=seed)
-    rec = record_classifiers(F, y, classes=classes, seed=seed, class_weight=class_weight)
+    rec = record_classifiers(F, y, classes=classes, seed=seed, class_weight=class_weight,
+                             recall_floor=recall_floor)
     pred = {c: recorded_predict(rec, F, c) for c in CLASSIFIERS}
     rec["training"] = {**accuracy_report(y, pred, classes=classes), "noise_seed": seed,
                        "is": "the recorded classifiers on the pixels they were fitted on, "
@@ -108,7 +111,8 @@ def recorded_classifier(X, y, info: dict, basis, *, classes, seed: int,
 def design_weights(X, y, basis, *, captures: int, sensor, budget: float, r_ref: float,
                    projector, seed: int, classes, sources: dict, signed: bool = False,
                    class_weight: str = "size", r_ref_is: str | None = None,
-                   groups=None, design_options: dict | None = None):
+                   groups=None, design_options: dict | None = None,
+                   recall_floor: tuple | None = None):
     """Patterns designed for the pixels X (n × m) of a basis series at the budget
     (:class:`catadioptric.features.design.PatternDesign`) and the weights file's content:
     one row per capture (what the projector shows, projected as it is: ``scale_rows``
@@ -137,7 +141,8 @@ def design_weights(X, y, basis, *, captures: int, sensor, budget: float, r_ref: 
         rare = (class_weight == "balanced"
                 or (design_options or {}).get("objective", "fisher") != "fisher")
         info["classifier"] = recorded_classifier(X, y, info, basis, classes=classes, seed=seed,
-                                                 class_weight="balanced" if rare else None)
+                                                 class_weight="balanced" if rare else None,
+                                                 recall_floor=recall_floor)
     return est, info
 
 
