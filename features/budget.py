@@ -107,6 +107,14 @@ def _relative(c, relative: float, rng):
     return c if not relative else c * (1.0 + relative * rng.standard_normal(c.shape))
 
 
+def _classifiers(k: int, seed: int):
+    """(name, unfitted classifier) of every classifier a budget evaluation reports:
+    k-means (the paper's protocol), the linear classifier and the linear classifier with
+    every class weighing the same."""
+    return [("kmeans", KMeansClassifier(k, seed=seed)), ("linear", _linear_classifier(seed)),
+            ("linear_balanced", _linear_classifier(seed, "balanced"))]
+
+
 def budget_accuracy(X, y, u, method: str, *, captures: int, sensor: Sensor, budget: float,
                     r_ref: float, projector=None, n_splits: int = 10, seed: int = 0,
                     groups=None, design_options: dict | None = None,
@@ -126,8 +134,7 @@ def budget_accuracy(X, y, u, method: str, *, captures: int, sensor: Sensor, budg
         raise InputError(f"{n_splits}-fold cross-validation needs at least {n_splits} pixels "
                          f"in every class; the smallest has {counts.min()}")
     rng = np.random.default_rng(seed)
-    pred = {"kmeans": np.empty_like(y), "linear": np.empty_like(y),
-            "linear_balanced": np.empty_like(y)}
+    pred = {name: np.empty_like(y) for name, _ in _classifiers(classes.size, seed)}
     used = 1
     folds = StratifiedKFold(n_splits=n_splits, shuffle=True, random_state=seed)
     for train, test in folds.split(X, y):
@@ -139,12 +146,8 @@ def budget_accuracy(X, y, u, method: str, *, captures: int, sensor: Sensor, budg
         used = 1 if P is None else P.shape[1]
         F = captured_features(X, u, P, M, sensor=sensor, budget=budget, r_ref=r_ref, rng=rng,
                               projector=projector, relative=relative)
-        km = KMeansClassifier(classes.size, seed=seed).fit(F[train], y[train])
-        pred["kmeans"][test] = km.predict(F[test])
-        lin = _linear_classifier(seed).fit(F[train], y[train])
-        pred["linear"][test] = lin.predict(F[test])
-        bal = _linear_classifier(seed, "balanced").fit(F[train], y[train])
-        pred["linear_balanced"][test] = bal.predict(F[test])
+        for name, clf in _classifiers(classes.size, seed):
+            pred[name][test] = clf.fit(F[train], y[train]).predict(F[test])
     return {"kmeans": float(np.mean(pred["kmeans"] == y)),
             "linear": float(np.mean(pred["linear"] == y)),
             "recall": {int(c): float(np.mean(pred["kmeans"][y == c] == c)) for c in classes},
@@ -194,9 +197,7 @@ def holdout_accuracy(X, y, u, held, method: str, *, captures: int, sensor: Senso
     kw = dict(sensor=sensor, budget=budget, r_ref=r_ref, rng=rng, projector=projector,
               relative=relative)
     F = captured_features(X, u, P, M, **kw)
-    fitted = [(name, clf.fit(F, y)) for name, clf in (
-        ("kmeans", KMeansClassifier(classes.size, seed=seed)), ("linear", _linear_classifier(seed)),
-        ("linear_balanced", _linear_classifier(seed, "balanced")))]
+    fitted = [(name, clf.fit(F, y)) for name, clf in _classifiers(classes.size, seed)]
     if recall_floor is not None:
         fitted.append(("linear_floor", with_recall_floor(
             _linear_classifier(seed).fit(F, y), F, y, *recall_floor)[0]))

@@ -464,8 +464,8 @@ def design(X, y, *, captures: int, noise: CaptureNoise, signed: bool = False,
     terms, how = criterion_terms(X, y, groups, class_weight=class_weight,
                                  instances=instances, objective=objective,
                                  instance_weight=instance_weight)
-    sw, sb, g = _effective_scatter(X, y, groups, class_weight, instances, objective,
-                                   instance_weight)
+    sw, sb, g, moment = _effective_scatter(X, y, groups, class_weight, instances,
+                                           objective, instance_weight)
     M = combination(captures, signed)
     if captures > X.shape[1] and not signed:
         raise InputError(f"captures ({captures}) must be at most the m = {X.shape[1]} basis "
@@ -528,8 +528,7 @@ def design(X, y, *, captures: int, noise: CaptureNoise, signed: bool = False,
     P = shown(best.reshape(m, k), projector)
     J = aggregate_objective(P, terms, how, M, noise, X, relaxed=False, soft=False)[0]
     return {"patterns": P, "combination": M @ discriminants(
-                P, sw, sb, g, M, noise, np.unique(y).size, X,
-                moment=second_moment(*scatter(X, y, class_weight))),
+                P, sw, sb, g, M, noise, np.unique(y).size, X, moment=moment),
             "objective": J, "starts": results,
             "per_instance": (per_instance(P, terms, how, M, noise, X) if len(terms) > 1
                              else None)}
@@ -560,16 +559,19 @@ def logistic_loadings(X, y, l: int, *, seed: int = 0) -> np.ndarray:
 
 
 def _effective_scatter(X, y, groups, class_weight, instances, objective, instance_weight):
-    """(S_W, S_B, ḡ) whose discriminants combine a design's captures into features
+    """(S_W, S_B, ḡ, R) whose discriminants combine a design's captures into features
     (:func:`discriminants`): the pooled rows' (``nuisance``: S_W,inst + λ·S_I), S_B with
-    every class the same for ``worst_pair`` (no pair weighed by its classes' sizes)."""
+    every class the same for ``worst_pair`` (no pair weighed by its classes' sizes), and
+    the pooled rows' second moment R (:func:`second_moment`). ``groups`` as
+    :func:`criterion_terms` checked them."""
     sw, sb, g = scatter(X, y, class_weight)
+    moment = second_moment(sw, sb, g)
     if objective == "worst_pair":
         sb = scatter(X, y, "balanced")[1]
     if groups is not None and instances == "nuisance":
-        sw_inst, s_i = instance_scatter(X, y, check_instances(y, groups), class_weight)
+        sw_inst, s_i = instance_scatter(X, y, groups, class_weight)
         sw = sw_inst + instance_weight * s_i
-    return sw, sb, g
+    return sw, sb, g, moment
 
 
 #: Rows under each cap, and under all of them, among which the optimiser looks for each

@@ -69,7 +69,6 @@ def budget_study(X, y, uniform, settings, cfg: ReportConfig, classes=None) -> di
     from joblib import Parallel, delayed
 
     from catadioptric.features.budget import PROJECTOR, budget_accuracy
-    from catadioptric.features.design import PatternDesign
     sensor = budget_camera(cfg)
     r_ref = float(np.percentile(uniform, 99))
     tasks = [(k, m) for k in cfg.budget_captures for m in cfg.budget_methods]
@@ -83,16 +82,12 @@ def budget_study(X, y, uniform, settings, cfg: ReportConfig, classes=None) -> di
         out.setdefault(str(k), {})[m] = {**r, "kmeans": round(r["kmeans"], 4),
                                          "linear": round(r["linear"], 4),
                                          "recall": named_recall(r["recall"], classes)}
-    designs = {str(k): PatternDesign(captures=k, full_well=sensor.full_well,
-                                     read_noise=sensor.read_noise, adc_bits=sensor.adc_bits,
-                                     budget=cfg.budget_t_fw, r_ref=r_ref,
-                                     projector=PROJECTOR, seed=settings.seed).fit(X, y)
+    camera = {"full_well_e": sensor.full_well, "read_noise_e": sensor.read_noise,
+              "adc_bits": sensor.adc_bits, "budget_t_fw": cfg.budget_t_fw, "r_ref": r_ref,
+              "projector_bits": PROJECTOR.bits, "projector_gamma": PROJECTOR.gamma}
+    designs = {str(k): budget_design(camera, k, seed=settings.seed).fit(X, y)
                for k in cfg.budget_captures}
-    return {"accuracy": out, "camera": {"full_well_e": sensor.full_well,
-                                        "read_noise_e": sensor.read_noise, "adc_bits": 12,
-                                        "budget_t_fw": cfg.budget_t_fw, "r_ref": r_ref,
-                                        "projector_bits": PROJECTOR.bits,
-                                        "projector_gamma": PROJECTOR.gamma},
+    return {"accuracy": out, "camera": camera,
             "designs": {k: {"patterns": d.patterns_.T.tolist(),
                             "combination": d.combination_.tolist(),
                             "objective": d.objective_} for k, d in designs.items()},
@@ -103,6 +98,18 @@ def budget_study(X, y, uniform, settings, cfg: ReportConfig, classes=None) -> di
                          f"patterns shown by a {PROJECTOR.bits}-bit projector linearised for "
                          f"γ {PROJECTOR.gamma:g}); "
                          "k-means, and a linear classifier beside it")}
+
+
+def budget_design(camera: dict, captures: int, *, seed: int, **options):
+    """The :class:`~catadioptric.features.design.PatternDesign` of ``captures`` captures at
+    the budget study's ``camera`` (its record: full well, read noise, ADC bits, budget,
+    R_ref) and projector; ``options``: the design's own (``instances``, …)."""
+    from catadioptric.features.budget import PROJECTOR
+    from catadioptric.features.design import PatternDesign
+    return PatternDesign(captures=captures, full_well=camera["full_well_e"],
+                         read_noise=camera["read_noise_e"], adc_bits=camera["adc_bits"],
+                         budget=camera["budget_t_fw"], r_ref=camera["r_ref"],
+                         projector=PROJECTOR, seed=seed, **options)
 
 
 def levels(l_max):
@@ -251,18 +258,13 @@ def _design_across(setup, X, y, s, cfg: ReportConfig, camera: dict, log):
     """(P, combination) of the 2-capture design across two instances: the first object
     (X, y) and a third one rendered here (``another(2)``, the second object's samples),
     ``instances = "nuisance"``, at the budget study's camera."""
-    from catadioptric.features.budget import PROJECTOR
-    from catadioptric.features.design import PatternDesign
     third = setup.obj.another(2)
     setup3 = build_setup(setup.cfg, rung=setup.rung, obj=third)
     log("  rendering a third object for the design across instances …")
     G3 = Renderers(setup3, s).series(s.seed + 300, cfg.second_spp).render_basis()
     X3, y3 = G3.reshape(G3.shape[0], -1).T[setup3.mask], setup3.y
     groups = np.concatenate([np.zeros(y.size, int), np.ones(y3.size, int)])
-    d = PatternDesign(captures=2, full_well=camera["full_well_e"],
-                      read_noise=camera["read_noise_e"], adc_bits=camera["adc_bits"],
-                      budget=camera["budget_t_fw"], r_ref=camera["r_ref"],
-                      projector=PROJECTOR, seed=s.seed, instances="nuisance").fit(
+    d = budget_design(camera, 2, seed=s.seed, instances="nuisance").fit(
         np.vstack([X, X3]), np.concatenate([y, y3]), groups)
     return d.patterns_, d.combination_
 

@@ -41,17 +41,18 @@ def read_basis_series(path: str):
     return X, y, meta
 
 
-def read_instances(paths, flag: str = "--series"):
+def read_instances(paths, flag: str = "--series", like: tuple | None = None):
     """(X, y, groups, meta, records) of one or several labelled basis series of the same
     basis and classes (instances of the part): their scored pixels stacked, the index of
     the series of every row, the first series' metadata and each file's provenance (path,
-    SHA-256, pixels)."""
+    SHA-256, pixels). ``like`` = (path, metadata): every series must also match that one's
+    basis and classes (held-out series against the design's)."""
     from catadioptric.pipeline.captured import _sha256
     parts = []
     for p in paths:
         X, y, meta = read_basis_series(p)
-        if parts:
-            first, meta0 = paths[0], parts[0][2]
+        if parts or like is not None:
+            first, meta0 = like if like is not None else (paths[0], parts[0][2])
             if meta["patterns"]["basis"] != meta0["patterns"]["basis"]:
                 raise InputError(f"{flag} {p}: rendered with another basis than {first}")
             if meta.get("classes") != meta0.get("classes"):
@@ -171,18 +172,13 @@ def cmd_design(args) -> int:
     sensor = Sensor(**cam)
     # the frames a capture needs depend on the budget alone (R_ref cancels): checked now
     CaptureNoise.at_budget(sensor, budget=args.budget, captures=args.captures, r_ref=1.0)
-    args.series, args.holdout = design_inputs(args, out, say=say_to(args))
+    say = say_to(args)
+    args.series, args.holdout = design_inputs(args, out, say=say)
     X, y, groups, meta, instances = read_instances(args.series)
     several = len(instances) > 1
     held = None
     if args.holdout:
-        held = read_instances(args.holdout, "--holdout")
-        if held[3]["patterns"]["basis"] != meta["patterns"]["basis"]:
-            raise InputError(f"--holdout {args.holdout[0]}: rendered with another basis "
-                             f"than --series {args.series[0]}")
-        if held[3].get("classes") != meta.get("classes"):
-            raise InputError(f"--holdout {args.holdout[0]}: its classes differ from "
-                             f"--series {args.series[0]}'s")
+        held = read_instances(args.holdout, "--holdout", like=(args.series[0], meta))
     check_design_args(args, X.shape[1])
     floor = recall_floor_of(args.recall_floor, meta.get("classes"), y)
     options = {"objective": args.objective, "relative_error": args.relative_error}
@@ -192,8 +188,6 @@ def cmd_design(args) -> int:
     r_ref = reference_radiance(X)
     if not r_ref > 0:
         raise InputError(f"--series {args.series}: no light in the scored pixels")
-    say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr,
-                                                                  flush=True))
     say(f"designing {args.captures} capture(s) for a camera of full well "
         f"{cam['full_well']:g} e⁻, read noise {cam['read_noise']:g} e⁻, {cam['adc_bits']}-bit "
         f"ADC ({cam_source}), a {projector.bits}-bit projector (γ {projector.gamma:g}, "
