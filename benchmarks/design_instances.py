@@ -2,7 +2,9 @@
 never saw, through the device: ``python -m benchmarks.design_instances --out out/bench``.
 
 For each scene (``--scenes``: the brushed part, the PCB, the scratched part of
-``scenes/suite/``) on the rung ``auto`` picks, at ``--res`` (48²): the basis series (one
+``scenes/suite/``; or ``brushed_aluminium+spread,pcb+spread``: the brushed part and the PCB
+with a spread of their materials from part to part, :data:`SPREADS`, which ``make bench``
+writes to ``--results design_instances_spread.json``) on the rung ``auto`` picks, at ``--res`` (48²): the basis series (one
 pass, the scene file's series_spp) and the uniform image of ``--train`` instances (the
 scene's object and ``another(1)`` … : other variation seeds, another part from
 production) and of two held-out ones (``another(101)``, ``another(102)``), each rendered
@@ -29,6 +31,11 @@ import time
 import numpy as np
 
 SCENES = ("brushed_aluminium", "pcb", "scratched_part")
+#: ``<scene>+spread``: the scene with its materials' spread from part to part
+#: (:func:`catadioptric.scenes.materials.part_scales`): each part's mean α (and the PCB
+#: mask's mean albedo) drawn anew; the scene files state none
+SPREADS = {"brushed_aluminium": {"part_alpha_log_std": 0.2},
+           "pcb": {"part_alpha_log_std": 0.2, "part_albedo_rel_std": 0.1}}
 #: name → (method of :mod:`catadioptric.features.budget`, the design's options, whether it
 #: sees every training instance or the first only); ``design/one``: the design of today,
 #: on the first instance alone; ``relative``: designed for an error of the captures that is
@@ -58,13 +65,26 @@ HELD_OUT = (101, 102)
 RECALL_FLOOR = {"scratched_part": ("dent", 0.9)}
 
 
+def with_spread(cfg, spread: dict):
+    """The scene ``cfg`` whose every object (or built-in board) has ``spread`` added to its
+    variation."""
+    import dataclasses
+    if cfg.object["kind"] == "pcb":
+        return cfg.replace_object(**spread)
+    objects = [{**o, "variation": {**o["variation"], **spread}} for o in cfg.object["objects"]]
+    return dataclasses.replace(cfg, object={**cfg.object, "objects": objects})
+
+
 def scene_setup(name: str, res: int):
     from catadioptric.pipeline.request import configure
     from catadioptric.pipeline.rung import resolve_rung
     from catadioptric.pipeline.series import DemoSettings
     from catadioptric.pipeline.setup import build_setup
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    cfg = configure(os.path.join(root, "scenes", "suite", f"{name}.toml"))
+    base, _, spread = name.partition("+")
+    cfg = configure(os.path.join(root, "scenes", "suite", f"{base}.toml"))
+    if spread:
+        cfg = with_spread(cfg, SPREADS[base])
     cfg = cfg.replace(camera={"resolution": res})
     cfg, _ = resolve_rung(cfg, quiet=True)
     return build_setup(cfg), DemoSettings.from_scene(cfg)
@@ -125,6 +145,7 @@ def main(argv=None) -> int:
     ap.add_argument("--captures", default="2,4")
     ap.add_argument("--variants", default=";".join(VARIANTS), help="';'-separated")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--results", default="design_instances.json", help="file name in OUT")
     a = ap.parse_args(argv)
     log = lambda *m: print(*m, file=sys.stderr, flush=True)  # noqa: E731
     from catadioptric.features.budget import PROJECTOR, holdout_accuracy
@@ -135,7 +156,9 @@ def main(argv=None) -> int:
     os.makedirs(os.path.join(a.out, "instances"), exist_ok=True)
     sensor = Sensor(full_well=1e4, read_noise=8.0, adc_bits=12)
     result = {"machine": machine(), "created": time.strftime("%Y-%m-%d"),
-              "command": "python -m benchmarks.design_instances --out out/bench",
+              "command": "python -m benchmarks.design_instances --out out/bench"
+              + ("" if a.scenes == ",".join(SCENES) else f" --scenes {a.scenes} --results "
+                 f"{a.results}"),
               "settings": {**vars(a), "full_well": 1e4, "read_noise": 8.0, "adc_bits": 12,
                            "budget": 60.0, "held_out": list(HELD_OUT),
                            "projector_bits": PROJECTOR.bits,
@@ -156,7 +179,7 @@ def main(argv=None) -> int:
               np.concatenate([d["u"] for d in held]))
         r_ref = float(np.percentile(u, 99))
         rendered = rendered_captures(setup, settings, HELD_OUT, settings.seed + 500)
-        floor = RECALL_FLOOR.get(name)
+        floor = RECALL_FLOOR.get(name.partition("+")[0])
         floor = None if floor is None else (list(setup.classes).index(floor[0]), floor[1])
         res = {}
         for k in (int(v) for v in a.captures.split(",")):
@@ -185,7 +208,7 @@ def main(argv=None) -> int:
                                   "train_pixels": int(y.size), "held_out_pixels":
                                   int(hX[1].size), "results": res,
                                   "seconds": time.perf_counter() - t0}
-        write_json(os.path.join(a.out, "design_instances.json"), result)
+        write_json(os.path.join(a.out, a.results), result)
     print(table(result))
     return 0
 

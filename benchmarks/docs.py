@@ -192,7 +192,13 @@ def light_tracer_events_section(d: dict, source: str) -> list[str]:
 def design_instances_section(d: dict, source: str) -> list[str]:
     """``benchmarks.design_instances``: designs judged on held-out instances."""
     from .design_instances import table
-    return ["## Designs on instances they never saw (`benchmarks.design_instances`)", "",
+    spread = "spread" in source
+    return ["## Designs on instances they never saw (`benchmarks.design_instances`)"
+            + (": materials spread from part to part" if spread else ""), "",
+            *(["Each part's mean α (and the PCB mask's mean albedo) drawn anew "
+               "(`benchmarks.design_instances.SPREADS`, `part_alpha_log_std`, "
+               "`part_albedo_rel_std`), besides its layout and texture seeds.", ""]
+              if spread else []),
             "Each variant fitted on 4 training instances of the scene (or the first alone: "
             "design/one) and judged on 2 held-out ones: its patterns rendered through the "
             "device on them (device) and their G·p (image space); accuracy ± binomial SE "
@@ -204,6 +210,7 @@ def design_instances_section(d: dict, source: str) -> list[str]:
 
 SECTIONS = {"render_rates.json": render_rates_section,
             "design_instances.json": design_instances_section,
+            "design_instances_spread.json": design_instances_section,
             "transport_events.json": transport_events_section,
             "full_transport.json": full_transport_section,
             "light_tracer_events.json": light_tracer_events_section}

@@ -31,6 +31,8 @@ A scene file's ``[gerber]`` table::
     laminate = "laminate"
     [gerber.variation]               # as [[object]] variation
     albedo_rel_std = 0.15; alpha_log_std = 0.3; scale_mm = 0.3; seed = 0
+    part_albedo_rel_std = 0.1; part_alpha_log_std = 0.2  # from board to board (per material;
+                                                          # conductors have no albedo to spread)
 
 Regions (2-D, shapely): board B, copper C, mask openings O, finish layer Φ, silkscreen S.
 Exposed copper E = C ∩ O (C without a mask layer), finish F = E ∩ Φ (none without a finish
@@ -110,8 +112,7 @@ def normalise(spec, *, base: str) -> dict:
             raise InputError(f"[gerber.labels] {region} must be a class name (or \"\")")
     var = spec.get("variation", {})
     if set(var) - set(VARIATION_CHECKS):
-        raise InputError("[gerber.variation] takes albedo_rel_std, alpha_log_std, scale_mm, "
-                         "seed")
+        raise InputError(f"[gerber.variation] takes {', '.join(VARIATION_CHECKS)}")
     ck.check_fields(var, VARIATION_CHECKS, "[gerber.variation]")
     out.update(materials=mats, labels=labels, variation=dict(var))
     present = present_regions(out)
@@ -326,7 +327,8 @@ class GerberBoard:
             out[region] = materials.bsdf(
                 self.spec["materials"][region], albedo_rel_std=var.get("albedo_rel_std"),
                 alpha_log_std=var.get("alpha_log_std"), scale_mm=var.get("scale_mm", 0.3),
-                size_mm=self.size_mm, seed=int(var.get("seed", 0)) * 101 + k)
+                size_mm=self.size_mm, seed=int(var.get("seed", 0)) * 101 + k,
+                **self.spec.get("part", {}).get(region, {}))
         return out
 
     def mitsuba_shapes(self) -> dict:
@@ -347,7 +349,8 @@ class GerberBoard:
                     r: round(float(g.area), 4) for r, g in self.regions.items()},
                 "board_mm": [round(float(v), 4) for v in self.board.bounds],
                 **{k: self.spec[k] for k in NUMBERS}, "materials": self.spec["materials"],
-                "labels": self.spec["labels"]}
+                "labels": self.spec["labels"], "variation": self.spec["variation"],
+                **({"part": self.spec["part"]} if "part" in self.spec else {})}
 
     def export_meshes(self, folder) -> dict:
         from catadioptric.simulator.files.export import write_ply
@@ -360,10 +363,20 @@ class GerberBoard:
         return out
 
     def another(self, k: int = 1) -> "GerberBoard":
-        """The same board with other texture seeds (another board from production)."""
+        """The same board with other texture seeds (another board from production) and,
+        where the variation states a spread from board to board, each material's own mean
+        albedo and α (:func:`materials.part_scales`, one draw per material, recorded as
+        ``part``)."""
         var = {**self.spec["variation"], "seed": int(self.spec["variation"].get("seed", 0))
                + 1000 * k}
-        return GerberBoard({**self.spec, "variation": var})
+        spec = {**self.spec, "variation": var}
+        r, s = (float(self.spec["variation"].get(f"part_{n}", 0.0))
+                for n in ("albedo_rel_std", "alpha_log_std"))
+        if k and (r or s):
+            spec["part"] = {region: materials.part_scales(
+                r, s, seed=0, k=k, stream=materials.stream(self.spec["materials"][region]))
+                for region in self.meshes}
+        return GerberBoard(spec)
 
 
 # ---------------------------------------------------------------------------------------

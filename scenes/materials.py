@@ -17,6 +17,11 @@ exp(s·N₂(x)), N₁, N₂ unit Gaussian random fields of correlation length ``
 (:func:`catadioptric.scenes.noise.gaussian_field`) over the object's texture coordinates. The defaults
 (relative albedo std 0.15, α log-std 0.3) follow the rule ln(α_max/α_min)/4 over the ranges
 the sources span; no published within-class distributions were found.
+
+From part to part (:func:`part_scales`, a scene's ``part_albedo_rel_std`` and
+``part_alpha_log_std``): each part's material has its own mean albedo and α, the nominal
+ones × (1 + r·z₁) and × exp(s·z₂), before the within-part fields above: another batch of
+mask, another finish. No default: a scene states it (0 = every part alike).
 """
 from __future__ import annotations
 
@@ -198,13 +203,17 @@ def _texture(arr):
 
 
 def bsdf(spec, *, albedo=None, albedo_rel_std=None, alpha_log_std=None, scale_mm=0.3,
-         size_mm=20.0, res=256, seed=0) -> dict:
+         size_mm=20.0, res=256, seed=0, albedo_scale=1.0, alpha_scale=1.0) -> dict:
     """A Mitsuba BSDF dict for ``spec`` (library name or inline dict) with within-class
     variation: albedo × (1 + r·N₁), α × exp(s·N₂) over the texture square of side
     ``size_mm`` (the object's planar texture coordinates), ``res`` texels. ``None`` takes
     the library entry's defaults (0 for inline dicts); 0 switches a variation off.
-    ``albedo`` replaces the base albedo (e.g. a paint's colour in gray)."""
+    ``albedo`` replaces the base albedo (e.g. a paint's colour in gray). ``albedo_scale``
+    and ``alpha_scale`` multiply the base albedo and α before that variation: one part's
+    draw of the spread from part to part (:func:`part_scales`)."""
     d, m = lookup(spec)
+    if albedo_scale <= 0 or alpha_scale <= 0:
+        raise InputError("albedo_scale and alpha_scale must be > 0")
     r = (m.albedo_rel_std if m else 0.0) if albedo_rel_std is None else float(albedo_rel_std)
     s = (m.alpha_log_std if m else 0.0) if alpha_log_std is None else float(alpha_log_std)
     if r < 0 or s < 0:
@@ -215,6 +224,10 @@ def bsdf(spec, *, albedo=None, albedo_rel_std=None, alpha_log_std=None, scale_mm
         if not keys:
             raise InputError(f"material {spec!r} has no albedo to set")
         d[keys[0]] = float(albedo)
+    for keys, scale, hi in ((_ALBEDO_KEYS, albedo_scale, 0.95), (_ALPHA_KEYS, alpha_scale, 1.0)):
+        for k in keys if scale != 1.0 else ():
+            if k in d and isinstance(d[k], (int, float)):
+                d[k] = float(np.clip(d[k] * scale, 0.005, hi))
     for k in _ALBEDO_KEYS:
         if k in d and isinstance(d[k], (int, float)) and r > 0:
             n = gaussian_field(res, size_mm, scale_mm, rng)
@@ -235,6 +248,33 @@ def bsdf(spec, *, albedo=None, albedo_rel_std=None, alpha_log_std=None, scale_mm
             d = {"type": "blendbsdf", "weight": _texture((1 / (1 + np.exp(-1.5 * n)))[..., None]),
                  "bsdf_0": lo, "bsdf_1": hi}
     return d
+
+
+def has_albedo(spec) -> bool:
+    """Whether the material's BSDF has a numeric albedo that a spread can scale."""
+    d, _ = lookup(spec)
+    return any(isinstance(d.get(k), (int, float)) for k in _ALBEDO_KEYS)
+
+
+def stream(spec) -> int:
+    """A stable number for a material (name or inline table): the stream of its draws."""
+    import hashlib
+    import json
+    return int(hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:12], 16)
+
+
+def part_scales(albedo_rel_std: float, alpha_log_std: float, *, seed: int, k: int,
+                stream: int = 0) -> dict:
+    """One part's draw of a material's spread from part to part: its albedo × (1 + r·z₁)
+    (clipped to [0.2, 1.8]) and its α × exp(s·z₂), z₁, z₂ standard normal from (seed, k,
+    stream); part k = 0 is the nominal part (both scales 1). r: relative std of the mean
+    albedo between parts [1]; s: std of ln α between parts [1]. Returns ``{"albedo_scale":
+    …, "alpha_scale": …}``, the keywords of :func:`bsdf`."""
+    if k == 0:
+        return {"albedo_scale": 1.0, "alpha_scale": 1.0}
+    z1, z2 = np.random.default_rng([int(seed), int(k), int(stream), 0x5CA1E]).normal(size=2)
+    return {"albedo_scale": float(np.clip(1 + float(albedo_rel_std) * z1, 0.2, 1.8)),
+            "alpha_scale": float(np.exp(float(alpha_log_std) * z2))}
 
 
 def table() -> list[dict]:

@@ -9,7 +9,8 @@ A scene file lists them as ``[[object]]`` entries::
     transform = { translate_mm = [0, 0, 0], rotate_deg = [0, 0, 30], scale = 1.0 }
     material = "aluminium_brushed"  # a library name, or an inline BSDF table
     variation = { albedo_rel_std = 0.1, alpha_log_std = 0.3, scale_mm = 0.3, seed = 1,
-                  pose_jitter_deg = 1.0, pose_jitter_mm = 0.2 }  # from part to part
+                  pose_jitter_deg = 1.0, pose_jitter_mm = 0.2,       # from part to part
+                  part_albedo_rel_std = 0.1, part_alpha_log_std = 0.2 }
     brush_direction_deg = 45      # tangent direction (α_u of anisotropic BSDFs) [deg]
     label = "brushed_45"          # class name; no label = background, not scored
     name = "plate"                # shape id (default object_<i>)
@@ -37,16 +38,19 @@ UNITS = {"mm": 1.0, "um": 1e-3, "cm": 10.0, "m": 1000.0, "in": 25.4}
 KEYS = {"mesh", "units", "transform", "material", "variation", "label", "name", "smooth",
         "brush_direction_deg", "albedo"}
 VARIATION_KEYS = {"albedo_rel_std", "alpha_log_std", "scale_mm", "seed", "pose_jitter_deg",
-                  "pose_jitter_mm"}
+                  "pose_jitter_mm", "part_albedo_rel_std", "part_alpha_log_std"}
 TRANSFORM_KEYS = {"translate_mm", "rotate_deg", "scale", "matrix"}
 #: meshes above this are refused (memory: ≈ 100 bytes per face in trimesh and Mitsuba)
 MAX_FACES = 20_000_000
 MAX_FILE_BYTES = 2 << 30
 
 
-#: Types and ranges of the variation table's keys (also used by [gerber.variation]).
+#: Types and ranges of the variation table's keys (also used by [gerber.variation]):
+#: within a part (albedo_rel_std, alpha_log_std, scale_mm: random fields over it) and
+#: from part to part (part_*: each part's mean albedo and α, :func:`materials.part_scales`).
 VARIATION_CHECKS = {"albedo_rel_std": ck.num(0, 1), "alpha_log_std": ck.num(0, 3),
-                    "scale_mm": ck.num(0, 100, open_lo=True), "seed": ck.seed()}
+                    "scale_mm": ck.num(0, 100, open_lo=True), "seed": ck.seed(),
+                    "part_albedo_rel_std": ck.num(0, 0.5), "part_alpha_log_std": ck.num(0, 1)}
 #: A mesh object's pose from part to part (:meth:`MeshObjects.another`): the standard
 #: deviation of a rotation about the optical axis [deg] and of a shift across it [mm].
 POSE_CHECKS = {"pose_jitter_deg": ck.num(0, 45), "pose_jitter_mm": ck.num(0, 10)}
@@ -121,6 +125,10 @@ def normalise(entries, *, base: str) -> dict:
         if not isinstance(var, dict) or set(var) - VARIATION_KEYS:
             raise _err(i, f"variation must be a table of {sorted(VARIATION_KEYS)}")
         _check(var, {**VARIATION_CHECKS, **POSE_CHECKS}, i, "variation.")
+        if var.get("part_albedo_rel_std") and not materials.has_albedo(
+                e.get("material", "paint_matte")):
+            raise _err(i, f"variation.part_albedo_rel_std: material {e.get('material')!r} has "
+                          "no albedo to spread (a conductor: spread its α instead)")
         label = e.get("label")
         name = e.get("name", f"object_{i}")
         if name in names:
@@ -226,7 +234,8 @@ class MeshObjects:
                 o["material"], albedo=o.get("albedo"),
                 albedo_rel_std=var.get("albedo_rel_std"),
                 alpha_log_std=var.get("alpha_log_std"), scale_mm=var.get("scale_mm", 0.3),
-                size_mm=math.sqrt(2) * self.size_mm, seed=int(var.get("seed", k))))
+                size_mm=math.sqrt(2) * self.size_mm, seed=int(var.get("seed", k)),
+                **o.get("part", {})))
         return out
 
     def mitsuba_shapes(self) -> dict:
@@ -261,11 +270,20 @@ class MeshObjects:
         """The same design with other variation seeds (another part from production) and,
         where an object's variation states it, another pose: rotated about the optical
         axis by N(0, pose_jitter_deg) [deg] and shifted across it by N(0, pose_jitter_mm)
-        [mm] in x and y, drawn from its seed and k (k = 0: the object as given)."""
+        [mm] in x and y, and its own mean albedo and α (``part_albedo_rel_std``,
+        ``part_alpha_log_std``: :func:`materials.part_scales`, recorded as ``part``; one
+        draw per material and part, so that objects of one material, one batch, move
+        together), drawn from its seed and k (k = 0: the object as given)."""
         objects = []
         for i, o in enumerate(self.spec["objects"]):
             seed = int(o["variation"].get("seed", i))
-            o = {**o, "variation": {**o["variation"], "seed": seed + 1000 * k}}
+            var = o["variation"]
+            o = {**o, "variation": {**var, "seed": seed + 1000 * k}}
+            if k and (var.get("part_albedo_rel_std") or var.get("part_alpha_log_std")):
+                o["part"] = materials.part_scales(var.get("part_albedo_rel_std", 0.0),
+                                                  var.get("part_alpha_log_std", 0.0),
+                                                  seed=0, k=k, stream=materials.stream(
+                                                      o["material"]))
             if k and (o["variation"].get("pose_jitter_deg") or
                       o["variation"].get("pose_jitter_mm")):
                 # the brushing turns with the part (texture coordinates are planar in x, y)

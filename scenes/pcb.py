@@ -56,6 +56,7 @@ PCB_CHECKS = {
     "albedo_rel_std": ck.num(0, 1), "alpha_log_std": ck.num(0, 3),
     "normal_tilt_deg": ck.num(0, 45), "noise_scale_mm": ck.num(0, 20, open_lo=True),
     "texture_res": ck.int_in(16, 8192),
+    "part_albedo_rel_std": ck.num(0, 0.5), "part_alpha_log_std": ck.num(0, 1),
 }
 
 
@@ -84,6 +85,9 @@ class PCBParams:
     normal_tilt_deg: float = 2.0
     noise_scale_mm: float = 0.3
     texture_res: int = 512
+    # from board to board (:meth:`PCB.another`): the mask's mean albedo, each finish's α
+    part_albedo_rel_std: float = 0.0
+    part_alpha_log_std: float = 0.0
 
     def __post_init__(self):
         check_fields(dataclasses.asdict(self), PCB_CHECKS, "[pcb]")
@@ -246,9 +250,27 @@ class PCB:
         return {f"pcb_{m}": (p, bsdfs[m]) for m, p in paths.items()}
 
     def another(self, k: int = 1) -> "PCB":
-        """Another board of the same kind: layout and texture seeds moved on by ``k``."""
-        return PCB(dataclasses.replace(self.params, layout_seed=self.params.layout_seed + k,
-                                       texture_seed=self.params.texture_seed + k))
+        """Another board of the same kind: layout and texture seeds moved on by ``k`` and,
+        where ``part_albedo_rel_std`` / ``part_alpha_log_std`` state a spread from board to
+        board, the mask's mean albedo and each material's α drawn for board k
+        (:func:`catadioptric.scenes.materials.part_scales`, one draw per material)."""
+        from .materials import part_scales
+        p = self.params
+        change = dict(layout_seed=p.layout_seed + k, texture_seed=p.texture_seed + k)
+        if k and (p.part_albedo_rel_std or p.part_alpha_log_std):
+            draw = {m: part_scales(p.part_albedo_rel_std, p.part_alpha_log_std, seed=0, k=k,
+                                   stream=i + 1) for i, m in enumerate(LABELS)}
+            a = draw["substrate"]["alpha_scale"]
+            change.update(
+                substrate_albedo=float(np.clip(p.substrate_albedo
+                                               * draw["substrate"]["albedo_scale"], 0.005, 0.95)),
+                substrate_alpha=tuple(float(np.clip(x * a, 0.005, 1.0))
+                                      for x in p.substrate_alpha),
+                silver_alpha=float(np.clip(p.silver_alpha * draw["silver"]["alpha_scale"],
+                                           0.005, 1.0)),
+                gold_alpha=float(np.clip(p.gold_alpha * draw["gold"]["alpha_scale"],
+                                         0.005, 1.0)))
+        return PCB(dataclasses.replace(p, **change))
 
     def pixel_labels(self, points) -> np.ndarray:
         """Label per pixel from (H, W, S, 2) board points of S subsamples each (e.g.

@@ -448,3 +448,62 @@ def test_the_recall_floor_is_honoured():
         with_recall_floor(plain, F, y, 2, 1.0)
     with pytest.raises(InputError, match="not among"):
         with_recall_floor(plain, F, y, 7, 0.9)
+
+
+def test_a_materials_spread_from_part_to_part_has_its_stated_law():
+    """part_scales: part 0 is the nominal part; over 4000 parts ln(α scale) has std s and
+    the albedo scale std r (χ² bounds at 4000 draws: ± 5 %); a material's draw is one per
+    part, shared by the objects of that material, other for another material; the BSDF
+    handed to Mitsuba carries the nominal values times the drawn scales."""
+    from catadioptric.scenes import materials
+    assert materials.part_scales(0.2, 0.3, seed=0, k=0, stream=5) == {
+        "albedo_scale": 1.0, "alpha_scale": 1.0}
+    draws = [materials.part_scales(0.1, 0.3, seed=0, k=k, stream=5) for k in range(1, 4001)]
+    la = np.log([d["alpha_scale"] for d in draws])
+    ab = np.array([d["albedo_scale"] for d in draws])
+    assert abs(la.mean()) < 4 * 0.3 / math.sqrt(4000) and abs(ab.mean() - 1) < 4 * 0.1 / 63
+    assert la.std() == pytest.approx(0.3, rel=0.05) and ab.std() == pytest.approx(0.1, rel=0.05)
+    assert materials.part_scales(0.1, 0.3, seed=0, k=7, stream=6) != draws[6]
+    d = materials.bsdf("aluminium_brushed", alpha_log_std=0, alpha_scale=1.5)
+    assert (d["alpha_u"], d["alpha_v"]) == pytest.approx((0.088 * 1.5, 0.13 * 1.5))
+    d = materials.bsdf({"type": "diffuse", "reflectance": 0.4}, albedo_scale=0.5)
+    assert d["reflectance"] == pytest.approx(0.2)
+
+
+def test_another_part_of_a_spread_material_renders_with_its_drawn_albedo(tmp_path):
+    """Two coplanar plates, a Lambertian one whose mean albedo spreads from part to part
+    (part_albedo_rel_std 0.3) and a ceramic one without a spread: the basis series of part
+    3 over that of part 0 is, on the Lambertian plate, the albedo scale recorded in part 3's
+    metadata (one bounce: radiance ∝ albedo), and 1 on the other (another draw of the
+    texture only). Tolerance: 4 standard errors of the ratio of the plates' mean radiance
+    over pixels, each pixel's mean over all 60 caps one sample. A conductor's albedo spread
+    is refused (it has none)."""
+    from test_scenes import _two_plates
+
+    from catadioptric.pipeline.instances import instance_series
+    from catadioptric.pipeline.settings import load_scene_config
+    from catadioptric.scenes.objects import normalise
+    from catadioptric.simulator.files.exr import read_series
+    toml = _two_plates(tmp_path, res=16)
+    text = toml.read_text().replace(
+        'material = "paint_matte"', 'material = { type = "diffuse", reflectance = 0.4 }\n'
+        'variation = { albedo_rel_std = 0.0, part_albedo_rel_std = 0.3 }').replace(
+        'material = "ceramic"', 'material = "ceramic"\nvariation = { alpha_log_std = 0.0, '
+                                'albedo_rel_std = 0.0 }')
+    toml.write_text(text)
+    cfg = load_scene_config(str(toml))
+    p0, p3 = instance_series(cfg, [0, 3], cache=str(tmp_path / "cache"))
+    (g0, _, lab, _), (g3, _, lab3, m3) = read_series(p0), read_series(p3)
+    scale = m3["object"]["objects"][0]["part"]["albedo_scale"]
+    assert abs(scale - 1) > 0.05 and "part" not in m3["object"]["objects"][1]
+    for cls, want in ((0, scale), (1, 1.0)):
+        px = (lab == cls) & (lab3 == cls)
+        a, b = g0[:, px].mean(0), g3[:, px].mean(0)
+        ratio = b.mean() / a.mean()
+        se = ratio * math.sqrt((a.std() / a.mean()) ** 2 + (b.std() / b.mean()) ** 2
+                               ) / math.sqrt(px.sum())
+        assert abs(ratio - want) < 4 * se + 1e-3, (cls, ratio, want, se)
+    with pytest.raises(ValueError, match="no albedo to spread"):
+        normalise([{"mesh": "a.ply", "label": "l", "material": "copper",
+                    "variation": {"part_albedo_rel_std": 0.1}},
+                   {"mesh": "b.stl", "label": "r"}], base=str(tmp_path))
