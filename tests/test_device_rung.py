@@ -359,6 +359,37 @@ def test_analytic_mirror_connection_equals_the_traced_one():
         mi.load_dict({"type": "device_field", "mirror_connection": "magic"})
 
 
+def test_a_mirror_built_with_another_focal_length_is_met_where_it_is():
+    """``[device] true_focal_length_mm`` (the mirror as built, 2 % longer than the f that
+    Φ, the caps and the calibration assume): the analytic connection (the paraboloid of
+    ``mirror_focal_length_mm``, eq. 3) and the traced one (the ray traced to the mirror
+    mesh built with the true f) agree as the nominal device's do (same samples; bound as
+    above), and both differ from the nominal device by more than one gain could explain:
+    the inner ring's caps by −2.2 %, the outer ring's by +3.9 % (measured; the caps' light
+    arrives from other angles, so the images see the mismatch)."""
+    from catadioptric.simulator.rendering.integrators.props import basis_props
+    basis = BasisPatterns.regular(GEOM, m=12, delta_deg=25)
+    built = DeviceGeometry(true_focal_length_mm=51.0)
+    assert built.built().focal_length_mm == 51.0 and built.theta_min == GEOM.theta_min
+    means = {}
+    for name, geom, modes in (("built", built, ("analytic", "traced")),
+                              ("nominal", GEOM, ("analytic",))):
+        scene = DeviceScene(probe_shapes(6.0), basis, geometry=geom, resolution=12,
+                            field_mm=12.0)
+        for mode in modes:
+            integ = mi.load_dict({"type": "device_field", **basis_props(basis),
+                                  **scene.light.integrator_props(), "mirror_scatters": 1,
+                                  "mirror_connection": mode})
+            img = np.array(mi.render(scene.scene, integrator=integ, spp=16, seed=3),
+                           dtype=np.float64)
+            means[name, mode] = img.mean((0, 1))
+    np.testing.assert_allclose(means["built", "analytic"], means["built", "traced"], rtol=1e-3)
+    ratio = means["built", "analytic"] / means["nominal", "analytic"]
+    assert ratio.max() - ratio.min() > 0.04, ratio  # not one gain: the rings differ
+    with pytest.raises(ValueError, match="true_focal_length_mm"):
+        DeviceGeometry(true_focal_length_mm=500.0)
+
+
 #: The small basis of the wall tests.
 WALL_BASIS = BasisPatterns.regular(GEOM, m=12, delta_deg=25)
 

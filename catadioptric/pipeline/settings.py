@@ -53,7 +53,8 @@ class ConfigError(InputError):
 SCHEMA = {
     "device": {"focal_length_mm": ck.num(0, 1e4, open_lo=True),
                "hole_radius_mm": ck.num(0, 1e4),
-               "rim_radius_mm": ck.num(0, 1e4, open_lo=True, optional=True)},
+               "rim_radius_mm": ck.num(0, 1e4, open_lo=True, optional=True),
+               "true_focal_length_mm": ck.num(0, 1e4, open_lo=True, optional=True)},
     "basis": {"m": ck.int_in(1, 100000),
               "delta_deg": ck.num(0, 180, open_lo=True, open_hi=True)},
     "camera": {"resolution": ck.int_in(4, 8192), "field_mm": ck.num(0, 1e3, open_lo=True),

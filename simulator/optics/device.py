@@ -35,6 +35,7 @@ OPTICS_CHECKS = {
     "mirror_rings": ck.int_in(2, 4096), "mirror_segments": ck.int_in(8, 8192),
     "projector_resolution": ck.int_in(2, 8192),
     "camera_distance_mm": ck.num(0, 1e5, open_lo=True),
+    "true_mirror_alpha": ck.num(0.001, 1.0, optional=True),
 }
 
 
@@ -84,6 +85,11 @@ class DeviceOptics:
         Tessellation of the mirror (Φ error 0.0015° at 160 × 256).
     projector_resolution:
         Projector image [px], square, covering [−r_rim, r_rim]² in the lens plane.
+    true_mirror_alpha:
+        The mirror's roughness *as built*, where it is not ``mirror_alpha``: the mirror
+        scatters with it, while the calibration c(θ) of the projector images stays that of
+        ``mirror_alpha`` (as a device whose software assumes it computes them).
+        ``catadioptric calibrate`` fits it from captures. ``None``: as ``mirror_alpha``.
     camera_distance_mm:
         Camera (pinhole, looking down −z through the hole) height above F [mm]; far enough
         that its view angles over the field stay within ±0.5° of the axis (the distant rung's
@@ -102,6 +108,7 @@ class DeviceOptics:
     mirror_segments: int = 256
     projector_resolution: int = 512
     camera_distance_mm: float = 1000.0
+    true_mirror_alpha: float | None = None
 
     def __post_init__(self):
         check_fields(dataclasses.asdict(self), OPTICS_CHECKS, "")
@@ -123,13 +130,20 @@ class DeviceOptics:
         """Height of the projector's centre of projection (the lens's focal point) [mm]."""
         return self.lens_z_mm - self.lens_focal_length_mm
 
-    def mirror_bsdf(self) -> dict:
-        """The mirror as a GGX rough conductor (the paper's wax-coated paraboloid)."""
+    def mirror_bsdf(self, *, built: bool = False) -> dict:
+        """The mirror as a GGX rough conductor (the paper's wax-coated paraboloid): of
+        ``mirror_alpha`` (what the calibration assumes), or ``built``: of
+        ``true_mirror_alpha`` where given (what the light meets)."""
+        a = self.true_mirror_alpha if built and self.true_mirror_alpha is not None \
+            else self.mirror_alpha
         return {"type": "roughconductor", "material": self.mirror_material,
-                "distribution": "ggx", "alpha": float(self.mirror_alpha)}
+                "distribution": "ggx", "alpha": float(a)}
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        d = dataclasses.asdict(self)
+        if d["true_mirror_alpha"] is None:
+            del d["true_mirror_alpha"]
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "DeviceOptics":

@@ -41,6 +41,7 @@ class DeviceGeometry:
     focal_length_mm: float = 50.0
     hole_radius_mm: float = 13.0
     rim_radius_mm: float | None = None
+    true_focal_length_mm: float | None = None
 
     def __post_init__(self) -> None:
         f = self.focal_length_mm
@@ -54,6 +55,20 @@ class DeviceGeometry:
         if not (isinstance(h, (int, float)) and math.isfinite(h) and 0 <= h < rim):
             raise InputError(
                 f"hole_radius_mm must be in [0, rim_radius_mm = {rim:g}) [mm], got {h!r}")
+        t = self.true_focal_length_mm
+        if t is not None and not (isinstance(t, (int, float)) and math.isfinite(t)
+                                  and 0.5 * f <= t <= 2.0 * f):
+            raise InputError(f"true_focal_length_mm must be within [f/2, 2f] = [{0.5 * f:g}, "
+                             f"{2 * f:g}] [mm], got {t!r}")
+
+    def built(self) -> "DeviceGeometry":
+        """The mirror as built: this geometry with f = ``true_focal_length_mm`` (the same
+        hole and rim radii [mm]); itself where no true focal length is given."""
+        if self.true_focal_length_mm is None:
+            return self
+        return DeviceGeometry(focal_length_mm=float(self.true_focal_length_mm),
+                              hole_radius_mm=self.hole_radius_mm,
+                              rim_radius_mm=self.rim_radius_mm)
 
     # -- derived angles ------------------------------------------------------------------
     @property
@@ -91,6 +106,8 @@ class DeviceGeometry:
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
+        if d["true_focal_length_mm"] is None:
+            del d["true_focal_length_mm"]
         d.update(theta_min_deg=self.theta_min_deg, theta_max_deg=self.theta_max_deg)
         return d
 

@@ -284,9 +284,11 @@ class OnePassRenderer:
         _check_positive_int("cap_samples", cap_samples)
         self.scene, self.spp, self.seed = scene, spp, seed
         light = scene.light
-        if light.projector is not None:
-            raise InputError("the one-pass renderer models an ideal projector; with a "
-                             "projector model (gamma, quantisation) render per pattern")
+        if light.projector is not None and light.projector.bits:
+            # a γ mismatch alone is exact here: a cap's pixels emit q(c^(1/γ))^γ_true of
+            # their calibration c (DeviceLight.integrator_props), 1 on the distant rung
+            raise InputError("the one-pass renderer models a projector without quantisation; "
+                             "with [projector] bits, render per pattern")
         props = {**basis_props(light.basis), "cap_samples": cap_samples}
         if wide is not None:
             try:

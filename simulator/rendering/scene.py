@@ -70,15 +70,22 @@ class DeviceLight:
         return None
 
     def integrator_props(self) -> dict:
-        """Plugin parameters of ``device_field`` / ``device_pattern`` for this device."""
+        """Plugin parameters of ``device_field`` / ``device_pattern`` for this device. The
+        calibration factor is what the projector emits for a cap's pixel of value c(θ):
+        c itself, or through a projector model without quantisation (a γ mismatch),
+        (c^(1/γ))^γ_true, exact for the basis caps of ``device_field``."""
         from .integrators.props import floats
         g, c = self.geometry, self.calibration
+        factor = c.factor
+        if self.projector is not None and not self.projector.bits:
+            factor = self.projector.emitted(factor)
         return {"focal_length_mm": float(g.focal_length_mm),
+                "mirror_focal_length_mm": float(g.built().focal_length_mm),
                 "hole_radius_mm": float(g.hole_radius_mm),
                 "rim_radius_mm": float(g.rim_radius_mm),
                 "lens_z_mm": float(self.optics.lens_z_mm), "mirror": self.mirror_id,
                 "calibration_theta_deg": floats(np.degrees(c.theta)),
-                "calibration_factor": floats(c.factor),
+                "calibration_factor": floats(factor),
                 "beam_irradiance": float(c.beam_irradiance),
                 "mirror_scatters": int(self.optics.mirror_bounces)}
 
@@ -396,8 +403,11 @@ class DeviceScene(_SceneWrapper):
                          "pixel_format": "luminance", "rfilter": {"type": "box"}},
             },
         }
-        self.mirror = mirror_shape(geometry, rings=optics.mirror_rings,
-                                   segments=optics.mirror_segments, bsdf=optics.mirror_bsdf())
+        # the mirror as built (true_focal_length_mm, true_mirror_alpha where given); the
+        # raster and the calibration above are those the projector's software assumes
+        self.mirror = mirror_shape(geometry.built(), rings=optics.mirror_rings,
+                                   segments=optics.mirror_segments,
+                                   bsdf=optics.mirror_bsdf(built=True))
         d["mirror"] = self.mirror
         if rung == "device":
             if optics.lens == "ideal":

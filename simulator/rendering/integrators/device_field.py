@@ -56,6 +56,12 @@ distant rung (calibrated unit radiance arrives at F as 1).
  * - focal_length_mm, hole_radius_mm, rim_radius_mm
    - |float|
    - The paraboloid (eq. 3) and its hole and rim [mm]. (Default: 50, 13, 2f)
+ * - mirror_focal_length_mm
+   - |float|
+   - The focal length of the mirror as built [mm], where it is not ``focal_length_mm``: the
+     connections meet the paraboloid of this f, while the caps' disks, the band and the
+     calibration stay those of ``focal_length_mm`` (the projector's images assume it).
+     (Default: ``focal_length_mm``)
  * - lens_z_mm
    - |float|
    - Plane of the lens [mm]; the beam starts there. (Default: −20)
@@ -514,6 +520,7 @@ class _DeviceIntegrator(CameraPassIntegrator):
         self.hole = P.get(props, "hole_radius_mm", _GEOMETRY.hole_radius_mm, float, plugin=pl,
                           what="a number >= 0 [mm]", check=lambda v: v >= 0)
         self.rim = P.get(props, "rim_radius_mm", 2 * self.f, float, **pos)
+        self.f_mirror = P.get(props, "mirror_focal_length_mm", self.f, float, **pos)
         if not self.hole < self.rim:
             raise InputError(f"{pl}: hole_radius_mm must be < rim_radius_mm")
         self.z_lens = P.get(props, "lens_z_mm", _OPTICS.lens_z_mm, float, plugin=pl,
@@ -610,7 +617,7 @@ class _DeviceIntegrator(CameraPassIntegrator):
 
     def _connection(self, scene):
         mirror = self.mirror_of(scene)
-        kw = dict(f=self.f, z_lens=self.z_lens, mirror_ptr=mi.ShapePtr(mirror))
+        kw = dict(f=self.f_mirror, z_lens=self.z_lens, mirror_ptr=mi.ShapePtr(mirror))
         if self.mirror_connection == "analytic":
             kw.update(occluders=self.occluders_of(scene), mirror_bsdf=mirror.bsdf())
         return kw
