@@ -46,6 +46,7 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.design_budget --out out/bench
 	$(PY) -m benchmarks.design_instances --out out/bench
 	$(PY) -m benchmarks.design_instances --out out/bench --scenes brushed_aluminium+spread,pcb+spread --results design_instances_spread.json
+	$(PY) -m benchmarks.calibration --out out/bench
 	$(PY) -m benchmarks.render_rates --out out/bench
 
 # docs/benchmarks.md from the benchmark JSON kept in benchmarks/results/

@@ -208,7 +208,26 @@ def design_instances_section(d: dict, source: str) -> list[str]:
             f"Source: `{source}`", ""]
 
 
+def calibration_section(d: dict, source: str) -> list[str]:
+    """``benchmarks.calibration``: the device as built recovered from captures."""
+    from .calibration import table
+    renders = ", ".join(str(t["renders"]) for t in d["trials"])
+    seconds = ", ".join(f"{t['seconds']:.0f}" for t in d["trials"])
+    return ["## The device calibrated from captures (`benchmarks.calibration`)", "",
+            "The shipped calibration target on a device built with the mirror 2 % long, α "
+            "0.25 for 0.2, the target 0.3 mm off F and tilted, γ 2.0 for 2.2; per trial new "
+            "captures (16-bit levels with shot noise) and ramp, fitted by `catadioptric "
+            "calibrate`'s fit. The error of each unknown per trial, the worst, and the SE "
+            "the fit reports (its floor).", "",
+            f"**Machine:** {machine_words(d['machine'])}; **measured:** {d.get('created', '')}; "
+            f"{d['settings']['res']}² px, fit renders at spp {d['settings']['spp']}; "
+            f"renders per fit: {renders}; seconds per trial: {seconds}.",
+            "", f"Reproduce: `{d.get('command', '')}`", "", table(d), "",
+            f"Source: `{source}`", ""]
+
+
 SECTIONS = {"render_rates.json": render_rates_section,
+            "calibration.json": calibration_section,
             "design_instances.json": design_instances_section,
             "design_instances_spread.json": design_instances_section,
             "transport_events.json": transport_events_section,

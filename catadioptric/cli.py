@@ -424,6 +424,29 @@ def build_parser() -> argparse.ArgumentParser:
     cm.add_argument("--out", required=True, help="output folder")
     _quiet(cm)
 
+    ca = sub.add_parser("calibrate", help="the device as built, fitted to captures of a "
+                                          "calibration target: focal length, mirror "
+                                          "roughness, offset, tilt, gain, projector γ")
+    ca.add_argument("--captured", required=True,
+                    help="the target's captured basis series (import)")
+    _scene(ca)
+    ca.add_argument("--fit", default="f,alpha,offset,tilt",
+                    help="what to fit, some of f, alpha, offset, tilt (default: all; offset "
+                         "and tilt need an [[object]] target)")
+    ca.add_argument("--ramp", default=None,
+                    help="a CSV of file, level (and exposure): captures of the uniform "
+                         "pattern at requested levels in (0, 1], for the projector's γ")
+    ca.add_argument("--dark", default=None, help="the ramp's dark frame, subtracted")
+    ca.add_argument("--apply-to", default=None,
+                    help="a scene file to write again with the fitted device "
+                         "(DIR/<name>_calibrated.toml)")
+    ca.add_argument("--spp", type=_positive_int, default=32,
+                    help="camera samples per pixel of each render of the fit (default: 32)")
+    ca.add_argument("--seed", type=_positive_int, default=1,
+                    help="the fit's renders' seed, the same for each (default: 1)")
+    ca.add_argument("--out", required=True, help="output folder")
+    _quiet(ca)
+
     ex = sub.add_parser("export-patterns", help="a weights file's captures as the projector "
                                                "images a real device shows (PNG drive levels)"
                                                " and a manifest for the capture script")
@@ -533,6 +556,9 @@ def _dispatch(args) -> int:
     elif args.command == "compare":
         from catadioptric.device.compare_cmd import cmd_compare
         return cmd_compare(args)
+    elif args.command == "calibrate":
+        from catadioptric.device.calibrate_cmd import cmd_calibrate
+        return cmd_calibrate(args)
     elif args.command == "export-patterns":
         from catadioptric.device.export_cmd import cmd_export_patterns
         return cmd_export_patterns(args)

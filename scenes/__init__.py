@@ -49,3 +49,13 @@ def build_object(spec: dict):
         from .objects import MeshObjects
         return MeshObjects(spec)
     raise InputError(f"unknown object kind {kind!r}")
+
+
+def shipped_scene(name: str) -> str:
+    """The path of a scene file shipped with the package: ``pcb.toml``, ``suite/<name>.toml``
+    or ``calibration/target.toml`` (the calibration target of ``catadioptric calibrate``)."""
+    import os
+    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), name)
+    if not os.path.isfile(path):
+        raise InputError(f"no shipped scene {name!r}")
+    return path

@@ -164,6 +164,13 @@ CASES = [
       "--out", "{t}/i.exr"], "--gamma", None),
     (["compare", "--captured", "{t}/basis.exr", "--simulated", "{t}/basis.exr",
       "--tolerance", "5", "--out", "{t}/cmp"], "--tolerance", None),
+    (["calibrate", "--captured", "{t}/basis.exr", "--scene", "{t}/devrung.toml", "--fit",
+      "focus", "--out", "{t}/cal"], "--fit", None),
+    (["calibrate", "--captured", "{t}/uniform.exr", "--scene", "{t}/devrung.toml",
+      "--out", "{t}/cal"], "not a basis series", None),
+    (["calibrate", "--captured", "{t}/basis.exr", "--out", "{t}/cal"], "--scene", None),
+    (["calibrate", "--captured", "{t}/basis.exr", "--scene", "{t}/devrung.toml",
+      "--out", "{t}/cal"], "caps other than", None),
     (["export-patterns", "--patterns", "basis:4", "--out", "{t}/previous.json"],
      "previous.json", "previous.json"),
     # info

@@ -1,7 +1,11 @@
 """The real device's route in docs/device.md, run exactly as written, in one folder: a device
-built 2 % long in focal length rendered as the bench's stand-in, its captures written as
-16-bit PNGs with a black level and a mask, imported, compared with the nominal simulation,
-a design made on the captured series and exported as projector images. Checked on the way:
+built other than assumed (the mirror 2 % long in focal length, rougher, the projector's γ
+2.0 for 2.2) rendered as the bench's stand-in, its captures of the board and of the
+calibration target (0.3 mm off F) written as 16-bit PNGs with a black level and masks, and
+a ramp; imported, the device calibrated from the target's (each unknown recovered within
+:data:`TRUTH`'s tolerance), the board compared with the nominal simulation and with the
+device as fitted (fewer caps disagree), a design made on the captured series and exported
+as projector images. Checked on the way:
 the import is the render again up to the black level's subtraction and the gain, with
 the shot noise the example drew (its relative RMS against the render within 10 % of the
 Poisson prediction), ``compare`` recovers one
@@ -22,7 +26,13 @@ from catadioptric.simulator.files.images import read_png
 
 #: the flags whose values are files or folders of the route (relative to its folder)
 PATH_FLAGS = {"--scene", "--out", "--labels", "--dark", "--captured", "--simulated",
-              "--series", "--patterns"}
+              "--series", "--patterns", "--ramp", "--apply-to"}
+#: what the calibration must recover in the example (the bench: f 51 mm, α 0.25, the
+#: target 0.3 mm off along x, γ 2.0) and within what: the worst error of four noise draws
+#: in benchmarks/results/calibration.json (AMD EPYC) times about 2
+TRUTH = {"focal_length_mm": (51.0, 0.2), "mirror_alpha": (0.25, 0.02),
+         "offset_x_mm": (0.3, 0.02), "offset_y_mm": (0.0, 0.02), "tilt_x_deg": (0.0, 0.2),
+         "tilt_y_deg": (0.0, 0.2)}
 
 
 def _in(folder, argv):
@@ -60,8 +70,8 @@ def _steps():
 
 def test_the_device_route_runs_as_written(tmp_path, monkeypatch):
     steps = _steps()
-    assert [s[0] for s in steps] == ["file", "sh", "python", "sh", "sh", "sh", "sh", "sh",
-                                     "sh"]
+    assert [s[0] for s in steps] == ["file", "sh", "python", "sh", "sh", "file", "sh"] + [
+        "sh"] * 8
     monkeypatch.chdir(tmp_path)
     for step in steps:
         if step[0] == "file":
@@ -85,9 +95,24 @@ def test_the_device_route_runs_as_written(tmp_path, monkeypatch):
     levels = built[:, scored].astype(np.float64) * 40000.0 / built.max()
     predicted = np.sqrt(np.mean(levels + 800.0)) / np.sqrt(np.mean(levels ** 2))
     assert abs(rel / predicted - 1) < 0.1, (rel, predicted)
+    cal = json.loads((tmp_path / "calibration" / "calibration.json").read_text())
+    for name, (want, tol) in TRUTH.items():
+        assert abs(cal["fit"]["values"][name] - want) <= tol, (name, cal["fit"]["values"])
+    assert abs(cal["gamma"]["true_gamma"] - 2.0) <= 0.005, cal["gamma"]
+    assert cal["fit"]["rms_fitted"] < cal["fit"]["rms_assumed"]
+    from catadioptric.pipeline.settings import load_scene_config
+    fitted = load_scene_config(str(tmp_path / "calibration" / "nominal_calibrated.toml"))
+    built = load_scene_config(str(tmp_path / "calibration" / "nominal_as_built.toml"))
+    assert fitted.device.focal_length_mm == cal["fit"]["values"]["focal_length_mm"]
+    assert fitted.device.true_focal_length_mm is None and fitted.device.rim_radius_mm == 100
+    assert built.device.focal_length_mm == 50 and built.projector.gamma == 2.2
+    assert built.optics.true_mirror_alpha == cal["fit"]["values"]["mirror_alpha"]
+    nominal = json.loads((tmp_path / "compare_nominal" / "compare.json").read_text())
     c = json.loads((tmp_path / "compare" / "compare.json").read_text())
     assert c["gain"] > 0 and c["se_from"].endswith("two simulations")
-    assert 0 < len(c["disagree"]) < 60, c["disagree"]  # the longer mirror shows, in places
+    # the device as built shows against the nominal simulation, far less against the fit
+    assert len(nominal["disagree"]) > 20, nominal["disagree"]
+    assert len(c["disagree"]) < len(nominal["disagree"]) / 3, c["disagree"]
     d = json.loads((tmp_path / "design.json").read_text())
     assert d["evaluation"]["methods"]["design"]["kmeans"] > 0.5
     m = json.loads((tmp_path / "projector" / "manifest.json").read_text())

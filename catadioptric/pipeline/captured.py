@@ -262,5 +262,49 @@ def import_series(entries: list[dict], *, m: int, gamma: float = 1.0, dark: str 
     return G.astype(np.float32), saturated, {"files": files, "corrections": corrections}
 
 
+def read_ramp(path: str, *, shape, dark: str | None = None, gamma: float = 1.0):
+    """A ramp for the projector's γ (``calibrate --ramp``): a CSV with the columns ``file``
+    (relative to the CSV's folder), ``level`` (the uniform pattern's requested radiance in
+    (0, 1], shown as the projector images of the assumed γ show it) and optionally
+    ``exposure``; each image read as :func:`import_series` reads a capture (camera
+    response ``gamma``, the dark frame subtracted, normalised to the first row's
+    exposure). Returns (levels, images (n, H, W) float64, the files' provenance)."""
+    if not os.path.isfile(path):
+        raise InputError(f"--ramp {path}: no such file")
+    with open(path, newline="", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    if not rows or not {"file", "level"} <= set(rows[0]):
+        raise InputError(f"--ramp {path}: a CSV with the columns file, level (and exposure)")
+    folder = os.path.dirname(os.path.abspath(path))
+    dark_lin = _corrections_frame(dark, "dark", tuple(shape), gamma)[0] if dark else None
+    levels, images, files, t0 = [], [], [], None
+    for k, r in enumerate(rows, start=2):
+        try:
+            level = float(r["level"])
+            t = float(r["exposure"]) if str(r.get("exposure") or "").strip() else 1.0
+        except (TypeError, ValueError):
+            raise InputError(f"--ramp {path}, line {k}: level and exposure must be "
+                             "numbers") from None
+        if not (0 < level <= 1) or not (np.isfinite(t) and t > 0):
+            raise InputError(f"--ramp {path}, line {k}: level must be in (0, 1] and exposure "
+                             "> 0")
+        file = os.path.join(folder, str(r["file"]))
+        if not os.path.isfile(file):
+            raise InputError(f"--ramp {path}, line {k}: no such image {file}")
+        v, full, _ = read_image(file)
+        if v.shape != tuple(shape):
+            raise InputError(f"{file}: {v.shape[1]}×{v.shape[0]} px; the captures are "
+                             f"{shape[1]}×{shape[0]}")
+        x = _linear(v, full, gamma)
+        if dark_lin is not None:
+            x = x - dark_lin
+        t0 = t if t0 is None else t0
+        levels.append(level)
+        images.append(x / (t / t0))
+        files.append({"file": os.path.abspath(file), "level": level, "exposure": t,
+                      "sha256": _sha256(file)})
+    return np.array(levels), np.stack(images).astype(np.float64), files
+
+
 __all__ = ["IMAGE_EXTENSIONS", "image_files", "read_manifest", "parse_classes",
-           "labels_from_mask", "import_series"]
+           "labels_from_mask", "import_series", "read_ramp"]

@@ -43,7 +43,8 @@ def choose_method(args, setup, patterns) -> str:
         return "light-tracer"
     if method == "one-pass" and not is_basis:
         raise InputError("--method one-pass renders the basis series (--patterns basis:N)")
-    if method in ("auto", "one-pass") and is_basis and light.projector is None:
+    if method in ("auto", "one-pass") and is_basis and (light.projector is None
+                                                      or not light.projector.bits):
         return "one-pass"
     if setup.rung == "local":
         raise InputError("the local rung renders the basis series in one pass only "

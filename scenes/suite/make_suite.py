@@ -357,6 +357,51 @@ copper = ""
 '''
 
 
+CALIBRATION = os.path.join(os.path.dirname(HERE), "calibration")
+
+
+def calibration_target() -> str:
+    """The calibration target of ``catadioptric calibrate`` (scenes/calibration/): a matte
+    white plate (x in [-7, 0], y in [-5, 5] mm) beside a glazed ceramic one (x in [0, 7])
+    tilted 12 deg about x, so that its gloss sees the lit band (the mirror direction of the
+    camera's, 24 deg) and the caps' edges; both edges in x and y lie in the field, so that
+    an offset moves them in the image. Variation off: a target is one object, measured."""
+    from catadioptric.simulator.files.export import write_ply
+    os.makedirs(CALIBRATION, exist_ok=True)
+    for name, rect in (("white", (-7.0, -5.0, 0.0, 5.0)), ("ceramic", (0.0, -5.0, 7.0, 5.0))):
+        v, f = _quads([rect])
+        write_ply(os.path.join(CALIBRATION, f"{name}.ply"), np.asarray(v, float),
+                  np.asarray(f, int))
+    return '''description = """
+The calibration target of catadioptric calibrate: a matte white plate (albedo 0.8) beside a
+glazed ceramic one tilted 12 deg about x, each 7 x 10 mm; no variation. Captured under the
+basis and fitted, it gives the device as built (docs/device.md).
+"""
+
+[camera]
+resolution = 32
+
+[projector]
+gamma = 2.2
+
+[[object]]
+mesh = "white.ply"
+material = "paint_matte"
+albedo = 0.8
+variation = { albedo_rel_std = 0.0, alpha_log_std = 0.0 }
+label = "white"
+name = "white"
+
+[[object]]
+mesh = "ceramic.ply"
+material = "ceramic"
+transform = { rotate_deg = [12.0, 0, 0] }
+variation = { albedo_rel_std = 0.0, alpha_log_std = 0.0 }
+label = "ceramic"
+name = "ceramic"
+'''
+
+
 def main():
     from catadioptric.simulator.optics.geometry import DeviceGeometry
     theta_min = DeviceGeometry().theta_min_deg
@@ -367,6 +412,10 @@ def main():
         with open(os.path.join(HERE, name), "w", encoding="utf-8") as f:
             f.write(f"# written by scenes/suite/make_suite.py\n{text}")
         print("wrote", os.path.join(HERE, name))
+    path = os.path.join(CALIBRATION, "target.toml")
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(f"# written by scenes/suite/make_suite.py\n{calibration_target()}")
+    print("wrote", path)
 
 
 if __name__ == "__main__":
