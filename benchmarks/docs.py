@@ -140,6 +140,9 @@ def full_transport_section(d: dict, source: str) -> list[str]:
            f"The 60-image basis series of the default board at {d['resolution']}² through "
            "the one-pass renderer: today's default transport (2 events, the walk on the "
            "mirror) and the full transport (the walk through the objects) at 3 events, "
+           "and at 3 and 4 events with the walk's pass averaged within each class (2 px: "
+           "5 × 5, `simulator/rendering/walk_filter.py`; the "
+           "key is the 4-event one's), "
            "two seeds per point, in one run. *To 2 %*: the time at which the "
            "worst class's per-pixel noise reaches 2 %, interpolated between measured "
            "points, never extrapolated. *Speed-up*: against the default at matched noise, "
@@ -226,7 +229,22 @@ def calibration_section(d: dict, source: str) -> list[str]:
             f"Source: `{source}`", ""]
 
 
+def walk_filter_section(d: dict, source: str) -> list[str]:
+    """``benchmarks.walk_filter``: the filtered full transport per cap against 5 events."""
+    from .walk_filter import table
+    st = d["settings"]
+    return ["## The filtered full transport per cap (`benchmarks.walk_filter`)", "",
+            f"Per cap and class against the reference (5 events, the walk through the "
+            f"objects, unfiltered, spp {st['ref_spp']}): `{d['full']}` and the commands' "
+            f"default at spp {st['spp']}, two seeds each; beyond: |bias| > max(2 %, 3 SE), "
+            "SE from the seeds (one degree of freedom per side).", "",
+            f"**Machine:** {machine_words(d['machine'])}; **measured:** {d.get('created', '')}.",
+            "", f"Reproduce: `{d.get('command', '')}`", "", table(d), "",
+            f"Source: `{source}`", ""]
+
+
 SECTIONS = {"render_rates.json": render_rates_section,
+            "walk_filter.json": walk_filter_section,
             "calibration.json": calibration_section,
             "design_instances.json": design_instances_section,
             "design_instances_spread.json": design_instances_section,

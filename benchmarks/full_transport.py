@@ -12,13 +12,18 @@ renders, after a compile at spp 4):
   (``object_interreflection = true``) sampled as the renderer samples it (the object
   branch, the split directions, the merged vertices:
   :func:`catadioptric.simulator.rendering.integrators.device_field.scatter_chain`), its
-  vertices at spp/4.
+  vertices at spp/4;
+- ``full, 3 events, walk filtered 2 px`` and :data:`FULL` (4 events): the same with the
+  walk's pass averaged within each class over 5 × 5 px
+  (:mod:`catadioptric.simulator.rendering.walk_filter`, r = 2 px): the per-pixel noise of
+  the filtered images (their neighbours correlated), the class means per cap kept (the
+  bias: ``benchmarks.walk_filter``).
 
 Per curve: the time at which its worst class reaches 2 % per-pixel noise
 (:func:`benchmarks.run.time_to_worst`, interpolated between measured points, never
 extrapolated): ``device_series_128_2pct_seconds`` for the default (measured in this run
 again, so that the ratio is one run's) and ``device_series_128_2pct_full_transport_seconds``
-for the full transport at 3 events; and per class, the full transport's speed-up against
+for :data:`FULL`; and per class, the full transport's speed-up against
 the default at matched noise (below 1: slower), the worst of them headlined. What each
 transport leaves out per cap is ``benchmarks.transport_events``' part. Writes
 ``OUT/full_transport.json``.
@@ -37,13 +42,24 @@ TARGET = 0.02
 TARGET_SECONDS = 30.0
 
 
-def transports(quick: bool) -> dict:
+#: the transport whose time is ``device_series_128_2pct_full_transport_seconds``: the
+#: events that carry more than the noise on every cap of the default board (4: 3 leaves
+#: 1–3 of silver's caps beyond max(2 %, 3 SE) of 5; docs/device-rung.md), the object's
+#: own light, the walk's pass filtered (``walk_filter``)
+FULL = "full, 4 events, walk filtered 2 px"
+
+
+def transports(quick: bool, labels=None) -> dict:
     """name → (one-pass options, spp of the curve: around where it reaches 2 %)."""
     full = {"object_interreflection": True}
+    filt = {**full, "walk_filter": 2, "labels": labels}
     return {"default": ({"mirror_scatters": 2},
                         (4, 8) if quick else (128, 256, 512, 1024)),
             "full, 3 events": ({**full, "mirror_scatters": 3},
-                               (4, 8) if quick else (512, 1024, 2048))}
+                               (4, 8) if quick else (512, 1024, 2048)),
+            "full, 3 events, walk filtered 2 px": ({**filt, "mirror_scatters": 3},
+                                                   (4, 8) if quick else (256, 512, 1024)),
+            FULL: ({**filt, "mirror_scatters": 4}, (4, 8) if quick else (256, 512, 1024))}
 
 
 def point(label, make, labels, seeds=(1, 2)) -> dict:
@@ -77,7 +93,7 @@ def main(argv=None) -> int:
     scene = DeviceScene(pcb.mitsuba_shapes(), basis, geometry=g, resolution=res)
     labels = scene.pixel_labels(pcb.shape_labels())
     curves = {}
-    for name, (options, counts) in transports(a.quick).items():
+    for name, (options, counts) in transports(a.quick, labels).items():
         curves[name] = []
         for spp in counts:
             p = point(f"{name} spp {spp}", lambda seed, n, spp=spp, o=options: (
@@ -94,7 +110,7 @@ def main(argv=None) -> int:
                       for cls in LABELS} for name in curves if name != "default"}
     worst = {name: min((v["worst"] for v in s.values() if v), default=None)
              for name, s in speedup.items()}
-    key = t2["full, 3 events"] if res == 128 else None
+    key = t2[FULL] if res == 128 else None
     # the 4-event transport's cost at equal spp is benchmarks.transport_events' part
     result = {"machine": machine(), "created": time.strftime("%Y-%m-%d"),
               "command": "python -m benchmarks.full_transport --out out/bench",

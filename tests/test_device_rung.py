@@ -665,3 +665,54 @@ def test_the_full_transport_is_within_one_percent_of_five_events_per_ring():
         assert np.all(np.abs(d) <= np.maximum(0.01, 4 * se)), (name, d, se)
     d_default = default["silver"].mean(0) / ref["silver"].mean(0) - 1
     assert np.all(d_default[2:] < -0.04), d_default
+
+
+def test_the_filtered_walk_keeps_each_caps_class_mean_and_lowers_the_noise(tmp_path):
+    """``walk_filter = 2`` (the walk's pass averaged within each class over 5 × 5 px): with the same samples as the unfiltered full transport (4 events, the
+    walk through the objects; default board, 32², 12 caps), every cap's class mean moves by
+    at most 1 % (measured ≤ 0.5 % at 64², 60 caps; only the box's weighting at a class's
+    edges moves it), the per-pixel noise between two seeds falls for every class (substrate: by more
+    than 1.4×; its walk is most of its variance), and rendering in blocks of 5 rows gives
+    the same bits as one block (the filter runs on the whole image), also when resumed
+    from blocks on disk with one of them lost."""
+    from catadioptric.scenes.pcb import LABELS
+    pcb = PCB()
+    basis = BasisPatterns.regular(GEOM, m=12, delta_deg=25)
+    scene = DeviceScene(pcb.mitsuba_shapes(), basis, geometry=GEOM, resolution=32)
+    labels = scene.pixel_labels(pcb.shape_labels())
+    full = {"mirror_scatters": 4, "object_interreflection": True}
+
+    def render(seed, **kw):
+        return OnePassRenderer(scene, spp=64, seed=seed, **full, **kw).render_basis().astype(
+            np.float64)
+    plain = [render(s) for s in (1, 2)]
+    filt = [render(s, walk_filter=2, labels=labels) for s in (1, 2)]
+    assert np.array_equal(filt[0], render(1, walk_filter=2, labels=labels))
+    blocks = OnePassRenderer(scene, spp=64, seed=1, walk_filter=2, labels=labels, **full)
+    assert np.array_equal(blocks.render_basis(rows_per_part=5), filt[0].astype(np.float32))
+    for k, name in enumerate(LABELS):
+        sel = labels == k
+        a, b = plain[0][:, sel].mean(1), filt[0][:, sel].mean(1)
+        assert np.all(np.abs(b / a - 1) <= 0.01), (name, b / a - 1)
+        noise_p = np.sqrt(np.mean((plain[0][:, sel] - plain[1][:, sel]) ** 2))
+        noise_f = np.sqrt(np.mean((filt[0][:, sel] - filt[1][:, sel]) ** 2))
+        assert noise_f < noise_p, name
+        if name == "substrate":
+            assert noise_p / noise_f > 1.4, (noise_p, noise_f)
+    # resumed from blocks on disk (each holds the direct and the walk's images apart until
+    # the filter runs): a lost block rendered again, the rest loaded, the same bits
+    import os
+
+    from catadioptric.simulator.files.series import SeriesParts
+    folder = str(tmp_path / "parts")
+    parts = SeriesParts(folder, {"test": "walk_filter"})
+    first = blocks.render_basis(parts=parts, rows_per_part=8)
+    os.remove(os.path.join(folder, "rows_00008_00016.npy"))
+    again = OnePassRenderer(scene, spp=64, seed=1, walk_filter=2, labels=labels, **full)
+    assert np.array_equal(again.render_basis(parts=SeriesParts(folder, {"test": "walk_filter"}),
+                                             rows_per_part=8), first)
+    assert np.array_equal(first, filt[0].astype(np.float32))
+    with pytest.raises(ValueError, match="walk_filter"):
+        OnePassRenderer(scene, spp=4, seed=1, walk_filter=2)
+    with pytest.raises(ValueError, match="walk_filter"):
+        OnePassRenderer(scene, spp=4, seed=1, mirror_scatters=1, walk_filter=2, labels=labels)

@@ -54,7 +54,8 @@ def test_settings_come_from_the_file_then_flags(tmp_path):
     src = DemoSettings.sources(cfg, series_spp=32, spp=None)
     assert src == {"spp": "scene file", "optical_spp": "scene file", "series_spp": "flag",
                    "emitter_samples": "default", "optical_emitter_samples": "default",
-                   "mirror_scatters": "default", "object_interreflection": "default"}
+                   "mirror_scatters": "default", "object_interreflection": "default",
+                   "walk_filter_px": "default"}
     assert set(src) == set(RENDER_KEYS)
     # the dataclass's own defaults are the scene file's defaults
     assert DemoSettings() == DemoSettings.from_scene(load_scene_config(None))

@@ -41,6 +41,8 @@ def make_renderer(setup, settings, *, method: str = "per-pattern",
     if method == "one-pass":
         kw = ({"mirror_scatters": s.mirror_scatters,
                "object_interreflection": s.object_interreflection} if device else {})
+        if device and s.walk_filter_px and s.mirror_scatters > 1:
+            kw.update(walk_filter=s.walk_filter_px, labels=setup.labels)
         return OnePassRenderer(setup.scene, spp=spp, seed=seed,
                                shadow_rays=setup.rung != "local", **kw)
     if method == "light-tracer":

@@ -14,7 +14,7 @@ from catadioptric.pipeline.settings import ConfigError, RenderSettings, SceneCon
 
 #: The render settings a study reads from the scene file's ``[render]`` section.
 RENDER_KEYS = ("spp", "series_spp", "emitter_samples", "optical_spp", "optical_emitter_samples",
-               "mirror_scatters", "object_interreflection")
+               "mirror_scatters", "object_interreflection", "walk_filter_px")
 _R = RenderSettings()
 
 
@@ -44,6 +44,8 @@ class DemoSettings:
     mirror_scatters: int = _R.mirror_scatters
     #: device rung: the walk through the objects too (the full transport with 3 events)
     object_interreflection: bool = _R.object_interreflection
+    #: device rung, one-pass series: the walk's pass filtered within each class [px]
+    walk_filter_px: int = _R.walk_filter_px
 
     @classmethod
     def from_scene(cls, cfg: SceneConfig, **overrides) -> "DemoSettings":

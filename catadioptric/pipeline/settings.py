@@ -71,7 +71,7 @@ SCHEMA = {
                "optical_spp": ck.int_in(2, 1 << 20),
                "optical_emitter_samples": ck.int_in(1, 4096),
                "label_supersample": ck.int_in(1, 16), "mirror_scatters": ck.int_in(1, 8),
-               "object_interreflection": ck.boolean()},
+               "object_interreflection": ck.boolean(), "walk_filter_px": ck.int_in(0, 16)},
 }
 
 
@@ -161,6 +161,13 @@ class RenderSettings:
                                  of the default board (3 events: all but 1–3 of silver's),
                                  where the default misses up to 13 % of a silver cap
                                  (docs/device-rung.md); a 2 % series costs ~4.6× as much
+    walk_filter_px               device rung, one-pass series: the walk's pass (the light
+                                 after the first scattering) filtered within each class
+                                 over (2r + 1)² pixels
+                                 (:mod:`catadioptric.simulator.rendering.walk_filter`):
+                                 biased per pixel, each cap's class mean kept within
+                                 0.7 %; with the full transport, most of its noise gone
+                                 (0: off, the default)
     ===========================  ==========================================================
     """
 
@@ -176,6 +183,7 @@ class RenderSettings:
     label_supersample: int = 4
     mirror_scatters: int = 2
     object_interreflection: bool = False
+    walk_filter_px: int = 0
 
     def __post_init__(self):
         _checked(self, "render")

@@ -66,6 +66,11 @@ def _check_positive_int(name, v):
         raise InputError(f"{name} must be an integer >= 1, got {v!r}")
 
 
+def _check_nonnegative_int(name, v):
+    if not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and 0 <= v <= 64):
+        raise InputError(f"{name} must be an integer in [0, 64], got {v!r}")
+
+
 def pattern_seed(seed: int, name: str) -> int:
     """The 32-bit Mitsuba seed for one pattern of a render with ``seed``."""
     return (int(seed) * 0x9E3779B1 + zlib.crc32(name.encode())) % (2 ** 32)
@@ -271,13 +276,17 @@ class OnePassRenderer:
     renders both in one pass. Both are unbiased; the walk's pass costs a quarter.
     ``walk_options``: how the walk through the objects is sampled (``device_field``'s
     ``vertex_mis``, ``object_branch``, ``object_splits``; :data:`WALK_OPTIONS`).
+    ``walk_filter`` r [px] (with the walk's own pass): its images filtered within each
+    class of ``labels`` (H, W) (:func:`.walk_filter.filtered_walk`): biased per pixel, a
+    cap's class mean kept within 0.7 %.
     """
 
     def __init__(self, scene, *, spp: int = 64, seed: int = 0, cap_samples: int = 1,
                  bsdf_sampling: bool = False, shadow_rays: bool = True,
                  mirror_scatters: int | None = None, mirror_connection: str | None = None,
                  object_interreflection: bool | None = None, walk_rate: int | None = None,
-                 wide: bool | str | None = None, walk_options: dict | None = None):
+                 wide: bool | str | None = None, walk_options: dict | None = None,
+                 walk_filter: int = 0, labels=None):
         from .integrators.base import wide_setting
         from .integrators.props import basis_props
         check_spp_seed(spp, seed)
@@ -332,6 +341,14 @@ class OnePassRenderer:
                                                 "mirror_scatters": 1})
         else:
             raise TypeError(f"cannot render a {type(scene).__name__}: it has no known light")
+        _check_nonnegative_int("walk_filter", walk_filter)
+        if walk_filter and self.walk_integrator is None:
+            raise InputError("walk_filter filters the walk's own pass: it needs the device "
+                             "rung with mirror_scatters >= 2 and walk_rate > 1")
+        if walk_filter and (labels is None or np.shape(labels) != (scene.resolution,) * 2):
+            raise InputError("walk_filter needs the pixels' labels, (H, W) of the image")
+        self.walk_filter = int(walk_filter)
+        self.labels = None if labels is None else np.asarray(labels)
         self.stats = RenderStats()
 
     walk_integrator = None  # the walk's own pass (device rung, walk_rate > 1)
@@ -354,7 +371,8 @@ class OnePassRenderer:
         t0 = time.perf_counter()
         n = self.scene.resolution
         m = len(self.integrator.channel_names())
-        out = np.empty((n, n, m), np.float32)
+        keep = self.walk_filter > 0  # the walk's images kept apart until they are filtered
+        out = np.empty((n, n, 2 * m if keep else m), np.float32)
         rendered = 0
         for r0, r1 in self.chunks(rows_per_part):
             key = f"rows_{r0:05d}_{r1:05d}"
@@ -363,24 +381,33 @@ class OnePassRenderer:
             else:
                 t = self.integrator.render_rows(self.scene.scene, seed=self.seed, spp=self.spp,
                                                 rows=(r0, r1))
-                out[r0:r1] = np.array(t, dtype=np.float32)
+                out[r0:r1, :, :m] = np.array(t, dtype=np.float32)
                 if self.walk_integrator is not None:
-                    out[r0:r1] += np.array(self.walk_integrator.render_rows(
+                    w = np.array(self.walk_integrator.render_rows(
                         self.scene.scene, seed=self.walk_seed, spp=self.walk_spp,
                         rows=(r0, r1)), dtype=np.float32)
+                    if keep:
+                        out[r0:r1, :, m:] = w
+                    else:
+                        out[r0:r1] += w
                 rendered += r1 - r0
                 if parts is not None:
                     parts.save(key, out[r0:r1])
             if progress is not None:
                 progress(r1 - r0)
+        images = np.moveaxis(out, -1, 0)
+        if keep:
+            from .walk_filter import filtered_walk
+            images = images[:m] + filtered_walk(images[m:], self.labels, self.walk_filter)
         self.stats.images += m if rendered else 0
         self.stats.seconds += time.perf_counter() - t0
-        return np.ascontiguousarray(np.moveaxis(out, -1, 0))
+        return np.ascontiguousarray(images, dtype=np.float32)
 
     def describe(self) -> dict:
         walk = ({} if self.walk_integrator is None else
                 {"walk_integrator": str(self.walk_integrator).strip(),
-                 "walk_spp": self.walk_spp, "walk_seed": self.walk_seed})
+                 "walk_spp": self.walk_spp, "walk_seed": self.walk_seed,
+                 **({"walk_filter_px": self.walk_filter} if self.walk_filter else {})})
         return {"renderer": "one pass", "integrator": str(self.integrator).strip(),
                 "spp": self.spp, "seed": self.seed, **walk, "deterministic": True,
                 "sampler": getattr(self.scene, "sampler", "independent"), **versions()}
