@@ -112,7 +112,7 @@ def test_the_device_route_runs_as_written(tmp_path, monkeypatch):
     assert c["gain"] > 0 and c["se_from"].endswith("two simulations")
     # the device as built shows against the nominal simulation, far less against the fit
     assert len(nominal["disagree"]) > 20, nominal["disagree"]
-    assert len(c["disagree"]) < len(nominal["disagree"]) / 3, c["disagree"]
+    assert len(c["disagree"]) < len(nominal["disagree"]) / 3, c["disagree"]  # measured: 0 of 75
     d = json.loads((tmp_path / "design.json").read_text())
     assert d["evaluation"]["methods"]["design"]["kmeans"] > 0.5
     m = json.loads((tmp_path / "projector" / "manifest.json").read_text())
