@@ -115,3 +115,5 @@ def test_fit_refuses_what_it_cannot_fit(tmp_path):
         cal.fit_device(np.ones((60, 8, 8)), cfg.replace(camera={"resolution": 16}),
                        unknowns=("focal_length_mm",), spp=2)
     assert math.isfinite(cal.nominal(cfg)["focal_length_mm"])
+    with pytest.raises(InputError, match="true_mirror_alpha"):
+        cal.Simulation(cfg.replace(optics={"true_mirror_alpha": 0.3}), spp=2)

@@ -137,6 +137,15 @@ class Simulation:
         if self.cfg.render.rung not in ("device",):
             raise InputError("calibrate fits the device: the scene's rung must be the device "
                              f"rung ([render] rung = device), not {self.cfg.render.rung!r}")
+        # what is fitted must not be given already (a true γ may be, where no ramp fits it)
+        given = {"[device] true_focal_length_mm": self.cfg.device.true_focal_length_mm,
+                 "[optics] true_mirror_alpha": self.cfg.optics.true_mirror_alpha,
+                 "[projector] true_gamma": self.cfg.projector.true_gamma if gamma is not None
+                 else None}
+        built = [k for k, v in given.items() if v is not None]
+        if built:
+            raise InputError(f"calibrate fits the device as built: give the scene as its "
+                             f"software assumes it, without {', '.join(built)}")
         self.spp, self.seed, self.gamma = int(spp), int(seed), gamma
         self.calls, self.seconds = 0, 0.0
         self._kept: dict = {}
