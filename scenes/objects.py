@@ -148,7 +148,9 @@ def normalise(entries, *, base: str) -> dict:
     return {"kind": "meshes", "objects": objects, "classes": classes}
 
 
-def _matrix(t: dict, unit: float) -> np.ndarray:
+def transform_matrix(t: dict, unit: float = 1.0) -> np.ndarray:
+    """The 4×4 matrix [mm] of a normalised ``transform`` table over a mesh in ``unit``
+    [mm per mesh unit]: scale, rotations about x, y, z [deg], then the translation [mm]."""
     if "matrix" in t:
         m = np.array(t["matrix"], float).reshape(4, 4)
         return m @ np.diag([unit, unit, unit, 1.0])
@@ -176,9 +178,15 @@ def _jittered(o: dict, seed: int, k: int) -> dict:
     j = np.eye(4)
     j[0, 0], j[0, 1], j[1, 0], j[1, 1] = math.cos(a), -math.sin(a), math.sin(a), math.cos(a)
     j[0, 3], j[1, 3] = dx, dy
+    return composed_transform(o, j), math.degrees(a)
+
+
+def composed_transform(o: dict, pose: np.ndarray) -> dict:
+    """The ``transform`` table of object ``o`` with ``pose`` (4×4 [mm], about F) applied after
+    its own, as a matrix over the mesh's units (the scene file's form)."""
     unit = UNITS[o["units"]]
-    m = j @ _matrix(o["transform"], unit) @ np.diag([1 / unit, 1 / unit, 1 / unit, 1.0])
-    return {"matrix": [float(x) for x in m.ravel()]}, math.degrees(a)
+    m = pose @ transform_matrix(o["transform"], unit) @ np.diag([1 / unit] * 3 + [1.0])
+    return {"matrix": [float(x) for x in m.ravel()]}
 
 
 def load_mesh(path: str):
@@ -210,7 +218,7 @@ class MeshObjects:
         self.meshes = []
         for o in spec["objects"]:
             mesh = load_mesh(o["mesh"]).copy()
-            mesh.apply_transform(_matrix(o["transform"], UNITS[o["units"]]))
+            mesh.apply_transform(transform_matrix(o["transform"], UNITS[o["units"]]))
             self.meshes.append(mesh)
         lo = np.min([m.bounds[0] for m in self.meshes], axis=0)
         hi = np.max([m.bounds[1] for m in self.meshes], axis=0)

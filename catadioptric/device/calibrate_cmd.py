@@ -64,6 +64,7 @@ def cmd_calibrate(args) -> int:
     from catadioptric.output.results import table, versions
     from catadioptric.pipeline import calibration as cal
     from catadioptric.pipeline.captured import read_ramp
+    from catadioptric.pipeline.comparison import same_caps
     from catadioptric.pipeline.request import configure
     from catadioptric.pipeline.scene_files import read_scene_tables, rebased, write_scene
     out = check_output_dir(args.out, what="--out")
@@ -77,10 +78,11 @@ def cmd_calibrate(args) -> int:
                          "target's captures under the basis)")
     cfg = configure(args.scene).replace(camera={"resolution": int(C.shape[2])})
     basis = cfg.basis.patterns(cfg.device)
-    thetas = list((meta["patterns"].get("basis") or {}).get("theta_deg") or [])
-    if len(thetas) != basis.m or not np.allclose(thetas, np.degrees(basis.theta), atol=1e-6):
-        raise InputError(f"--captured {args.captured} was captured under {len(thetas)} caps "
-                         f"other than the scene's {basis.m} (import it with this scene)")
+    got = meta["patterns"].get("basis") or {}
+    if not same_caps(got, basis.to_dict()):
+        raise InputError(f"--captured {args.captured} was captured under "
+                         f"{len(got.get('theta_deg') or [])} caps other than the scene's "
+                         f"{basis.m} (import it with this scene)")
     tables = {name: read_scene_tables(p) for name, p in
               (("target", args.scene), ("apply", args.apply_to)) if p}
     gamma = None

@@ -83,30 +83,19 @@ def nominal(cfg) -> dict:
 
 def pose_matrix(*, offset_x_mm=0.0, offset_y_mm=0.0, tilt_x_deg=0.0, tilt_y_deg=0.0):
     """The 4×4 pose of the target composed after its transform: tilted about x, then about
-    y (both through F), then shifted across the axis [mm]."""
-    def rot(axis, deg):
-        a = math.radians(deg)
-        c, s = math.cos(a), math.sin(a)
-        r = np.eye(4)
-        i, j = [(1, 2), (2, 0)][axis]
-        r[i, i], r[i, j], r[j, i], r[j, j] = c, -s, s, c
-        return r
-    t = np.eye(4)
-    t[0, 3], t[1, 3] = offset_x_mm, offset_y_mm
-    return t @ rot(1, tilt_y_deg) @ rot(0, tilt_x_deg)
+    y (both through F), then shifted across the axis [mm] (a scene file's transform)."""
+    from catadioptric.scenes.objects import transform_matrix
+    return transform_matrix({"rotate_deg": [tilt_x_deg, tilt_y_deg, 0.0],
+                             "translate_mm": [offset_x_mm, offset_y_mm, 0.0]})
 
 
 def posed(cfg, pose: np.ndarray):
     """The scene ``cfg`` with every [[object]] entry moved by ``pose`` (a mesh scene only)."""
-    from catadioptric.scenes.objects import UNITS, _matrix
+    from catadioptric.scenes.objects import composed_transform
     if cfg.object["kind"] != "meshes":
         raise InputError("calibrate: the target's offset and tilt are fitted for [[object]] "
                          f"scenes; this scene's object is [{cfg.object['kind']}] (fit f,alpha)")
-    objects = []
-    for o in cfg.object["objects"]:
-        unit = UNITS[o["units"]]
-        m = pose @ _matrix(o["transform"], unit) @ np.diag([1 / unit, 1 / unit, 1 / unit, 1.0])
-        objects.append({**o, "transform": {"matrix": [float(x) for x in m.ravel()]}})
+    objects = [{**o, "transform": composed_transform(o, pose)} for o in cfg.object["objects"]]
     return dataclasses.replace(cfg, object={**cfg.object, "objects": objects})
 
 
@@ -236,16 +225,16 @@ def fit_device(C, cfg, *, unknowns, spp: int, seed: int = 1, gamma: float | None
         best = float(r0 @ r0)
         for point in np.array(np.meshgrid(*[g for _, g in grid], indexing="ij")).reshape(
                 len(grid), -1).T:
-            u = u_start * 0
+            u = np.zeros(len(names))
             for (n, _), rel in zip(grid, point):
                 i = names.index(n)
                 u[i] = np.clip((x0[i] * rel - x0[i]) / scale[i], lb[i], ub[i])
             r = residuals(u)
             if float(r @ r) < best:
                 best, u_start = float(r @ r), u
+        x_start = dict(zip(names, x0 + u_start * scale))
         log(f"  the grid over {', '.join(n for n, _ in grid)}: {sim.calls} renders, start "
-            + ", ".join(f"{n} = {x0[names.index(n)] + u_start[names.index(n)] * scale[names.index(n)]:.4g}"
-                        for n, _ in grid))
+            + ", ".join(f"{n} = {x_start[n]:.4g}" for n, _ in grid))
 
     def jacobian(u):  # forward differences of one scale step each (toward the inside)
         base = residuals(u)

@@ -42,16 +42,21 @@ def comparison_files(folders) -> list[str]:
     return paths
 
 
+def same_caps(a: dict, b: dict) -> bool:
+    """Whether two recorded bases (``BasisPatterns.to_dict()``: ``theta_deg``, ``phi_deg``
+    per cap) hold the same caps, in the same order (within 1e-6°)."""
+    ta, tb = list(a.get("theta_deg") or []), list(b.get("theta_deg") or [])
+    return (len(ta) == len(tb) and np.allclose(ta, tb, atol=1e-6)
+            and np.allclose(a.get("phi_deg") or [], b.get("phi_deg") or [], atol=1e-6))
+
+
 def check_comparable(cap_meta: dict, sim_meta: dict, C, S, *, captured: str, simulated: str):
     """Both basis series, over the same caps, of the same size."""
     for path, meta in ((captured, cap_meta), (simulated, sim_meta)):
         if (meta.get("patterns") or {}).get("kind") != "basis":
             raise InputError(f"{path}: not a basis series")
     a, b = cap_meta["patterns"]["basis"], sim_meta["patterns"]["basis"]
-    same = (len(a["theta_deg"]) == len(b["theta_deg"])
-            and np.allclose(a["theta_deg"], b["theta_deg"], atol=1e-6)
-            and np.allclose(a["phi_deg"], b["phi_deg"], atol=1e-6))
-    if not same:
+    if not same_caps(a, b):
         raise InputError(f"{simulated} is over other caps than {captured} (render it with "
                          f"--patterns basis:{len(a['theta_deg'])} and the captures' delta)")
     if C.shape != S.shape:
@@ -115,4 +120,4 @@ def compare_series(C, S, labels, classes, *, tolerance: float = 0.05, S2=None) -
                                          "is not counted)")}, residual
 
 
-__all__ = ["MIN_PIXELS", "comparison_files", "check_comparable", "global_gain", "compare_series"]
+__all__ = ["MIN_PIXELS", "comparison_files", "same_caps", "check_comparable", "global_gain", "compare_series"]
