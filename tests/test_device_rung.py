@@ -716,3 +716,40 @@ def test_the_filtered_walk_keeps_each_caps_class_mean_and_lowers_the_noise(tmp_p
         OnePassRenderer(scene, spp=4, seed=1, walk_filter=2)
     with pytest.raises(ValueError, match="walk_filter"):
         OnePassRenderer(scene, spp=4, seed=1, mirror_scatters=1, walk_filter=2, labels=labels)
+
+
+def test_a_pattern_rendered_with_the_walk_filtered_is_the_filtered_series_weighted():
+    """The per-pattern renderer with ``walk_filter`` (what the commands' ± patterns and
+    captures use by default): the filter is linear and the same for every pattern, so a
+    pattern's image is G·w of the filtered series in expectation, pixel by pixel — also
+    where the filter is biased (the foot of a wall, a class's edge). On the default board
+    (24², 12 caps, 4 events through the objects) the image of a two-cap pattern against the
+    filtered one-pass series weighted by it: the per-pixel RMS difference is within 1.25×
+    the noise the two sides' seeds show (this file's bound), and the pattern's filtered
+    render is less noisy than its unfiltered one. Bad input: no labels, or no walk pass."""
+    pcb = PCB()
+    basis = BasisPatterns.regular(GEOM, m=12, delta_deg=25)
+    scene = DeviceScene(pcb.mitsuba_shapes(), basis, geometry=GEOM, resolution=24)
+    labels = scene.pixel_labels(pcb.shape_labels())
+    full = {"mirror_scatters": 4, "object_interreflection": True}
+    w = np.zeros(12)
+    w[[3, 8]] = (1.0, 0.5)
+    pattern = Pattern("two", w)
+    one = [np.tensordot(w, OnePassRenderer(scene, spp=256, seed=s, walk_filter=2,
+                                           labels=labels, **full).render_basis(), 1)
+           for s in (1, 2)]
+    per = [Renderer(scene, spp=256, seed=s, method="camera_side", walk_filter=2,
+                    labels=labels, **full).render_one(pattern) for s in (3, 4)]
+    raw = [Renderer(scene, spp=256, seed=s, method="camera_side", **full).render_one(pattern)
+           for s in (3, 4)]
+    mask = labels >= 0
+    diff = np.sqrt(np.mean(((per[0] + per[1]) / 2 - (one[0] + one[1]) / 2)[mask] ** 2))
+    noise = np.sqrt((np.mean((per[0] - per[1])[mask] ** 2)
+                     + np.mean((one[0] - one[1])[mask] ** 2)) / 4)
+    assert diff <= 1.25 * noise, (diff, noise)
+    assert (np.mean((per[0] - per[1])[mask] ** 2) < np.mean((raw[0] - raw[1])[mask] ** 2))
+    with pytest.raises(ValueError, match="labels"):
+        Renderer(scene, spp=4, seed=1, method="camera_side", walk_filter=2, **full)
+    with pytest.raises(ValueError, match="walk_filter"):
+        Renderer(scene, spp=4, seed=1, method="camera_side", walk_filter=2, labels=labels,
+                 walk_rate=1, **full)

@@ -112,7 +112,12 @@ def test_the_readme_route_runs_as_written(tmp_path):
 def test_a_design_on_two_paints_rendered_and_scored_reproduces_its_evaluation(tmp_path):
     """``two_paints`` (the suite's glossy paints, on the device rung): a design of 2
     captures rendered through the device and scored with its recorded classifier is within
-    1 SE of its own cross-validated evaluation, for k-means and the linear classifier."""
+    the noise of the two numbers' difference of its own cross-validated evaluation, for
+    k-means and the linear classifier, and above 0.99. Both are estimates over the same 784
+    pixels with noise of their own (the simulated captures of the evaluation, the rendered
+    ones): their difference's SE is √2 times the SE the tool prints. At this ceiling the
+    counts are small: with the full transport the evaluation misses 2 pixels, the rendered
+    captures none (0.0026, 1.01 printed SE, 0.71 of the difference's)."""
     scene = os.path.join(ROOT, "scenes", "suite", "two_paints.toml")
     common = ["--scene", scene, "--res", "32", "--quiet"]
     s, w, c = tmp_path / "s.exr", tmp_path / "w.json", tmp_path / "c.exr"
@@ -130,7 +135,8 @@ def test_a_design_on_two_paints_rendered_and_scored_reproduces_its_evaluation(tm
     for clf in ("kmeans", "linear"):
         want = d["evaluation"]["methods"]["design"][clf]
         got = sc["accuracy"][clf]["value"]
-        assert abs(got - want) <= _se(want, n), (clf, got, want)
+        assert abs(got - want) <= np.sqrt(2) * _se(want, n), (clf, got, want)
+        assert got > 0.99 and want > 0.99, (clf, got, want)
 
 
 def test_render_replays_the_capture_model_and_flags_override_it(tmp_path):

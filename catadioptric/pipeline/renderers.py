@@ -26,7 +26,8 @@ def make_renderer(setup, settings, *, method: str = "per-pattern",
 
     ``per-pattern``: the device and collimated rungs' camera-side estimator
     (``settings.mirror_scatters`` scattering events, the walk through the objects with
-    ``settings.object_interreflection``), on the distant rung ``direct`` (spp
+    ``settings.object_interreflection``, the walk's pass filtered as the series' with
+    ``settings.walk_filter_px``), on the distant rung ``direct`` (spp
     camera samples × emitter_samples light samples) or, for ``max_depth`` > 2, ``path``
     (spp × emitter_samples samples); ``one-pass``: every basis image in one pass (spp camera
     samples); ``light-tracer``: ``ptracer``, spp × emitter_samples light paths per pixel.
@@ -48,9 +49,13 @@ def make_renderer(setup, settings, *, method: str = "per-pattern",
     if method == "light-tracer":
         return Renderer(setup.scene, spp=spp * es, seed=seed)
     if device:
+        # the series' walk filter on every per-pattern render too: the filter is linear and
+        # the same for every pattern, so the ± patterns and captures stay G·w of the series
+        filt = ({"walk_filter": s.walk_filter_px, "labels": setup.labels}
+                if s.walk_filter_px and s.mirror_scatters > 1 else {})
         return Renderer(setup.scene, spp=spp, seed=seed, emitter_samples=es,
                         method="camera_side", mirror_scatters=s.mirror_scatters,
-                        object_interreflection=s.object_interreflection)
+                        object_interreflection=s.object_interreflection, **filt)
     if setup.rung == "local":
         raise ConfigError("the local rung renders basis series (one pass) only")
     direct = setup.scene.max_depth == 2

@@ -36,15 +36,23 @@ def resolve_rung(cfg: SceneConfig, *, table_path: str | None = None, quiet: bool
 
 def transport_words(cfg: SceneConfig) -> str:
     """What the device rung's camera-side renders follow and what that leaves out, in
-    words (the console's ``transport:`` line; docs/device-rung.md measures it)."""
+    words (the console's ``transport:`` line; docs/device-rung.md measures it per cap)."""
     k = cfg.render.mirror_scatters
     if cfg.render.object_interreflection:
+        filt = cfg.render.walk_filter_px
+        walk = (f"the series' walk pass averaged within each class over {2 * filt + 1}² px"
+                if filt else "the walk unfiltered")
+        left = ("what further events bring was measured below the noise on every cap of "
+                "the default board and two_paints at 4 events, the brushed part at 5"
+                if k >= 4 else
+                f"at {k} events up to 3.7 % of a silver cap of the default board is left out "
+                "(4 are within max(2 %, 3 SE) of the converged reference)")
         return (f"{k} scattering events, the walk through the objects (the full transport; "
-                "on the default board 4 events are within max(2 %, 3 SE) of 5 on every cap)")
+                f"{walk}); {left}: docs/device-rung.md")
     return (f"{k} scattering events, the walk on the mirror: the object's own light is "
             "direct (on the default board that misses up to 13 % of a silver cap; "
-            "[render] object_interreflection = true and mirror_scatters = 4 render the full "
-            "transport, at several times the cost: docs/device-rung.md)")
+            "[render] object_interreflection = true, the default, renders the full "
+            "transport: docs/device-rung.md)")
 
 
 def object_radius(cfg: SceneConfig) -> float:

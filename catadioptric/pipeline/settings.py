@@ -149,25 +149,23 @@ class RenderSettings:
     label_supersample            camera rays per pixel side for the ground-truth labels
     mirror_scatters              scattering events the device rung's camera-side renders
                                  follow (the light tracer and the ``device_field`` plugin's
-                                 own default follow ``[optics] mirror_bounces``, 3: the
-                                 physics; 2 here: with the walk on the mirror the third
-                                 adds ≤ 0.6 % of a class's light, but through the objects
-                                 up to 13 % of a silver cap's, see object_interreflection)
+                                 own default follow ``[optics] mirror_bounces``, 3). 4, with
+                                 the walk through the objects: within max(2 %, 3 SE) of the
+                                 event-converged reference on every cap of the default board
+                                 and ``two_paints``; the brushed part's scene file asks for 5
+                                 (docs/device-rung.md, "How many events")
     object_interreflection       device rung, camera side: the walk through the objects too
                                  (the object's own light: object → object, object → mirror
-                                 → object; false: the walk on the mirror, the object's light
-                                 direct). With ``mirror_scatters = 4`` this is the full
-                                 transport, within max(2 %, 3 SE) of 5 events on every cap
-                                 of the default board (3 events: all but 1–3 of silver's),
-                                 where the default misses up to 13 % of a silver cap
-                                 (docs/device-rung.md); a 2 % series costs ~4.6× as much
+                                 → object; the default). false: the walk on the mirror, the
+                                 object's light direct (the old default: it misses up to
+                                 13 % of a silver cap)
     walk_filter_px               device rung, one-pass series: the walk's pass (the light
                                  after the first scattering) filtered within each class
                                  over (2r + 1)² pixels
                                  (:mod:`catadioptric.simulator.rendering.walk_filter`):
                                  biased per pixel, each cap's class mean kept within
-                                 0.7 %; with the full transport, most of its noise gone
-                                 (0: off, the default)
+                                 0.7 %; most of the full transport's noise gone (2, the
+                                 default; 0: off)
     ===========================  ==========================================================
     """
 
@@ -181,9 +179,9 @@ class RenderSettings:
     optical_spp: int = 256
     optical_emitter_samples: int = 8
     label_supersample: int = 4
-    mirror_scatters: int = 2
-    object_interreflection: bool = False
-    walk_filter_px: int = 0
+    mirror_scatters: int = 4
+    object_interreflection: bool = True
+    walk_filter_px: int = 2
 
     def __post_init__(self):
         _checked(self, "render")

@@ -165,6 +165,11 @@ sees it; caps at different azimuths around 24 deg can. Tests: azimuthal patterns
 classes of one material.
 """
 
+[render]
+mirror_scatters = 5  # the inner caps' light comes object -> mirror -> object and further: 4
+                     # events miss up to 28 % of a cap, 5 are within noise of 8
+                     # (docs/device-rung.md, "How many events")
+
 ''' + "\n".join(entries)
 
 

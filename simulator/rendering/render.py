@@ -123,11 +123,18 @@ class Renderer:
         spp / walk_rate camera samples (at least 1; seed :func:`pattern_seed` (seed,
         name + "/walk")), the object point's own connection at spp. Default 4; 1 renders
         both in one pass. Both are unbiased.
+    walk_filter:
+        r [px] (with the walk's own pass): its image filtered within each class of
+        ``labels`` (H, W), as :class:`OnePassRenderer`'s (:func:`.walk_filter.filtered_walk`).
+        The filter is linear and the same for every pattern, so a pattern's filtered image
+        is the filtered series weighted by the pattern (eq. 9 holds for the estimator): the
+        optical check compares like with like. 0 (default): off.
     """
 
     def __init__(self, scene, *, spp: int = 64, seed: int = 0, emitter_samples: int | None = None,
                  method: str | None = None, mirror_scatters: int | None = None,
-                 object_interreflection: bool | None = None, walk_rate: int | None = None):
+                 object_interreflection: bool | None = None, walk_rate: int | None = None,
+                 walk_filter: int = 0, labels=None):
         check_spp_seed(spp, seed)
         if emitter_samples is not None:
             _check_positive_int("emitter_samples", emitter_samples)
@@ -187,6 +194,14 @@ class Renderer:
             raise TypeError(f"cannot render a {type(scene).__name__}: it has no known light")
         if walk_rate is not None and not isinstance(light, DeviceLight):
             raise InputError("walk_rate applies to the device rung's camera side")
+        _check_nonnegative_int("walk_filter", walk_filter)
+        if walk_filter and self.walk_integrator is None:
+            raise InputError("walk_filter filters the walk's own pass: it needs the device "
+                             "rung's camera side with mirror_scatters >= 2 and walk_rate > 1")
+        if walk_filter and (labels is None or np.shape(labels) != (scene.resolution,) * 2):
+            raise InputError("walk_filter needs the pixels' labels, (H, W) of the image")
+        self.walk_filter = int(walk_filter)
+        self.labels = None if labels is None else np.asarray(labels)
 
     walk_integrator = None  # the walk's own pass (device rung, camera side, walk_rate > 1)
     walk_spp = None
@@ -215,9 +230,13 @@ class Renderer:
         img = integrator.render(self.scene.scene, seed=seed, spp=self.spp)
         out = np.array(img, dtype=np.float32)[..., 0]
         if self.walk_integrator is not None:
-            out += np.array(self.walk_integrator.render(
+            walk = np.array(self.walk_integrator.render(
                 self.scene.scene, seed=pattern_seed(self.seed, pattern.name + "/walk"),
                 spp=self.walk_spp), dtype=np.float32)[..., 0]
+            if self.walk_filter:
+                from .walk_filter import filtered_walk
+                walk = filtered_walk(walk[None], self.labels, self.walk_filter)[0]
+            out += walk
         self.stats.images += 1
         self.stats.seconds += time.perf_counter() - t0
         return out
@@ -252,7 +271,9 @@ class Renderer:
             what = (f"device_pattern (camera side, {self.emitter_samples or 1} projector "
                     f"samples per pixel sample, {scatters} scattering events"
                     + ("" if self.walk_integrator is None else
-                       f"; the walk's vertices at spp {self.walk_spp}") + ")")
+                       f"; the walk's vertices at spp {self.walk_spp}")
+                    + (f"; the walk filtered {self.walk_filter} px" if self.walk_filter else "")
+                    + ")")
         return {"renderer": "per pattern", "integrator": what, "spp": self.spp,
                 "seed": self.seed, "deterministic": self.deterministic,
                 "sampler": getattr(self.scene, "sampler", "independent"), **versions()}

@@ -1,0 +1,219 @@
+"""The transport ladder per cap and class, against a reference converged in events:
+``python -m benchmarks.transport_ladder --out out/bench`` (``make bench``).
+
+Per scene (``--scenes``: the default board and the suite's glossy scenes) and size
+(``--sizes`` 32, 48, 96), one-pass basis series (all 60 caps), two seeds each:
+
+- the reference: :data:`REFERENCE_EVENTS` scattering events, the walk through the objects,
+  unfiltered, at ``--ref-spp`` (on the brushed part 7 events are within noise of 8, on the
+  default board 4 of 5: docs/device-rung.md, "How many events");
+- the rungs of the transport: the full transport (the walk through the objects) at 3, 4
+  and 5 events with the walk's pass filtered over 5 × 5 px (``walk_filter`` 2; unfiltered,
+  the last run before the switch: ``walk_filter.json``), and the old default (2 events, the walk on the mirror), at ``--spp``; the
+  entry names the one the scene's file renders by default (``[render] mirror_scatters``,
+  ``object_interreflection``, ``walk_filter_px``), which is also rendered with two more
+  seeds: the second pair against the first checks the SE (below).
+
+Per cap j and class c: the bias b = mean_c(x_j)/mean_c(ref_j) − 1 and its SE from the two
+seeds of each side over tiles of 8 × 8 px (:mod:`benchmarks.percap`: one degree of freedom
+per tile, not one per side); a cap is *beyond* where |b| > max(2 %, 3 SE). The SE check:
+the default's second pair of seeds against its first, z = Δ/(√2 SE) per cap and class,
+whose mean square is 1 where the SE is right (``se_check``). Writes
+``OUT/transport_ladder.json``: per scene, size, rung and class the bias and SE of every cap,
+the worst cap, the caps beyond, and the seconds of each render. ``--chart`` draws, per class
+of the default board, each rung's time to a 2 % series at 128² (``full_transport.json``)
+against its worst cap's bias here (``transport_ladder.png``).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+SCENES = ("pcb", "two_paints", "brushed_aluminium")
+#: scattering events of the reference (the walk through the objects, unfiltered)
+REFERENCE_EVENTS = 7
+#: the old default's name (benchmarks.full_transport's curve)
+DEFAULT = "default"
+OLD = "old default: 2 events, the walk on the mirror"
+
+
+def filtered(k: int) -> str:
+    return f"full, {k} events, walk filtered 2 px"
+
+
+def scene_of(name: str, res: int):
+    """(scene, labels, classes, settings) of the suite scene ``name`` on the device rung at
+    res² (settings: the scene file's DemoSettings)."""
+    from catadioptric.pipeline.request import configure
+    from catadioptric.pipeline.series import DemoSettings
+    from catadioptric.pipeline.setup import build_setup
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    cfg = configure(os.path.join(root, "scenes", "suite", f"{name}.toml")).replace(
+        camera={"resolution": res})
+    setup = build_setup(cfg, rung="device")
+    return setup.scene, setup.labels, list(setup.classes), DemoSettings.from_scene(cfg)
+
+
+def rungs(labels, a) -> dict:
+    """name → (the one-pass renderer's options, spp, walk filter radius [px])."""
+    full = {"object_interreflection": True}
+    filt = {**full, "walk_filter": 2, "labels": labels}
+    out = {f"reference ({REFERENCE_EVENTS} events)":
+           ({**full, "mirror_scatters": REFERENCE_EVENTS}, a.ref_spp, 0)}
+    for k in (3, 4, 5):
+        out[filtered(k)] = ({**filt, "mirror_scatters": k}, a.spp, 2)
+    out[OLD] = ({"mirror_scatters": 2}, a.spp, 0)
+    return out
+
+
+def default_rung(settings) -> str:
+    """The rung's name that the scene file's settings render by default."""
+    if not settings.object_interreflection:
+        return OLD if settings.mirror_scatters == 2 else "(not on the ladder)"
+    if settings.walk_filter_px == 2:
+        return filtered(settings.mirror_scatters)
+    return f"full, {settings.mirror_scatters} events" if not settings.walk_filter_px else \
+        "(not on the ladder)"
+
+
+def se_check(extra, first, labels, classes, filter_px) -> dict:
+    """The default's second pair of seeds against its first: per class, the mean of z² over
+    the caps (z = Δ/(√2 SE), SE from the first pair), 1 where the SE is right."""
+    from .percap import class_caps
+    out = {}
+    for k, name in enumerate(classes):
+        if np.sum(labels == k) < 20:
+            continue
+        m1, s1, _ = class_caps(*first, labels, k, filter_px=filter_px)
+        m2, s2, _ = class_caps(*extra, labels, k, filter_px=filter_px)
+        z = (m2 - m1) / np.sqrt(s1 ** 2 + s2 ** 2)
+        out[name] = round(float(np.mean(z ** 2)), 3)
+    return out
+
+
+def main(argv=None) -> int:
+    from catadioptric.simulator.files.io import write_json
+    from catadioptric.simulator.rendering.render import OnePassRenderer
+
+    from .percap import bias
+    from .render_rates import machine
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="out/bench")
+    ap.add_argument("--scenes", default=",".join(SCENES))
+    ap.add_argument("--sizes", default="32,48,96")
+    ap.add_argument("--spp", type=int, default=512)
+    ap.add_argument("--ref-spp", type=int, default=2048)
+    ap.add_argument("--chart", nargs=2, metavar=("LADDER_JSON", "FULL_TRANSPORT_JSON"),
+                    help="draw OUT/transport_ladder.png from the two results and stop")
+    a = ap.parse_args(argv)
+    if a.chart:
+        import json
+        with open(a.chart[0]) as f, open(a.chart[1]) as g:
+            print(chart(json.load(f), json.load(g),
+                        os.path.join(a.out, "transport_ladder.png")))
+        return 0
+    log = lambda *m: print(*m, file=sys.stderr, flush=True)  # noqa: E731
+    result = {"machine": machine(), "created": time.strftime("%Y-%m-%d"),
+              "command": "python -m benchmarks.transport_ladder --out out/bench",
+              "settings": vars(a), "reference_events": REFERENCE_EVENTS, "scenes": {}}
+    for name in a.scenes.split(","):
+        for res in (int(v) for v in a.sizes.split(",")):
+            scene, labels, classes, settings = scene_of(name, res)
+            runs = rungs(labels, a)
+            default = default_rung(settings)
+            images, seconds = {}, {}
+            for run, (options, spp, _) in runs.items():
+                imgs, ts = [], []
+                for seed in ((1, 2, 3, 4) if run == default else (1, 2)):
+                    t0 = time.perf_counter()
+                    imgs.append(OnePassRenderer(scene, spp=spp, seed=seed, **options)
+                                .render_basis())
+                    ts.append(time.perf_counter() - t0)
+                images[run], seconds[run] = np.array(imgs), ts
+                log(f"{name} {res}²: {run} at spp {spp}: {np.mean(ts):.1f} s per render")
+            ref_name = next(iter(runs))
+            ref = images[ref_name]
+            entry = {"classes": classes, "default": default, "seconds": seconds,
+                     "rungs": {run: bias(images[run][:2], ref, labels, classes,
+                                         x_filter_px=runs[run][2])
+                               for run in runs if run != ref_name}}
+            if default in images:
+                entry["se_check"] = se_check(images[default][2:], images[default][:2],
+                                             labels, classes, runs[default][2])
+                log(f"  SE check (mean z², 1 if right) of {default}: {entry['se_check']}")
+            for run, per in entry["rungs"].items():
+                log(f"  {run}: " + ", ".join(
+                    f"{c} worst {v['worst']:+.2%} ± {v['worst_se']:.2%} (cap {v['worst_cap']}),"
+                    f" {len(v['caps_beyond'])} beyond" for c, v in per.items()))
+            result["scenes"].setdefault(name, {})[str(res)] = entry
+            write_json(os.path.join(a.out, "transport_ladder.json"), result)
+    print(table(result))
+    return 0
+
+
+def chart(d: dict, full_transport: dict, path: str) -> str:
+    """Speed against accuracy per class of the default board: each transport's seconds to a
+    2 % series at 128² (``full_transport.json``, one run) against its worst cap's |bias|
+    from the reference here ± its SE (one marker per size), the 2 % bound dashed. PNG,
+    atomically."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from catadioptric.output.figures import save_figure
+    board = d["scenes"]["pcb"]
+    ref_events = d.get("reference_events", 5)
+    t2 = dict(full_transport["seconds_to_2pct"])
+    t2.setdefault(OLD, t2.get(DEFAULT))  # full_transport.json of before the switch
+    names = [n for n in next(iter(board.values()))["rungs"] if t2.get(n)]
+    classes = next(iter(board.values()))["classes"]
+    fig, axes = plt.subplots(1, len(classes), figsize=(4.6 * len(classes), 4.2),
+                             squeeze=False)
+    marks = dict(zip(sorted(board, key=int), "os^"))
+    for ax, cls in zip(axes[0], classes):
+        for i, name in enumerate(names):
+            for res, entry in board.items():
+                v = entry["rungs"][name].get(cls)
+                if v is not None:
+                    y, se = max(abs(v["worst"]), 1e-4), v["worst_se"]
+                    ax.errorbar(t2[name], y, yerr=[[min(se, 0.9 * y)], [se]], color=f"C{i}",
+                                marker=marks[res], alpha=0.8, ms=6, capsize=2, ls="")
+        ax.axhline(0.02, color="k", lw=0.8, ls="--")
+        ax.set(xscale="log", yscale="log", title=cls,
+               ylabel=f"worst cap's |bias| from {ref_events} events", xlabel="seconds to a 2 % series, 128²")
+        ax.grid(alpha=0.3, which="both")
+    handles = ([plt.Line2D([], [], marker="o", ls="", color=f"C{i}", label=n)
+                for i, n in enumerate(names)]
+               + [plt.Line2D([], [], marker=m, ls="", color="grey", label=f"{r}²")
+                  for r, m in marks.items()])
+    fig.legend(handles=handles, fontsize=7, loc="lower center", ncol=len(handles),
+               bbox_to_anchor=(0.5, -0.08))
+    fig.suptitle(f"the default board's transports: cost ({machine_words(full_transport)}) "
+                 "against the worst cap's bias (dashed: 2 %)", fontsize=9)
+    return save_figure(fig, path)
+
+
+def machine_words(d: dict) -> str:
+    m = d.get("machine", {})
+    return f"{m.get('cpu', '?')}, {m.get('cores', '?')} cores"
+
+
+def table(result) -> str:
+    lines = ["| scene | size | transport | class | worst bias ± SE (cap) | caps beyond "
+             "max(2 %, 3 SE) |", "| --- | --- | --- | --- | --- | --- |"]
+    for name, sizes in result["scenes"].items():
+        for res, entry in sizes.items():
+            for run, per in entry["rungs"].items():
+                for c, v in per.items():
+                    lines.append(f"| {name} | {res}² | {run} | {c} | {v['worst']:+.2%} ± "
+                                 f"{v['worst_se']:.2%} ({v['worst_cap']}) | "
+                                 f"{len(v['caps_beyond'])} of {len(v['bias'])} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
