@@ -41,8 +41,8 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.variance --out out/bench
 	$(PY) -m benchmarks.device_sampler --out out/bench
 	$(PY) -m benchmarks.full_transport --out out/bench
-	$(PY) -m benchmarks.walk_filter --out out/bench
-	$(PY) -m benchmarks.walk_filter --chart out/bench/walk_filter.json out/bench/full_transport.json --out out/bench
+	$(PY) -m benchmarks.transport_ladder --out out/bench
+	$(PY) -m benchmarks.transport_ladder --chart out/bench/transport_ladder.json out/bench/full_transport.json --out out/bench
 	$(PY) -m benchmarks.transport_events --out out/bench --sizes 32,48,96
 	$(PY) -m benchmarks.light_tracer_events --out out/bench
 	$(PY) -m benchmarks.design_budget --out out/bench

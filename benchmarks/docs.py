@@ -229,22 +229,26 @@ def calibration_section(d: dict, source: str) -> list[str]:
             f"Source: `{source}`", ""]
 
 
-def walk_filter_section(d: dict, source: str) -> list[str]:
-    """``benchmarks.walk_filter``: the filtered full transport per cap against 5 events."""
-    from .walk_filter import table
+def transport_ladder_section(d: dict, source: str) -> list[str]:
+    """``benchmarks.transport_ladder``: the transports per cap against the event-converged
+    reference."""
+    from .transport_ladder import table
     st = d["settings"]
-    return ["## The filtered full transport per cap (`benchmarks.walk_filter`)", "",
-            f"Per cap and class against the reference (5 events, the walk through the "
-            f"objects, unfiltered, spp {st['ref_spp']}): `{d['full']}` and the commands' "
-            f"default at spp {st['spp']}, two seeds each; beyond: |bias| > max(2 %, 3 SE), "
-            "SE from the seeds (one degree of freedom per side).", "",
+    return ["## The transport ladder per cap (`benchmarks.transport_ladder`)", "",
+            f"Per cap and class against the reference ({d['reference_events']} events, the "
+            f"walk through the objects, unfiltered, spp {st['ref_spp']}): every rung at spp "
+            f"{st['spp']}, two seeds each side; beyond: |bias| > max(2 %, 3 SE), the SE from "
+            "8 × 8 px tiles (`benchmarks/percap.py`). *default* marks the rung the scene "
+            "file renders; *SE check*: the mean of z² over the caps of that rung's second "
+            "pair of seeds against its first (1 where the SE is right; above 1 it is "
+            "low by the square root).", "",
             f"**Machine:** {machine_words(d['machine'])}; **measured:** {d.get('created', '')}.",
             "", f"Reproduce: `{d.get('command', '')}`", "", table(d), "",
             f"Source: `{source}`", ""]
 
 
 SECTIONS = {"render_rates.json": render_rates_section,
-            "walk_filter.json": walk_filter_section,
+            "transport_ladder.json": transport_ladder_section,
             "calibration.json": calibration_section,
             "design_instances.json": design_instances_section,
             "design_instances_spread.json": design_instances_section,

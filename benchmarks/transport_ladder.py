@@ -163,6 +163,7 @@ def chart(d: dict, full_transport: dict, path: str) -> str:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     from catadioptric.output.figures import save_figure
     board = d["scenes"]["pcb"]
@@ -185,6 +186,10 @@ def chart(d: dict, full_transport: dict, path: str) -> str:
         ax.axhline(0.02, color="k", lw=0.8, ls="--")
         ax.set(xscale="log", yscale="log", title=cls,
                ylabel=f"worst cap's |bias| from {ref_events} events", xlabel="seconds to a 2 % series, 128²")
+        ax.xaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.set_xticks([t for t in (5, 10, 15, 20, 30, 45) if 0.8 * min(t2[n] for n in names)
+                       <= t <= 1.25 * max(t2[n] for n in names)])
         ax.grid(alpha=0.3, which="both")
     handles = ([plt.Line2D([], [], marker="o", ls="", color=f"C{i}", label=n)
                 for i, n in enumerate(names)]
@@ -203,15 +208,18 @@ def machine_words(d: dict) -> str:
 
 
 def table(result) -> str:
-    lines = ["| scene | size | transport | class | worst bias ± SE (cap) | caps beyond "
-             "max(2 %, 3 SE) |", "| --- | --- | --- | --- | --- | --- |"]
+    lines = ["| scene | size | rung | class | worst bias ± SE (cap) | caps beyond "
+             "max(2 %, 3 SE) | SE check |", "| --- | --- | --- | --- | --- | --- | --- |"]
     for name, sizes in result["scenes"].items():
         for res, entry in sizes.items():
             for run, per in entry["rungs"].items():
+                default = run == entry.get("default")
                 for c, v in per.items():
-                    lines.append(f"| {name} | {res}² | {run} | {c} | {v['worst']:+.2%} ± "
-                                 f"{v['worst_se']:.2%} ({v['worst_cap']}) | "
-                                 f"{len(v['caps_beyond'])} of {len(v['bias'])} |")
+                    check = entry.get("se_check", {}).get(c) if default else None
+                    lines.append(f"| {name} | {res}² | {run}{' (default)' if default else ''}"
+                                 f" | {c} | {v['worst']:+.2%} ± {v['worst_se']:.2%} "
+                                 f"({v['worst_cap']}) | {len(v['caps_beyond'])} of "
+                                 f"{len(v['bias'])} | {'' if check is None else check} |")
     return "\n".join(lines)
 
 

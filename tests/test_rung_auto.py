@@ -37,7 +37,7 @@ def test_the_default_board_renders_on_the_device_and_says_why(capsys):
     assert len(lines) == 2 and lines[1].startswith(
         "transport: 4 scattering events, the walk through the objects (the full transport; "
         "the series' walk pass averaged within each class over 5² px)"), lines
-    assert "below the noise on every cap" in lines[1]
+    assert "within max(2 %, 3 SE) of 7 on every cap" in lines[1]
     old = configure(None, rung="device").replace(
         where="test", render={"object_interreflection": False, "mirror_scatters": 2})
     resolve_rung(old)
@@ -46,7 +46,7 @@ def test_the_default_board_renders_on_the_device_and_says_why(capsys):
         "direct (on the default board that misses up to 13 % of a silver cap")
     three = configure(None, rung="device").replace(where="test", render={"mirror_scatters": 3})
     resolve_rung(three)
-    assert "at 3 events up to 3.7 % of a silver cap" in capsys.readouterr().err
+    assert "at 3 events up to 4.2 % of a silver cap" in capsys.readouterr().err
     # a given rung is kept, and nothing is chosen
     kept, none = resolve_rung(configure(None, rung="distant"))
     assert kept.render.rung == "distant" and none is None

@@ -42,10 +42,10 @@ def transport_words(cfg: SceneConfig) -> str:
         filt = cfg.render.walk_filter_px
         walk = (f"the series' walk pass averaged within each class over {2 * filt + 1}² px"
                 if filt else "the walk unfiltered")
-        left = ("what further events bring was measured below the noise on every cap of "
-                "the default board and two_paints at 4 events, the brushed part at 5"
+        left = ("on the default board and two_paints 4 events are within max(2 %, 3 SE) of "
+                "7 on every cap but one or two that noise explains, the brushed part at 5"
                 if k >= 4 else
-                f"at {k} events up to 3.7 % of a silver cap of the default board is left out "
+                f"at {k} events up to 4.2 % of a silver cap of the default board is left out "
                 "(4 are within max(2 %, 3 SE) of the converged reference)")
         return (f"{k} scattering events, the walk through the objects (the full transport; "
                 f"{walk}); {left}: docs/device-rung.md")

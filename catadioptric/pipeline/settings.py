@@ -152,7 +152,8 @@ class RenderSettings:
                                  own default follow ``[optics] mirror_bounces``, 3). 4, with
                                  the walk through the objects: within max(2 %, 3 SE) of the
                                  event-converged reference on every cap of the default board
-                                 and ``two_paints``; the brushed part's scene file asks for 5
+                                 and ``two_paints`` but one or two that noise explains; the
+                                 brushed part's scene file asks for 5
                                  (docs/device-rung.md, "How many events")
     object_interreflection       device rung, camera side: the walk through the objects too
                                  (the object's own light: object → object, object → mirror
