@@ -18,7 +18,7 @@ tile's border, which the factor c = 1 + 4 s / tile undoes for white noise (s = �
 i/w) = (w² − 1)/(6w) over the box's width w = 2r + 1, the covariance a tile shares with each
 of its four neighbours; an upper bound: only the walk's part of the noise is filtered).
 
-A cap is *beyond* where |b| > max(floor, 3 SE), b = mean(x)/mean(ref) − 1, SE the two
+A cap is *beyond* where |b| > max(floor, n SE) (n = 3 unless asked), b = mean(x)/mean(ref) − 1, SE the two
 sides' in quadrature (relative to the reference's mean).
 """
 from __future__ import annotations
@@ -58,11 +58,11 @@ def class_caps(a, b, labels, k: int, *, tile: int = TILE, filter_px: int = 0):
     return mean, np.sqrt(var), len(tiles)
 
 
-def bias(x, ref, labels, classes, *, floor: float = 0.02, tile: int = TILE,
-         x_filter_px: int = 0, ref_filter_px: int = 0) -> dict:
+def bias(x, ref, labels, classes, *, floor: float = 0.02, n_se: float = 3.0,
+         tile: int = TILE, x_filter_px: int = 0, ref_filter_px: int = 0) -> dict:
     """Per class (of at least 20 pixels): the bias per cap of the pair ``x`` = (a, b)
-    against the pair ``ref``, its SE, the caps beyond max(floor, 3 SE), the worst cap, and
-    the degrees of freedom of each side's SE (its tiles)."""
+    against the pair ``ref``, its SE, the caps beyond max(floor, n_se SE), the worst cap,
+    and the degrees of freedom of each side's SE (its tiles)."""
     out = {}
     for k, name in enumerate(classes):
         if np.sum(labels == k) < 20:
@@ -71,7 +71,7 @@ def bias(x, ref, labels, classes, *, floor: float = 0.02, tile: int = TILE,
         mr, sr, nr = class_caps(*ref, labels, k, tile=tile, filter_px=ref_filter_px)
         b = mx / mr - 1
         se = np.sqrt(sx ** 2 + (mx / mr) ** 2 * sr ** 2) / mr
-        beyond = np.abs(b) > np.maximum(floor, 3 * se)
+        beyond = np.abs(b) > np.maximum(floor, n_se * se)
         j = int(np.argmax(np.abs(b)))
         out[name] = {"worst": round(float(b[j]), 5), "worst_cap": j,
                      "worst_se": round(float(se[j]), 5),

@@ -8,9 +8,10 @@ Per scene (``--scenes``: the default board and the suite's glossy scenes) and si
   unfiltered, at ``--ref-spp`` (on the brushed part 7 events are within noise of 8, on the
   default board 4 of 5: docs/device-rung.md, "How many events");
 - the rungs of the transport: the full transport (the walk through the objects) at 3, 4
-  and 5 events with the walk's pass filtered over 5 × 5 px (``walk_filter`` 2; unfiltered,
-  the last run before the switch: ``walk_filter.json``), and the old default (2 events, the walk on the mirror), at ``--spp``; the
-  entry names the one the scene's file renders by default (``[render] mirror_scatters``,
+  and 5 events with the walk's pass filtered over 5 × 5 px (``walk_filter`` 2; the
+  unfiltered ones of the last run before the switch are quoted in docs/device-rung.md), and
+  the old default (2 events, the walk on the mirror), at ``--spp``; the entry names the
+  one the scene's file renders by default (``[render] mirror_scatters``,
   ``object_interreflection``, ``walk_filter_px``), which is also rendered with two more
   seeds: the second pair against the first checks the SE (below).
 
@@ -70,14 +71,14 @@ def rungs(labels, a) -> dict:
     return out
 
 
-def default_rung(settings) -> str:
-    """The rung's name that the scene file's settings render by default."""
+def default_rung(settings, names) -> str | None:
+    """The name among ``names`` of the rung the scene file's settings render by default
+    (None where it is not on the ladder)."""
     if not settings.object_interreflection:
-        return OLD if settings.mirror_scatters == 2 else "(not on the ladder)"
-    if settings.walk_filter_px == 2:
-        return filtered(settings.mirror_scatters)
-    return f"full, {settings.mirror_scatters} events" if not settings.walk_filter_px else \
-        "(not on the ladder)"
+        name = OLD if settings.mirror_scatters == 2 else None
+    else:
+        name = filtered(settings.mirror_scatters) if settings.walk_filter_px == 2 else None
+    return name if name in names else None
 
 
 def se_check(extra, first, labels, classes, filter_px) -> dict:
@@ -124,7 +125,7 @@ def main(argv=None) -> int:
         for res in (int(v) for v in a.sizes.split(",")):
             scene, labels, classes, settings = scene_of(name, res)
             runs = rungs(labels, a)
-            default = default_rung(settings)
+            default = default_rung(settings, runs)
             images, seconds = {}, {}
             for run, (options, spp, _) in runs.items():
                 imgs, ts = [], []
@@ -141,7 +142,7 @@ def main(argv=None) -> int:
                      "rungs": {run: bias(images[run][:2], ref, labels, classes,
                                          x_filter_px=runs[run][2])
                                for run in runs if run != ref_name}}
-            if default in images:
+            if default is not None:
                 entry["se_check"] = se_check(images[default][2:], images[default][:2],
                                              labels, classes, runs[default][2])
                 log(f"  SE check (mean z², 1 if right) of {default}: {entry['se_check']}")

@@ -7,7 +7,7 @@ its bound where |b| ≤ max(2 %, 3 SE), the bound docs/device-rung.md states per
 """
 import numpy as np
 
-from benchmarks.percap import class_caps
+from benchmarks.percap import bias
 from catadioptric.pipeline.renderers import make_renderer
 from catadioptric.pipeline.request import configure
 from catadioptric.pipeline.series import DemoSettings
@@ -17,12 +17,6 @@ from catadioptric.simulator.optics.patterns import basis_series
 #: caps no other test uses: a middle-ring (θ 62°) and an outer-ring (81°) cap, where the old
 #: default (2 events, the walk on the mirror) missed silver most
 CAPS = [27, 45]
-
-
-def _bias(x, x_filter, ref, labels, k):
-    mx, sx, _ = class_caps(*x, labels, k, filter_px=x_filter)
-    mr, sr, _ = class_caps(*ref, labels, k)
-    return mx / mr - 1, np.sqrt(sx ** 2 + sr ** 2) / mr
 
 
 def test_the_default_series_against_the_light_tracer_per_cap():
@@ -49,12 +43,13 @@ def test_the_default_series_against_the_light_tracer_per_cap():
     light = [np.asarray(make_renderer(tracer, settings, method="light-tracer", seed=seed,
                                       spp=8192, emitter_samples=1).render(patterns))
              for seed in (3, 4)]
-    labels = setup.labels
-    for k, name in enumerate(setup.classes):
-        b, se = _bias(series, settings.walk_filter_px, light, labels, k)
-        assert np.all(np.abs(b) <= np.maximum(0.02, 3 * se)), (name, b, se)
-    b, se = _bias(old_series, 0, light, labels, setup.classes.index("silver"))
-    assert b[0] < -0.02 and abs(b[0]) > 3 * se[0], (b, se)
+    per = bias(series, light, setup.labels, setup.classes,
+               x_filter_px=settings.walk_filter_px)
+    assert set(per) == set(setup.classes)
+    for name, v in per.items():
+        assert not v["caps_beyond"], (name, v["bias"], v["se"])
+    silver = bias(old_series, light, setup.labels, setup.classes)["silver"]
+    assert silver["bias"][0] < -0.02 and 0 in silver["caps_beyond"], silver
 
 
 def test_the_default_series_is_within_its_bound_on_every_cap():
@@ -78,9 +73,10 @@ def test_the_default_series_is_within_its_bound_on_every_cap():
                            object_interreflection=True).render_basis() for s in (11, 12)]
     old = [OnePassRenderer(setup.scene, spp=512, seed=s, mirror_scatters=2).render_basis()
            for s in (1, 2)]
-    for k, name in enumerate(setup.classes):
-        b, se = _bias(series, settings.walk_filter_px, ref, labels, k)
-        bad = np.flatnonzero(np.abs(b) > np.maximum(0.02, 4 * se))
-        assert bad.size == 0, (name, [(int(j), b[j], se[j]) for j in bad])
-    b, se = _bias(old, 0, ref, labels, setup.classes.index("silver"))
-    assert np.sum(np.abs(b) > np.maximum(0.02, 4 * se)) >= 40, (b, se)
+    per = bias(series, ref, labels, setup.classes, n_se=4, x_filter_px=settings.walk_filter_px)
+    assert set(per) == set(setup.classes)
+    for name, v in per.items():
+        assert not v["caps_beyond"], (name, [(j, v["bias"][j], v["se"][j])
+                                             for j in v["caps_beyond"]])
+    silver = bias(old, ref, labels, setup.classes, n_se=4)["silver"]
+    assert len(silver["caps_beyond"]) >= 40, silver

@@ -39,23 +39,21 @@ def make_renderer(setup, settings, *, method: str = "per-pattern",
     spp = spp or s.spp
     es = emitter_samples or s.emitter_samples
     device = setup.rung in ("device", "collimated")
+    # the device rung's transport; its walk filter in the series and in every per-pattern
+    # render alike: the filter is linear and the same for every pattern, so the ± patterns
+    # and captures stay G·w of the series
+    transport = ({"mirror_scatters": s.mirror_scatters,
+                  "object_interreflection": s.object_interreflection} if device else {})
+    if device and s.walk_filter_px and s.mirror_scatters > 1:
+        transport.update(walk_filter=s.walk_filter_px, labels=setup.labels)
     if method == "one-pass":
-        kw = ({"mirror_scatters": s.mirror_scatters,
-               "object_interreflection": s.object_interreflection} if device else {})
-        if device and s.walk_filter_px and s.mirror_scatters > 1:
-            kw.update(walk_filter=s.walk_filter_px, labels=setup.labels)
         return OnePassRenderer(setup.scene, spp=spp, seed=seed,
-                               shadow_rays=setup.rung != "local", **kw)
+                               shadow_rays=setup.rung != "local", **transport)
     if method == "light-tracer":
         return Renderer(setup.scene, spp=spp * es, seed=seed)
     if device:
-        # the series' walk filter on every per-pattern render too: the filter is linear and
-        # the same for every pattern, so the ± patterns and captures stay G·w of the series
-        filt = ({"walk_filter": s.walk_filter_px, "labels": setup.labels}
-                if s.walk_filter_px and s.mirror_scatters > 1 else {})
         return Renderer(setup.scene, spp=spp, seed=seed, emitter_samples=es,
-                        method="camera_side", mirror_scatters=s.mirror_scatters,
-                        object_interreflection=s.object_interreflection, **filt)
+                        method="camera_side", **transport)
     if setup.rung == "local":
         raise ConfigError("the local rung renders basis series (one pass) only")
     direct = setup.scene.max_depth == 2

@@ -45,8 +45,9 @@ def transport_words(cfg: SceneConfig) -> str:
         left = ("on the default board and two_paints 4 events are within max(2 %, 3 SE) of "
                 "7 on every cap but one or two that noise explains, the brushed part at 5"
                 if k >= 4 else
-                f"at {k} events up to 4.2 % of a silver cap of the default board is left out "
-                "(4 are within max(2 %, 3 SE) of the converged reference)")
+                ("at 3 events up to 4.2 % of a silver cap of the default board is left out"
+                 if k == 3 else f"at {k} events more of the object's light is left out")
+                + " (4 are within max(2 %, 3 SE) of the converged reference)")
         return (f"{k} scattering events, the walk through the objects (the full transport; "
                 f"{walk}); {left}: docs/device-rung.md")
     return (f"{k} scattering events, the walk on the mirror: the object's own light is "

@@ -71,6 +71,18 @@ def _check_nonnegative_int(name, v):
         raise InputError(f"{name} must be an integer in [0, 64], got {v!r}")
 
 
+def _walk_filter_setting(walk_filter, labels, *, has_walk: bool, resolution: int):
+    """(radius [px], labels or None) of a renderer's ``walk_filter``, checked: it filters
+    the walk's own pass, so the renderer must have one, and it needs the (H, W) labels."""
+    _check_nonnegative_int("walk_filter", walk_filter)
+    if walk_filter and not has_walk:
+        raise InputError("walk_filter filters the walk's own pass: it needs the device rung "
+                         "(the camera side) with mirror_scatters >= 2 and walk_rate > 1")
+    if walk_filter and (labels is None or np.shape(labels) != (resolution,) * 2):
+        raise InputError("walk_filter needs the pixels' labels, (H, W) of the image")
+    return int(walk_filter), (None if labels is None else np.asarray(labels))
+
+
 def pattern_seed(seed: int, name: str) -> int:
     """The 32-bit Mitsuba seed for one pattern of a render with ``seed``."""
     return (int(seed) * 0x9E3779B1 + zlib.crc32(name.encode())) % (2 ** 32)
@@ -194,14 +206,9 @@ class Renderer:
             raise TypeError(f"cannot render a {type(scene).__name__}: it has no known light")
         if walk_rate is not None and not isinstance(light, DeviceLight):
             raise InputError("walk_rate applies to the device rung's camera side")
-        _check_nonnegative_int("walk_filter", walk_filter)
-        if walk_filter and self.walk_integrator is None:
-            raise InputError("walk_filter filters the walk's own pass: it needs the device "
-                             "rung's camera side with mirror_scatters >= 2 and walk_rate > 1")
-        if walk_filter and (labels is None or np.shape(labels) != (scene.resolution,) * 2):
-            raise InputError("walk_filter needs the pixels' labels, (H, W) of the image")
-        self.walk_filter = int(walk_filter)
-        self.labels = None if labels is None else np.asarray(labels)
+        self.walk_filter, self.labels = _walk_filter_setting(
+            walk_filter, labels, has_walk=self.walk_integrator is not None,
+            resolution=scene.resolution)
 
     walk_integrator = None  # the walk's own pass (device rung, camera side, walk_rate > 1)
     walk_spp = None
@@ -362,14 +369,9 @@ class OnePassRenderer:
                                                 "mirror_scatters": 1})
         else:
             raise TypeError(f"cannot render a {type(scene).__name__}: it has no known light")
-        _check_nonnegative_int("walk_filter", walk_filter)
-        if walk_filter and self.walk_integrator is None:
-            raise InputError("walk_filter filters the walk's own pass: it needs the device "
-                             "rung with mirror_scatters >= 2 and walk_rate > 1")
-        if walk_filter and (labels is None or np.shape(labels) != (scene.resolution,) * 2):
-            raise InputError("walk_filter needs the pixels' labels, (H, W) of the image")
-        self.walk_filter = int(walk_filter)
-        self.labels = None if labels is None else np.asarray(labels)
+        self.walk_filter, self.labels = _walk_filter_setting(
+            walk_filter, labels, has_walk=self.walk_integrator is not None,
+            resolution=scene.resolution)
         self.stats = RenderStats()
 
     walk_integrator = None  # the walk's own pass (device rung, walk_rate > 1)
