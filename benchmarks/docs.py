@@ -170,25 +170,44 @@ def full_transport_section(d: dict, source: str) -> list[str]:
 
 def light_tracer_events_section(d: dict, source: str) -> list[str]:
     """``benchmarks.light_tracer_events``: the full transport against the light tracer."""
+    sizes = d.get("sizes", [d.get("resolution")])
+    lspp = d.get("light_spp_at_32", d.get("light_spp"))
+    cspp = d.get("camera_spp_at_32", d.get("camera_spp"))
     out = ["## The full transport against the light tracer "
            "(`benchmarks.light_tracer_events`)", "",
-           f"The default board at {d['resolution']}², one cap's pattern at a time: the light "
-           f"tracer (`ptracer`, spp {d['light_spp']}, `mirror_bounces` = k) against the "
-           f"camera side's full transport at k events (`device_pattern`, spp "
-           f"{d['camera_spp']}, the walk through the objects) and the commands' default "
-           "(2 events, the walk on the mirror), two seeds each; per class the relative "
-           "difference of the class means ± its SE (from the two seeds of both sides: one "
-           "degree of freedom each, a rough SE).", "",
+           f"The default board at {', '.join(f'{r}²' for r in sizes)}, one cap's pattern at a "
+           f"time: the light tracer (`ptracer`, spp {lspp} at 32², `mirror_bounces` = k) "
+           f"against the camera side's full transport at k events (`device_pattern`, spp "
+           f"{cspp} at 32², the walk through the objects, unfiltered); the spp scaled by "
+           "(32/res)² at the other sizes, so that each render draws about as many paths. "
+           "Beside them the commands' default (the one-pass series: 4 events through the "
+           "objects, the walk filtered) and the old default (2 events, the walk on the "
+           "mirror), and the light tracer at k against itself at 5 events (the same seeds: "
+           "the same paths cut short, its SE the paired difference's). Two seeds each; "
+           "per class the relative difference of the class means ± its SE (from the two "
+           "seeds of both sides: one degree of freedom each, a rough SE).", "",
            f"**Machine:** {machine_words(d['machine'])}; **measured:** {d.get('created', '')}.",
            "", f"Reproduce: `{d.get('command', '')}`", ""]
+    pm = lambda v: "" if v is None else f"{v['rel']:+.2%} ± {v['se']:.2%}"  # noqa: E731
     rows = []
     for r in d["rows"]:
         for c, v in r["full_transport_vs_light_tracer"].items():
-            dv = r["default_vs_light_tracer"][c]
-            rows.append([r["events"], f"{r['cap']} (θ = {r['theta_deg']}°)", c,
-                         f"{v['rel']:+.2%} ± {v['se']:.2%}", f"{dv['rel']:+.2%} ± {dv['se']:.2%}"])
-    out += md_table(["events (k)", "cap", "class", "full transport − light tracer",
-                     "default − light tracer"], rows)
+            new = "default_vs_light_tracer" if "old_default_vs_light_tracer" in r else None
+            old = ("old_default_vs_light_tracer" if new else "default_vs_light_tracer")
+            rows.append([r.get("res", d.get("resolution")), r["events"],
+                         f"{r['cap']} (θ = {r['theta_deg']}°)", c, pm(v),
+                         pm(r[new][c]) if new else "", pm(r[old][c]),
+                         pm(r.get("light_tracer_vs_5_events", {}).get(c)) or "—"])
+    out += md_table(["size", "events (k)", "cap", "class", "full transport − light tracer",
+                     "default − light tracer", "old default − light tracer",
+                     "light tracer k − light tracer 5"], rows)
+    conv = d.get("events_to_converge")
+    if conv:
+        out += ["", f"The light tracer's events to converge (every cap within max("
+                f"{d['tolerance']:.1%}, 3 SE) of 5 events; — where not even 4 are):", ""]
+        classes = list(next(iter(conv.values())))
+        out += md_table(["size"] + classes, [[f"{res}²"] + [
+            "—" if v.get(c) is None else v[c] for c in classes] for res, v in conv.items()])
     return out + ["", f"Source: `{source}`", ""]
 
 
