@@ -42,6 +42,7 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.device_sampler --out out/bench
 	$(PY) -m benchmarks.full_transport --out out/bench
 	$(PY) -m benchmarks.transport_ladder --out out/bench
+	$(PY) -m benchmarks.transport_ladder --table out/bench/transport_ladder.json --out out/bench
 	$(PY) -m benchmarks.transport_ladder --chart out/bench/transport_ladder.json out/bench/full_transport.json --out out/bench
 	$(PY) -m benchmarks.transport_events --out out/bench --sizes 32,48,96
 	$(PY) -m benchmarks.light_tracer_events --out out/bench

@@ -59,6 +59,17 @@ def scene_of(name: str, res: int):
     return setup.scene, setup.labels, list(setup.classes), DemoSettings.from_scene(cfg)
 
 
+def scene_facts(name: str) -> dict:
+    """What the transport table matches a scene by: the suite scene ``name``'s materials,
+    focal length [mm] and mirror α."""
+    from catadioptric.pipeline.request import configure
+    from catadioptric.pipeline.transport import scene_materials
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    cfg = configure(os.path.join(root, "scenes", "suite", f"{name}.toml"))
+    return {"materials": list(scene_materials(cfg)), "focal_length_mm": cfg.device.focal_length_mm,
+            "mirror_alpha": cfg.optics.mirror_alpha}
+
+
 def rungs(labels, a) -> dict:
     """name → (the one-pass renderer's options, spp, walk filter radius [px])."""
     full = {"object_interreflection": True}
@@ -108,9 +119,21 @@ def main(argv=None) -> int:
     ap.add_argument("--sizes", default="32,48,96")
     ap.add_argument("--spp", type=int, default=512)
     ap.add_argument("--ref-spp", type=int, default=2048)
+    ap.add_argument("--table", metavar="LADDER_JSON",
+                    help="write OUT/transport_ladder_table.json (the table the commands ship "
+                         "as catadioptric/pipeline/data/transport_ladder.json) and stop")
     ap.add_argument("--chart", nargs=2, metavar=("LADDER_JSON", "FULL_TRANSPORT_JSON"),
                     help="draw OUT/transport_ladder.png from the two results and stop")
     a = ap.parse_args(argv)
+    if a.table:
+        import json
+        from catadioptric.pipeline.transport import ladder_table
+        with open(a.table) as f:
+            ladder = json.load(f)
+        path = os.path.join(a.out, "transport_ladder_table.json")
+        write_json(path, ladder_table(ladder, {n: scene_facts(n) for n in ladder["scenes"]}))
+        print(path)
+        return 0
     if a.chart:
         import json
         with open(a.chart[0]) as f, open(a.chart[1]) as g:

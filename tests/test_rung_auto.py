@@ -32,21 +32,18 @@ def test_the_default_board_renders_on_the_device_and_says_why(capsys):
     assert choice["distant_error"] > 0.3 and choice["extrapolated"]
     err = capsys.readouterr().err.strip()
     assert err.startswith("rung: device (auto: object radius 12.5 mm") and "0.05" in err
-    # and what the device rung's transport leaves out, on a line of its own
+    # and what the transport ladder measured for the depth rendered, on a line of its own
     lines = err.splitlines()
     assert len(lines) == 2 and lines[1].startswith(
         "transport: 4 scattering events, the walk through the objects (the full transport; "
-        "the series' walk pass averaged within each class over 5² px)"), lines
-    assert "within max(2 %, 3 SE) of 7 on every cap" in lines[1]
+        "the series' walk pass averaged within each class over 5² px); the transport "
+        "ladder's pcb at 96²: every cap of every class within max(2 %, 3 SE) of 7 events"), lines
     old = configure(None, rung="device").replace(
         where="test", render={"object_interreflection": False, "mirror_scatters": 2})
     resolve_rung(old)
     assert capsys.readouterr().err.strip().startswith(
         "transport: 2 scattering events, the walk on the mirror: the object's own light is "
         "direct (on the default board that misses up to 13 % of a silver cap")
-    three = configure(None, rung="device").replace(where="test", render={"mirror_scatters": 3})
-    resolve_rung(three)
-    assert "at 3 events up to 4.2 % of a silver cap" in capsys.readouterr().err
     # a given rung is kept, and nothing is chosen
     kept, none = resolve_rung(configure(None, rung="distant"))
     assert kept.render.rung == "distant" and none is None

@@ -23,8 +23,18 @@ def resolve_rung(cfg: SceneConfig, *, table_path: str | None = None, quiet: bool
     """The scene on a concrete rung: ``[render] rung = "auto"`` (the default) resolved by
     :func:`choose_rung` within ``[render] rung_error``. Every command that renders goes
     through here. Returns ``(cfg, choice)``; ``choice`` is None where the rung was given, else
-    what was chosen and why (recorded in the commands' metadata)."""
+    what was chosen and why (recorded in the commands' metadata). ``[render] mirror_scatters
+    = "auto"`` is resolved here too (:func:`catadioptric.pipeline.transport.choose_events`;
+    the configuration records it), and the device rungs' ``transport:`` line says what the
+    transport ladder measured for the depth rendered."""
+    from catadioptric.pipeline.transport import choose_events, transport_words
     choice = None
+    if cfg.render.mirror_scatters == "auto":
+        events = choose_events(cfg)
+        cfg = cfg.replace(where="transport auto", render={"mirror_scatters": events["events"]})
+        if not quiet:
+            print(f"mirror_scatters: {events['events']} (auto: {events['why']})",
+                  file=sys.stderr)
     if cfg.render.rung == "auto":
         choice = choose_rung(cfg, bound=cfg.render.rung_error, table_path=table_path,
                              quiet=quiet)
@@ -32,28 +42,6 @@ def resolve_rung(cfg: SceneConfig, *, table_path: str | None = None, quiet: bool
     if not quiet and cfg.render.rung in ("device", "collimated"):
         print(f"transport: {transport_words(cfg)}", file=sys.stderr)
     return cfg, choice
-
-
-def transport_words(cfg: SceneConfig) -> str:
-    """What the device rung's camera-side renders follow and what that leaves out, in
-    words (the console's ``transport:`` line; docs/device-rung.md measures it per cap)."""
-    k = cfg.render.mirror_scatters
-    if cfg.render.object_interreflection:
-        filt = cfg.render.walk_filter_px
-        walk = (f"the series' walk pass averaged within each class over {2 * filt + 1}² px"
-                if filt else "the walk unfiltered")
-        left = ("on the default board and two_paints 4 events are within max(2 %, 3 SE) of "
-                "7 on every cap but one or two that noise explains, the brushed part at 5"
-                if k >= 4 else
-                ("at 3 events up to 4.2 % of a silver cap of the default board is left out"
-                 if k == 3 else f"at {k} events more of the object's light is left out")
-                + " (4 are within max(2 %, 3 SE) of the converged reference)")
-        return (f"{k} scattering events, the walk through the objects (the full transport; "
-                f"{walk}); {left}: docs/device-rung.md")
-    return (f"{k} scattering events, the walk on the mirror: the object's own light is "
-            "direct (on the default board that misses up to 13 % of a silver cap; "
-            "[render] object_interreflection = true, the default, renders the full "
-            "transport: docs/device-rung.md)")
 
 
 def object_radius(cfg: SceneConfig) -> float:
@@ -143,5 +131,4 @@ def choose_rung(cfg, *, bound: float, table_path: str | None = None, quiet: bool
     return choice
 
 
-__all__ = ["resolve_rung", "choose_rung", "object_radius", "read_rung_table",
-           "transport_words"]
+__all__ = ["resolve_rung", "choose_rung", "object_radius", "read_rung_table"]

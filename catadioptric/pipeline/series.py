@@ -53,6 +53,9 @@ class DemoSettings:
         ``overrides`` (plain values; None leaves a key as the file has it)."""
         given = {k: v for k, v in overrides.items() if v is not None}
         kw = {k: getattr(cfg.render, k) for k in RENDER_KEYS}
+        if kw["mirror_scatters"] == "auto":  # commands resolve it first (resolve_rung)
+            from catadioptric.pipeline.transport import choose_events
+            kw["mirror_scatters"] = choose_events(cfg)["events"]
         return cls(**{**kw, **given})
 
     @staticmethod

@@ -50,6 +50,12 @@ class ConfigError(InputError):
 
 
 # the value checks are the simulator's own (simulator/checks.py): one set for every file
+def _events_or_auto(v):
+    """``mirror_scatters``: an integer in [1, 8] or "auto" (the transport ladder picks)."""
+    return None if v == "auto" or (ck.is_int(v) and 1 <= v <= 8) else \
+        'an integer in [1, 8] or "auto"'
+
+
 SCHEMA = {
     "device": {"focal_length_mm": ck.num(0, 1e4, open_lo=True),
                "hole_radius_mm": ck.num(0, 1e4),
@@ -70,7 +76,7 @@ SCHEMA = {
                "envmap_width": ck.int_in(8, 1 << 15), "series_spp": ck.int_in(2, 1 << 20),
                "optical_spp": ck.int_in(2, 1 << 20),
                "optical_emitter_samples": ck.int_in(1, 4096),
-               "label_supersample": ck.int_in(1, 16), "mirror_scatters": ck.int_in(1, 8),
+               "label_supersample": ck.int_in(1, 16), "mirror_scatters": _events_or_auto,
                "object_interreflection": ck.boolean(), "walk_filter_px": ck.int_in(0, 16)},
 }
 
@@ -154,7 +160,9 @@ class RenderSettings:
                                  event-converged reference on every cap of the default board
                                  and ``two_paints`` but one or two that noise explains; the
                                  brushed part's scene file asks for 5
-                                 (docs/device-rung.md, "How many events")
+                                 (docs/device-rung.md, "How many events"). "auto": the
+                                 fewest the transport ladder found enough for the scene
+                                 and size (:mod:`catadioptric.pipeline.transport`)
     object_interreflection       device rung, camera side: the walk through the objects too
                                  (the object's own light: object → object, object → mirror
                                  → object; the default). false: the walk on the mirror, the
