@@ -203,11 +203,15 @@ def light_tracer_events_section(d: dict, source: str) -> list[str]:
                      "light tracer k − light tracer 5"], rows)
     conv = d.get("events_to_converge")
     if conv:
-        out += ["", f"The light tracer's events to converge (every cap within max("
-                f"{d['tolerance']:.1%}, 3 SE) of 5 events; — where not even 4 are):", ""]
+        out += ["", f"The light tracer's events to converge: the fewest whose every cap is "
+                f"within {d['tolerance']:.1%} of 5 events (its worst cap there, the largest "
+                "paired SE; — where not even 4 are):", ""]
         classes = list(next(iter(conv.values())))
-        out += md_table(["size"] + classes, [[f"{res}²"] + [
-            "—" if v.get(c) is None else v[c] for c in classes] for res, v in conv.items()])
+        cell = lambda v: "—" if v is None else (  # noqa: E731
+            f"{v['events']} ({v['worst']:+.2%}, SE ≤ {v['max_se']:.2%})"
+            if isinstance(v, dict) else v)
+        out += md_table(["size"] + classes, [[f"{res}²"] + [cell(v.get(c)) for c in classes]
+                                             for res, v in conv.items()])
     return out + ["", f"Source: `{source}`", ""]
 
 

@@ -17,7 +17,7 @@ Per class: the relative difference of the two class means, with its SE from the 
 of both sides (one degree of freedom each: a rough SE). The light tracer's own convergence
 in events: its k-event class means against its 5-event ones (the same seeds, so the same
 paths cut short: the SE is the paired difference's), and per size and class the fewest
-events whose every cap is within max(0.5 %, 3 SE) of 5 events.
+events whose every cap is within 0.5 % of 5 events.
 
 Sample counts are per pixel at 32² (``--light-spp``, ``--camera-spp``) and scaled by
 (32/res)² at the other sizes (to a power of 2), so that every size's render draws the same number of paths
@@ -35,7 +35,7 @@ import numpy as np
 
 CAPS = (5, 35, 58)
 EVENTS = (3, 4, 5)
-#: the light tracer's own convergence: within max(TOLERANCE, 3 SE) of 5 events
+#: the light tracer's own convergence: within TOLERANCE of 5 events on every cap
 TOLERANCE = 0.005
 
 
@@ -68,15 +68,17 @@ def scaled(spp: int, res: int) -> int:
 
 
 def events_to_converge(rows, res: int, classes) -> dict:
-    """Per class: the fewest light-tracer events whose every cap is within
-    max(TOLERANCE, 3 SE) of 5 events at res² (None where not even 4 are)."""
+    """Per class: the fewest light-tracer events whose every cap is within TOLERANCE of 5
+    events at res² (None where not even 4 are), and the largest SE of those differences
+    (the paired SE: small, since fewer events are the same paths cut short)."""
     out = {}
     for c in classes:
         for k in EVENTS[:-1]:
             vs = [r["light_tracer_vs_5_events"][c] for r in rows
                   if r["res"] == res and r["events"] == k and c in r["light_tracer_vs_5_events"]]
-            if vs and all(abs(v["rel"]) <= max(TOLERANCE, 3 * v["se"]) for v in vs):
-                out[c] = k
+            if vs and all(abs(v["rel"]) <= TOLERANCE for v in vs):
+                out[c] = {"events": k, "worst": max((v["rel"] for v in vs), key=abs),
+                          "max_se": max(v["se"] for v in vs)}
                 break
         else:
             out[c] = None
@@ -170,7 +172,7 @@ def main(argv=None) -> int:
                     f"(light {t_light:.0f} s, camera {t_cam:.0f} s)")
         result["events_to_converge"][str(res)] = events_to_converge(
             result["rows"], res, list(light5[caps[0]]))
-        log(f"{res}²: the light tracer within max(0.5 %, 3 SE) of 5 events from",
+        log(f"{res}²: the light tracer within 0.5 % of 5 events from",
             result["events_to_converge"][str(res)])
         os.makedirs(a.out, exist_ok=True)
         write_json(os.path.join(a.out, "light_tracer_events.json"), result)
