@@ -29,7 +29,8 @@ PATH_FLAGS = {"--scene", "--out", "--labels", "--dark", "--captured", "--simulat
               "--series", "--patterns", "--ramp", "--apply-to"}
 #: what the calibration must recover in the example (the bench: f 51 mm, α 0.25, the
 #: target 0.3 mm off along x, γ 2.0) and within what: the worst error of four noise draws
-#: in benchmarks/results/calibration.json (AMD EPYC) times about 2
+#: in benchmarks/results/calibration.json (AMD EPYC) times 1.6 or more (tilt and α: 1.6;
+#: measured on the full transport, 2026-12-24)
 TRUTH = {"focal_length_mm": (51.0, 0.2), "mirror_alpha": (0.25, 0.02),
          "offset_x_mm": (0.3, 0.02), "offset_y_mm": (0.0, 0.02), "tilt_x_deg": (0.0, 0.2),
          "tilt_y_deg": (0.0, 0.2)}
