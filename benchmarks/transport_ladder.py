@@ -46,15 +46,19 @@ def filtered(k: int) -> str:
     return f"full, {k} events, walk filtered 2 px"
 
 
+def suite_config(name: str):
+    """The configuration of the suite scene ``name`` (``scenes/suite/NAME.toml``)."""
+    from catadioptric.pipeline.request import configure
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    return configure(os.path.join(root, "scenes", "suite", f"{name}.toml"))
+
+
 def scene_of(name: str, res: int):
     """(scene, labels, classes, settings) of the suite scene ``name`` on the device rung at
     res² (settings: the scene file's DemoSettings)."""
-    from catadioptric.pipeline.request import configure
     from catadioptric.pipeline.series import DemoSettings
     from catadioptric.pipeline.setup import build_setup
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    cfg = configure(os.path.join(root, "scenes", "suite", f"{name}.toml")).replace(
-        camera={"resolution": res})
+    cfg = suite_config(name).replace(camera={"resolution": res})
     setup = build_setup(cfg, rung="device")
     return setup.scene, setup.labels, list(setup.classes), DemoSettings.from_scene(cfg)
 
@@ -62,10 +66,8 @@ def scene_of(name: str, res: int):
 def scene_facts(name: str) -> dict:
     """What the transport table matches a scene by: the suite scene ``name``'s materials,
     focal length [mm] and mirror α."""
-    from catadioptric.pipeline.request import configure
     from catadioptric.pipeline.transport import scene_materials
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    cfg = configure(os.path.join(root, "scenes", "suite", f"{name}.toml"))
+    cfg = suite_config(name)
     return {"materials": list(scene_materials(cfg)), "focal_length_mm": cfg.device.focal_length_mm,
             "mirror_alpha": cfg.optics.mirror_alpha}
 

@@ -27,10 +27,12 @@ def resolve_rung(cfg: SceneConfig, *, table_path: str | None = None, quiet: bool
     = "auto"`` is resolved here too (:func:`catadioptric.pipeline.transport.choose_events`;
     the configuration records it), and the device rungs' ``transport:`` line says what the
     transport ladder measured for the depth rendered."""
-    from catadioptric.pipeline.transport import choose_events, transport_words
-    choice = None
+    from catadioptric.pipeline.transport import (choose_events, read_transport_table,
+                                                 transport_words)
+    choice, transport_table = None, None
     if cfg.render.mirror_scatters == "auto":
-        events = choose_events(cfg)
+        transport_table = read_transport_table()
+        events = choose_events(cfg, transport_table)
         cfg = cfg.replace(where="transport auto", render={"mirror_scatters": events["events"]})
         if not quiet:
             print(f"mirror_scatters: {events['events']} (auto: {events['why']})",
@@ -40,7 +42,7 @@ def resolve_rung(cfg: SceneConfig, *, table_path: str | None = None, quiet: bool
                              quiet=quiet)
         cfg = cfg.replace(where="rung auto", render={"rung": choice["rung"]})
     if not quiet and cfg.render.rung in ("device", "collimated"):
-        print(f"transport: {transport_words(cfg)}", file=sys.stderr)
+        print(f"transport: {transport_words(cfg, transport_table)}", file=sys.stderr)
     return cfg, choice
 
 

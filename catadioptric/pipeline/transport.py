@@ -126,31 +126,30 @@ def enough(depth: dict) -> bool:
     return all(v["beyond"] <= ALLOWED_BEYOND for v in depth.values())
 
 
+def needed(depths: dict) -> tuple[int, bool]:
+    """(events, enough) of one ladder entry ({events: per class}): the fewest events that
+    are :func:`enough`, else the most measured and False."""
+    ok = [int(k) for k, d in depths.items() if enough(d)]
+    return (min(ok), True) if ok else (max(int(k) for k in depths), False)
+
+
 def choose_events(cfg: SceneConfig, table: dict | None = None) -> dict:
     """``mirror_scatters = "auto"``: ``{"events", "why", "scene", "size"}``, the fewest
     filtered events the ladder found enough for this scene and size (module docstring)."""
     table = table or read_transport_table()
     name, size, where = ladder_entry(cfg, table)
     if name is None:
-        need = []
-        for s in table["scenes"].values():
-            for depths in s["sizes"].values():
-                ok = [int(k) for k, d in depths.items() if enough(d)]
-                need.append(min(ok) if ok else max(int(k) for k in depths))
-        k = max(need)
+        k = max(needed(depths)[0] for s in table["scenes"].values()
+                for depths in s["sizes"].values())
         return {"events": k, "scene": None, "size": None,
                 "why": f"{where}: {k}, the most any ladder scene needed"}
     depths = table["scenes"][name]["sizes"][size]
-    ok = [int(k) for k, d in depths.items() if enough(d)]
-    if ok:
-        k = min(ok)
-        return {"events": k, "scene": name, "size": size,
-                "why": f"{where}: the fewest events with every class ≤ {ALLOWED_BEYOND} cap "
-                       f"beyond max(2 %, 3 SE) of {table['reference_events']} events"}
-    k = max(int(k) for k in depths)
-    return {"events": k, "scene": name, "size": size,
-            "why": f"{where}: none of {', '.join(depths)} events leaves every class ≤ "
-                   f"{ALLOWED_BEYOND} cap beyond; the most measured"}
+    k, ok = needed(depths)
+    why = (f"the fewest events with every class ≤ {ALLOWED_BEYOND} cap beyond max(2 %, 3 SE) "
+           f"of {table['reference_events']} events" if ok else
+           f"none of {', '.join(depths)} events leaves every class ≤ {ALLOWED_BEYOND} cap "
+           "beyond; the most measured")
+    return {"events": k, "scene": name, "size": size, "why": f"{where}: {why}"}
 
 
 def measured_words(cfg: SceneConfig, k: int, table: dict) -> str:
@@ -203,4 +202,4 @@ def transport_words(cfg: SceneConfig, table: dict | None = None) -> str:
 
 
 __all__ = ["scene_materials", "ladder_table", "read_transport_table", "ladder_entry",
-           "choose_events", "measured_words", "transport_words", "ALLOWED_BEYOND"]
+           "needed", "choose_events", "measured_words", "transport_words", "ALLOWED_BEYOND"]
