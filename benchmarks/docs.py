@@ -252,6 +252,14 @@ def calibration_section(d: dict, source: str) -> list[str]:
             f"Source: `{source}`", ""]
 
 
+def seeds_words(st: dict) -> str:
+    """How many seeds each side of the transport ladder had."""
+    if "seeds" not in st:
+        return "two seeds each side"
+    per = ", ".join(f"{n} at {r}²" for r, n in (p.split(":") for p in st["seeds"].split(",")))
+    return f"the reference and the default rung {per} seeds, every other rung two"
+
+
 def transport_ladder_section(d: dict, source: str) -> list[str]:
     """``benchmarks.transport_ladder``: the transports per cap against the event-converged
     reference."""
@@ -260,10 +268,12 @@ def transport_ladder_section(d: dict, source: str) -> list[str]:
     return ["## The transport ladder per cap (`benchmarks.transport_ladder`)", "",
             f"Per cap and class against the reference ({d['reference_events']} events, the "
             f"walk through the objects, unfiltered, spp {st['ref_spp']}): every rung at spp "
-            f"{st['spp']}, two seeds each side; beyond: |bias| > max(2 %, 3 SE), the SE from "
-            "8 × 8 px tiles (`benchmarks/percap.py`). *default* marks the rung the scene "
+            f"{st['spp']}; {seeds_words(st)}; beyond: |bias| > max(2 %, 3 SE), the SE from "
+            "8 × 8 px tiles and the seeds (`benchmarks/percap.py`); in brackets the caps "
+            "an unbiased transport puts beyond by chance (from the SE's degrees of "
+            "freedom, where the results have it). *default* marks the rung the scene "
             "file renders; *SE check*: the mean of z² over the caps of that rung's second "
-            "pair of seeds against its first (1 where the SE is right; above 1 it is "
+            "half of seeds against its first (1 where the SE is right; above 1 it is "
             "low by the square root).", "",
             f"**Machine:** {machine_words(d['machine'])}; **measured:** {d.get('created', '')}.",
             "", f"Reproduce: `{d.get('command', '')}`", "", table(d), "",

@@ -169,6 +169,10 @@ classes of one material.
 mirror_scatters = 5  # the inner caps' light comes object -> mirror -> object and further: 4
                      # events miss up to 28 % of a cap, 5 are within noise of 8
                      # (docs/device-rung.md, "How many events")
+walk_filter_px = 0   # the walk unfiltered: this part's inner caps' light is nearly all
+                     # walk, and filtered it moves a cap by up to 3 % and the design's route
+                     # through the device away from G.p (docs/device-rung.md, "Where the
+                     # filter does not fit")
 
 ''' + "\n".join(entries)
 
