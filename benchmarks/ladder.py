@@ -6,9 +6,14 @@ Rungs (design notes): *device* (projector + ideal lens + GGX mirror, light-trace
 ``direct`` per pattern, and the one-pass reflectance field) and *local* (the distant rung's
 one pass without shadow rays). For each, the series time (60 images; per-pattern renderers
 timed on the caps in ``CAPS`` and scaled to 60) and the relative RMS error of the images
-against the top rung's reference: the *light tracer* at a high sample count (3 scattering
-events: the mirror's interreflection included), which shares no code with the camera-side
-renderers. Each contender runs twice with independent seeds: ``noise`` is the part of the
+against the top rung's reference: the *light tracer* at a high sample count
+(:data:`REFERENCE_EVENTS` scattering events after the lens, mirror and object alike: the
+mirror's and the object's interreflection included, converged to 0.5 % per cap at 4 on
+this board, ``benchmarks.light_tracer_events``), which shares no code with the
+camera-side renderers. The camera side renders the commands' default transport
+(:data:`DEFAULT_TRANSPORT`: 4 events, the walk through the objects, the one pass's walk
+filtered over 5² px as the commands' series) and, beside it, the old default's (2 events,
+the walk on the mirror). Each contender runs twice with independent seeds: ``noise`` is the part of the
 error that is sampling noise, ``excess`` what remains in quadrature once the reference's own
 noise is removed too (for the distant rungs, the physical gap: parallax, the mirror lobe off
 F, glints from the hole's edge). The local rung is also compared with the distant rung (what
@@ -26,6 +31,7 @@ import time
 import numpy as np
 
 from catadioptric.scenes.pcb import PCB
+from catadioptric.simulator.optics.device import DeviceOptics
 from catadioptric.simulator.optics.geometry import DeviceGeometry
 from catadioptric.simulator.files.io import atomic_path, write_json
 from catadioptric.simulator.optics.patterns import BasisPatterns, basis_series
@@ -34,6 +40,11 @@ from catadioptric.simulator.runtime import mi
 from catadioptric.simulator.rendering.scene import DeviceScene, DistantScene
 
 CAPS = [0, 1, 20, 21, 50, 51]
+#: scattering events of the light tracer (the reference and its rungs)
+REFERENCE_EVENTS = 5
+#: the commands' default camera-side transport (scenes/pcb.toml [render]) and the old one
+DEFAULT_TRANSPORT = {"mirror_scatters": 4, "object_interreflection": True}
+OLD_TRANSPORT = {"mirror_scatters": 2, "object_interreflection": False}
 
 
 def class_bias(img, img_diff, ref, ref_diff, labels) -> dict:
@@ -72,7 +83,8 @@ def main(argv=None):
     basis = BasisPatterns.regular(g)
     pcb = PCB()
     shapes = pcb.mitsuba_shapes()
-    dev = DeviceScene(shapes, basis, geometry=g, resolution=a.res)  # optics: 3 scatters
+    dev = DeviceScene(shapes, basis, geometry=g, resolution=a.res,
+                      optics=DeviceOptics(mirror_bounces=REFERENCE_EVENTS))
     col = DeviceScene(shapes, basis, geometry=g, rung="collimated", resolution=a.res)
     dis = DistantScene(shapes, basis, resolution=a.res, max_depth=2)
     labels = pcb.pixel_labels(dev.pixel_points(4))
@@ -116,10 +128,20 @@ def main(argv=None):
         "collimated / ptracer": [(f"spp {s}", per_pattern(lambda seed, s=s: Renderer(
             col, spp=s, seed=seed))) for s in sp(256, 1024, 4096)],
         "device / camera side": [(f"spp {s} × 4", per_pattern(
-            lambda seed, s=s: Renderer(dev, spp=s, seed=seed, emitter_samples=4, method="camera_side")))
+            lambda seed, s=s: Renderer(dev, spp=s, seed=seed, emitter_samples=4,
+                                       method="camera_side", walk_filter=2, labels=labels,
+                                       **DEFAULT_TRANSPORT)))
             for s in sp(16, 64)],
         "device / one pass": [(f"spp {s}", one_pass(lambda seed, s=s: OnePassRenderer(
-            dev, spp=s, seed=seed))) for s in sp(64, 256, 1024)],
+            dev, spp=s, seed=seed, walk_filter=2, labels=labels, **DEFAULT_TRANSPORT)))
+            for s in sp(64, 256, 1024)],
+        "device / camera side, old default (2 events, the walk on the mirror)": [
+            (f"spp {s} × 4", per_pattern(lambda seed, s=s: Renderer(
+                dev, spp=s, seed=seed, emitter_samples=4, method="camera_side",
+                **OLD_TRANSPORT))) for s in sp(64)],
+        "device / one pass, old default (2 events, the walk on the mirror)": [
+            (f"spp {s}", one_pass(lambda seed, s=s: OnePassRenderer(
+                dev, spp=s, seed=seed, **OLD_TRANSPORT))) for s in sp(256, 1024)],
         "distant / direct": [(f"spp 64 × es {e}", per_pattern(lambda seed, e=e: Renderer(
             dis, spp=64, seed=seed, emitter_samples=e))) for e in (4, 16)],
         "distant / one pass": [(f"spp {s}", one_pass(lambda seed, s=s: OnePassRenderer(
@@ -131,7 +153,7 @@ def main(argv=None):
     norm = np.sqrt(np.mean(ref[:, mask] ** 2))
     result = {"res": a.res, "caps": CAPS, "reference": {
         "renderer": f"device, light tracer (ptracer), spp {ref_spp}, 2 seeds averaged, "
-                    "3 scattering events",
+                    f"{REFERENCE_EVENTS} scattering events",
         "seconds_6_caps": t_ref,
         "relative_noise": ref_noise}, "rungs": {}, "machine": {"cpus": os.cpu_count(),
                                                              "variant": mi.variant()}}
