@@ -280,6 +280,30 @@ def transport_ladder_section(d: dict, source: str) -> list[str]:
             f"Source: `{source}`", ""]
 
 
+def seed_sets_section(d: dict, source: str) -> list[str]:
+    """``benchmarks.seed_sets``: the scene file's default against the reference, every
+    pairing of independent sets of seeds."""
+    st = d["settings"]
+    lines = [f"## Beyond by chance or by bias: independent seed sets, `{st['scene']}` at "
+             f"{st['res']}² (`benchmarks.seed_sets`)", "",
+             f"The scene file's default ({d['transport']}) at spp {st['spp']} against the "
+             f"reference ({d['reference_events']} events, the walk through the objects, "
+             f"unfiltered, spp {st['ref_spp']}), {st['sets']} sets of {st['seeds']} seeds each "
+             "side, every set against every set: per class the caps beyond max(2 %, 3 SE) "
+             "(bias ± SE) and, in brackets, how many chance alone puts there.", "",
+             f"**Machine:** {machine_words(d['machine'])}; **measured:** {d.get('created', '')}"
+             f"; seconds: default {d['seconds']['default']:.0f}, reference "
+             f"{d['seconds']['reference']:.0f}.", "", f"Reproduce: `{d.get('command', '')}`", "",
+             "| default set | reference set | class | caps beyond (by chance) |",
+             "| --- | --- | --- | --- |"]
+    for p in d["pairs"]:
+        for c, v in p["classes"].items():
+            caps = ", ".join(f"{j}: {b:+.1%} ± {e:.1%}" for j, b, e in v["beyond"]) or "none"
+            lines.append(f"| {p['default_set']} | {p['reference_set']} | {c} | {caps} "
+                         f"({v['expected_beyond']:.1f}) |")
+    return lines + ["", f"Source: `{source}`", ""]
+
+
 SECTIONS = {"render_rates.json": render_rates_section,
             "transport_ladder.json": transport_ladder_section,
             "calibration.json": calibration_section,
@@ -303,7 +327,9 @@ def page(results: str = RESULTS) -> str:
         with open(f, encoding="utf-8") as fh:
             d = json.load(fh)
         source = os.path.relpath(f, ROOT)
-        fn = SECTIONS.get(os.path.basename(f)) if os.path.dirname(f) == results else None
+        name = os.path.basename(f)
+        fn = (SECTIONS.get(name) or (seed_sets_section if name.startswith("seed_sets_") else None)
+              if os.path.dirname(f) == results else None)
         lines += (fn or recorded_section)(d, source)
     return "\n".join(lines).rstrip() + "\n"
 

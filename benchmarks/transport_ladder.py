@@ -2,28 +2,31 @@
 ``python -m benchmarks.transport_ladder --out out/bench`` (``make bench``).
 
 Per scene (``--scenes``: the default board and the suite's glossy scenes) and size
-(``--sizes`` 32, 48, 96), one-pass basis series (all 60 caps), two seeds each:
+(``--sizes`` 32, 48, 96), one-pass basis series (all 60 caps):
 
 - the reference: :data:`REFERENCE_EVENTS` scattering events, the walk through the objects,
-  unfiltered, at ``--ref-spp`` (on the brushed part 7 events are within noise of 8, on the
-  default board 4 of 5: docs/device-rung.md, "How many events");
+  unfiltered, at ``--ref-spp``, seeds 101, 102, … (on the brushed part 7 events are within
+  noise of 8, on the default board 4 of 5: docs/device-rung.md, "How many events");
 - the rungs of the transport: the full transport (the walk through the objects) at 3, 4
-  and 5 events with the walk's pass filtered over 5 × 5 px (``walk_filter`` 2; the
-  unfiltered ones of the last run before the switch are quoted in docs/device-rung.md), and
-  the old default (2 events, the walk on the mirror), at ``--spp``; the entry names the
-  one the scene's file renders by default (``[render] mirror_scatters``,
-  ``object_interreflection``, ``walk_filter_px``), which is also rendered with two more
-  seeds: the second pair against the first checks the SE (below).
+  and 5 events with the walk's pass filtered over 5 × 5 px (``walk_filter`` 2), at 4 and 5
+  unfiltered, and the old default (2 events, the walk on the mirror), at ``--spp``, seeds
+  1 and 2; the entry names the one the scene's file renders by default (``[render]
+  mirror_scatters``, ``object_interreflection``, ``walk_filter_px``), which is rendered
+  with as many seeds as the reference (``--seeds`` per size: 8 at 32² and 48², 4 at 96²,
+  where the tiles are four times as many); its two halves against each other check the SE
+  (below).
 
-Per cap j and class c: the bias b = mean_c(x_j)/mean_c(ref_j) − 1 and its SE from the two
-seeds of each side over tiles of 8 × 8 px (:mod:`benchmarks.percap`: one degree of freedom
-per tile, not one per side); a cap is *beyond* where |b| > max(2 %, 3 SE). The SE check:
-the default's second pair of seeds against its first, z = Δ/(√2 SE) per cap and class,
-whose mean square is 1 where the SE is right (``se_check``). Writes
-``OUT/transport_ladder.json``: per scene, size, rung and class the bias and SE of every cap,
-the worst cap, the caps beyond, and the seconds of each render. ``--chart`` draws, per class
-of the default board, each rung's time to a 2 % series at 128² (``full_transport.json``)
-against its worst cap's bias here (``transport_ladder.png``).
+Per cap j and class c: the bias b = mean_c(x_j)/mean_c(ref_j) − 1 and its SE from the seeds
+of each side over tiles of 8 × 8 px (:mod:`benchmarks.percap`: N − 1 degrees of freedom per
+tile); a cap is *beyond* where |b| > max(2 %, 3 SE), and ``expected_beyond`` is how many an
+unbiased transport puts there by chance. The SE check: the default's second half of seeds
+against its first, z = Δ/SE per cap and class, whose mean square is 1 where the SE is right
+(``se_check``). Writes ``OUT/transport_ladder.json``: per scene, size, rung and class the
+bias and SE of every cap, the worst cap, the caps beyond and expected beyond, each rung's
+transport as fields (``transport``: events, the walk through the objects, the walk
+filter's radius [px], spp, seeds) and the seconds of each render. ``--chart`` draws, per
+class of the default board, each rung's time to a 2 % series at 128²
+(``full_transport.json``) against its worst cap's bias here (``transport_ladder.png``).
 """
 from __future__ import annotations
 
@@ -44,6 +47,14 @@ OLD = "old default: 2 events, the walk on the mirror"
 
 def filtered(k: int) -> str:
     return f"full, {k} events, walk filtered 2 px"
+
+
+def unfiltered(k: int) -> str:
+    return f"full, {k} events, unfiltered"
+
+
+#: seeds per side of the reference and the default rung, per size (--seeds)
+SEEDS = "32:8,48:8,96:4"
 
 
 def suite_config(name: str):
@@ -73,37 +84,55 @@ def scene_facts(name: str) -> dict:
 
 
 def rungs(labels, a) -> dict:
-    """name → (the one-pass renderer's options, spp, walk filter radius [px])."""
+    """name → (the one-pass renderer's options, spp, its transport as fields: events,
+    object_interreflection, walk_filter_px [px])."""
     full = {"object_interreflection": True}
     filt = {**full, "walk_filter": 2, "labels": labels}
+
+    def fields(k, walk, filter_px):
+        return {"events": k, "object_interreflection": walk, "walk_filter_px": filter_px}
     out = {f"reference ({REFERENCE_EVENTS} events)":
-           ({**full, "mirror_scatters": REFERENCE_EVENTS}, a.ref_spp, 0)}
+           ({**full, "mirror_scatters": REFERENCE_EVENTS}, a.ref_spp,
+            fields(REFERENCE_EVENTS, True, 0))}
     for k in (3, 4, 5):
-        out[filtered(k)] = ({**filt, "mirror_scatters": k}, a.spp, 2)
-    out[OLD] = ({"mirror_scatters": 2}, a.spp, 0)
+        out[filtered(k)] = ({**filt, "mirror_scatters": k}, a.spp, fields(k, True, 2))
+    for k in (4, 5):
+        out[unfiltered(k)] = ({**full, "mirror_scatters": k}, a.spp, fields(k, True, 0))
+    out[OLD] = ({"mirror_scatters": 2}, a.spp, fields(2, False, 0))
     return out
 
 
-def default_rung(settings, names) -> str | None:
-    """The name among ``names`` of the rung the scene file's settings render by default
-    (None where it is not on the ladder)."""
-    if not settings.object_interreflection:
-        name = OLD if settings.mirror_scatters == 2 else None
-    else:
-        name = filtered(settings.mirror_scatters) if settings.walk_filter_px == 2 else None
-    return name if name in names else None
+def default_rung(settings, runs) -> str | None:
+    """The name among ``runs`` (:func:`rungs`) of the rung the scene file's settings render
+    by default (None where it is not on the ladder)."""
+    want = {"events": settings.mirror_scatters,
+            "object_interreflection": bool(settings.object_interreflection),
+            "walk_filter_px": settings.walk_filter_px if settings.object_interreflection else 0}
+    return next((n for n, (_, _, f) in list(runs.items())[1:] if f == want), None)
 
 
-def se_check(extra, first, labels, classes, filter_px) -> dict:
-    """The default's second pair of seeds against its first: per class, the mean of z² over
-    the caps (z = Δ/(√2 SE), SE from the first pair), 1 where the SE is right."""
+def seeds_per_size(text: str) -> dict:
+    """``--seeds`` "32:8,48:8,96:4" → {32: 8, 48: 8, 96: 4} (each ≥ 4: two halves of ≥ 2)."""
+    try:
+        out = {int(r): int(n) for r, n in (p.split(":") for p in text.split(","))}
+    except ValueError:
+        raise SystemExit(f"--seeds: expected SIZE:N,… (e.g. {SEEDS}), got {text!r}") from None
+    if any(n < 4 or n % 2 for n in out.values()):
+        raise SystemExit(f"--seeds: N must be even and ≥ 4, got {text!r}")
+    return out
+
+
+def se_check(renders, labels, classes, filter_px) -> dict:
+    """The default's second half of seeds against its first: per class, the mean of z²
+    over the caps (z = Δ/SE, each half's SE from its own seeds), 1 where the SE is right."""
     from .percap import class_caps
+    half = len(renders) // 2
     out = {}
     for k, name in enumerate(classes):
         if np.sum(labels == k) < 20:
             continue
-        m1, s1, _ = class_caps(*first, labels, k, filter_px=filter_px)
-        m2, s2, _ = class_caps(*extra, labels, k, filter_px=filter_px)
+        m1, s1, _ = class_caps(renders[:half], labels, k, filter_px=filter_px)
+        m2, s2, _ = class_caps(renders[half:], labels, k, filter_px=filter_px)
         z = (m2 - m1) / np.sqrt(s1 ** 2 + s2 ** 2)
         out[name] = round(float(np.mean(z ** 2)), 3)
     return out
@@ -121,6 +150,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sizes", default="32,48,96")
     ap.add_argument("--spp", type=int, default=512)
     ap.add_argument("--ref-spp", type=int, default=2048)
+    ap.add_argument("--seeds", default=SEEDS,
+                    help="seeds per side of the reference and the default rung, per size")
     ap.add_argument("--table", metavar="LADDER_JSON",
                     help="write OUT/transport_ladder_table.json (the table the commands ship "
                          "as catadioptric/pipeline/data/transport_ladder.json) and stop")
@@ -146,35 +177,43 @@ def main(argv=None) -> int:
     result = {"machine": machine(), "created": time.strftime("%Y-%m-%d"),
               "command": "python -m benchmarks.transport_ladder --out out/bench",
               "settings": vars(a), "reference_events": REFERENCE_EVENTS, "scenes": {}}
+    n_seeds = seeds_per_size(a.seeds)
     for name in a.scenes.split(","):
         for res in (int(v) for v in a.sizes.split(",")):
             scene, labels, classes, settings = scene_of(name, res)
             runs = rungs(labels, a)
+            ref_name = next(iter(runs))
             default = default_rung(settings, runs)
-            images, seconds = {}, {}
-            for run, (options, spp, _) in runs.items():
+            n = n_seeds.get(res, 4)
+            images, seconds, transport = {}, {}, {}
+            for run, (options, spp, fields) in runs.items():
+                seeds = (list(range(101, 101 + n)) if run == ref_name else
+                         list(range(1, 1 + n)) if run == default else [1, 2])
                 imgs, ts = [], []
-                for seed in ((1, 2, 3, 4) if run == default else (1, 2)):
+                for seed in seeds:
                     t0 = time.perf_counter()
                     imgs.append(OnePassRenderer(scene, spp=spp, seed=seed, **options)
                                 .render_basis())
                     ts.append(time.perf_counter() - t0)
                 images[run], seconds[run] = np.array(imgs), ts
-                log(f"{name} {res}²: {run} at spp {spp}: {np.mean(ts):.1f} s per render")
-            ref_name = next(iter(runs))
+                transport[run] = {**fields, "spp": spp, "seeds": seeds}
+                log(f"{name} {res}²: {run} at spp {spp}: {np.mean(ts):.1f} s per render, "
+                    f"{len(seeds)} seeds")
             ref = images[ref_name]
-            entry = {"classes": classes, "default": default, "seconds": seconds,
-                     "rungs": {run: bias(images[run][:2], ref, labels, classes,
-                                         x_filter_px=runs[run][2])
+            entry = {"classes": classes, "default": default, "reference": ref_name,
+                     "transport": transport, "seconds": seconds,
+                     "rungs": {run: bias(images[run], ref, labels, classes,
+                                         x_filter_px=runs[run][2]["walk_filter_px"])
                                for run in runs if run != ref_name}}
             if default is not None:
-                entry["se_check"] = se_check(images[default][2:], images[default][:2],
-                                             labels, classes, runs[default][2])
+                entry["se_check"] = se_check(images[default], labels, classes,
+                                             runs[default][2]["walk_filter_px"])
                 log(f"  SE check (mean z², 1 if right) of {default}: {entry['se_check']}")
             for run, per in entry["rungs"].items():
                 log(f"  {run}: " + ", ".join(
                     f"{c} worst {v['worst']:+.2%} ± {v['worst_se']:.2%} (cap {v['worst_cap']}),"
-                    f" {len(v['caps_beyond'])} beyond" for c, v in per.items()))
+                    f" {len(v['caps_beyond'])} beyond ({v['expected_beyond']:.1f} by chance)"
+                    for c, v in per.items()))
             result["scenes"].setdefault(name, {})[str(res)] = entry
             write_json(os.path.join(a.out, "transport_ladder.json"), result)
     print(table(result))
@@ -233,9 +272,30 @@ def machine_words(d: dict) -> str:
     return f"{m.get('cpu', '?')}, {m.get('cores', '?')} cores"
 
 
+def beyond_corrected(v: dict, check: float | None, *, floor: float = 0.02,
+                     n_se: float = 3.0) -> list[int]:
+    """The caps of one class beyond max(floor, n_se SE) once its SE is scaled by the SE
+    check's √(mean z²) where that is above 1 (the SE the check says it is)."""
+    f = max(1.0, check or 1.0) ** 0.5
+    return [j for j, (b, e) in enumerate(zip(v["bias"], v["se"]))
+            if abs(b) > max(floor, n_se * f * e)]
+
+
+def chance(v: dict) -> str:
+    """" (x.x)": the caps expected beyond by chance, where the results have it."""
+    e = v.get("expected_beyond")
+    return "" if e is None else f" ({e:.1f})"
+
+
+def corrected(v: dict, check: float) -> str:
+    """"z² (n)": the SE check and the caps beyond with the SE it implies."""
+    return f"{check} ({len(beyond_corrected(v, check))})"
+
+
 def table(result) -> str:
     lines = ["| scene | size | rung | class | worst bias ± SE (cap) | caps beyond "
-             "max(2 %, 3 SE) | SE check |", "| --- | --- | --- | --- | --- | --- | --- |"]
+             "max(2 %, 3 SE) (by chance) | SE check (caps beyond with the SE it implies) |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
     for name, sizes in result["scenes"].items():
         for res, entry in sizes.items():
             for run, per in entry["rungs"].items():
@@ -245,7 +305,8 @@ def table(result) -> str:
                     lines.append(f"| {name} | {res}² | {run}{' (default)' if default else ''}"
                                  f" | {c} | {v['worst']:+.2%} ± {v['worst_se']:.2%} "
                                  f"({v['worst_cap']}) | {len(v['caps_beyond'])} of "
-                                 f"{len(v['bias'])} | {'' if check is None else check} |")
+                                 f"{len(v['bias'])}{chance(v)} | "
+                                 f"{'' if check is None else corrected(v, check)} |")
     return "\n".join(lines)
 
 

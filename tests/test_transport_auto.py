@@ -24,13 +24,18 @@ def _depth(beyond: int, worst=0.01, se=0.005, cap=3) -> dict:
             "worst_se": se, "worst_cap": cap}
 
 
-def _table(**sizes) -> dict:
+def _table(unfiltered=None, **sizes) -> dict:
     """One ladder scene, the built-in board on the default device, with per size
-    {events: {class: caps beyond}}."""
+    {events: {class: caps beyond}} for the walk filtered over 5² px (and, where given,
+    ``unfiltered``: {size: {events: …}} for the walk unfiltered)."""
+    def depths(d):
+        return {k: {c: _depth(n) for c, n in per.items()} for k, per in d.items()}
+    by_size = {res[1:]: {"2": depths(d)} for res, d in sizes.items()}
+    for res, d in (unfiltered or {}).items():
+        by_size[res]["0"] = depths(d)
     return {"reference_events": 7, "scenes": {"board": {
         "materials": list(PCB_MATERIALS), "focal_length_mm": 50.0, "mirror_alpha": 0.2,
-        "sizes": {res[1:]: {k: {c: _depth(n) for c, n in per.items()}
-                            for k, per in depths.items()} for res, depths in sizes.items()}}}}
+        "sizes": by_size}}}
 
 
 TABLE = _table(s32={"3": {"a": 2, "b": 0}, "4": {"a": 1, "b": 1}, "5": {"a": 0, "b": 0}},
@@ -50,6 +55,26 @@ def test_auto_picks_the_fewest_events_the_ladder_found_enough(res, events):
     assert got["events"] == events and got["scene"] == "board"
     if events == 5:
         assert "none of 3, 4, 5 events" in got["why"]
+
+
+def test_the_depth_is_chosen_for_the_scene_walk_filter():
+    """The walk unfiltered (``walk_filter_px = 0``) reads the ladder's unfiltered depths: by
+    hand, at 32² 4 unfiltered events leave 2 caps of a beyond and 5 none: 5 (where the
+    filtered ones give 4); a filter the ladder did not render (1 px) gets the most any
+    ladder entry needed with any filter (5 at 48², none enough), and the line says so."""
+    table = _table(s32={"3": {"a": 2}, "4": {"a": 1}, "5": {"a": 0}},
+                   s48={"3": {"a": 3}, "4": {"a": 2}, "5": {"a": 2}},
+                   unfiltered={"32": {"4": {"a": 2}, "5": {"a": 0}}})
+    cfg = configure(None).replace(where="test", camera={"resolution": 32})
+    assert choose_events(cfg, table)["events"] == 4
+    raw = cfg.replace(where="test", render={"walk_filter_px": 0})
+    assert choose_events(raw, table)["events"] == 5
+    one = cfg.replace(where="test", render={"walk_filter_px": 1})
+    got = choose_events(one, table)
+    assert got["events"] == 5 and got["scene"] is None and "walk filter 1 px" in got["why"]
+    assert "did not render the walk filter 1 px" in transport_words(one, table)
+    assert "a 2 caps beyond" in transport_words(raw.replace(
+        where="test", render={"mirror_scatters": 4}), table)
 
 
 def test_a_scene_off_the_ladder_gets_the_most_any_ladder_scene_needed():

@@ -4,17 +4,19 @@ follow (``[render] mirror_scatters``), chosen or judged from the transport ladde
 The ladder (``python -m benchmarks.transport_ladder``; shipped reduced as
 ``catadioptric/pipeline/data/transport_ladder.json``) renders the default board and the
 suite's glossy scenes (``two_paints``, ``brushed_aluminium``) at 32², 48² and 96² with the
-full transport (the walk through the objects, the walk's pass filtered) at 3, 4 and 5
-events, and per class and cap compares each with 7 events, unfiltered (the event-converged
-reference). A depth is *enough* for a scene and size where no class has more than
-:data:`ALLOWED_BEYOND` cap beyond max(2 %, 3 SE) of the reference: with 60 caps per class
-and an SE estimated from one pair of seeds, one cap beyond 3 SE is what noise alone puts
-there (other seeds put other caps there; docs/device-rung.md).
+full transport (the walk through the objects) at 3, 4 and 5 events with the walk's pass
+filtered (``walk_filter_px`` 2) and at 4 and 5 unfiltered, and per class and cap compares
+each with 7 events, unfiltered (the event-converged reference). A depth is *enough* for a
+scene, size and walk filter where no class has more than :data:`ALLOWED_BEYOND` cap beyond
+max(2 %, 3 SE) of the reference: with 60 caps per class an unbiased transport puts about
+one of a scene's 120–180 caps beyond 3 SE by chance (the table's ``expected_beyond``, from
+the SE's degrees of freedom; docs/device-rung.md).
 
-``[render] mirror_scatters = "auto"``: the fewest events that are enough for the ladder's
-scene whose materials hold the scene's, at the ladder's size nearest the camera's (the most
-the ladder measured where none is enough); a scene the ladder did not render (other
-materials, another mirror or focal length) gets the most events any ladder scene needed.
+``[render] mirror_scatters = "auto"``: the fewest events that are enough, with the scene's
+walk filter, for the ladder's scene whose materials hold the scene's, at the ladder's size
+nearest the camera's (the most the ladder measured where none is enough); a scene the
+ladder did not render (other materials, another mirror or focal length, another walk
+filter) gets the most events any ladder scene needed.
 Every device-rung command says on its ``transport:`` line what the ladder measured for the
 depth it renders (:func:`transport_words`).
 """
@@ -54,14 +56,17 @@ def _class_entry(v: dict) -> dict:
         else (lambda j: abs(v["bias"][j]))
     j = max(caps, key=score)
     return {"beyond": len(v["caps_beyond"]), "caps_beyond": v["caps_beyond"],
+            "expected_beyond": v.get("expected_beyond"),
             "worst": v["bias"][j], "worst_se": v["se"][j], "worst_cap": j}
 
 
 def ladder_table(ladder: dict, scenes: dict) -> dict:
     """The shipped table from a transport ladder's results (``transport_ladder.json``):
-    per scene (``scenes``: name → its materials, focal length [mm] and mirror α) and size,
-    per filtered depth and class, the caps beyond max(2 %, 3 SE) of the reference and the
-    worst cap's bias ± SE (among those beyond where any is)."""
+    per scene (``scenes``: name → its materials, focal length [mm] and mirror α), size and
+    walk filter's radius [px] ("2", "0"), per depth of the full transport and class, the
+    caps beyond max(2 %, 3 SE) of the reference, how many chance alone puts there, and the
+    worst cap's bias ± SE (among those beyond where any is). Each rung's transport is read
+    from its fields (``transport``: events, object_interreflection, walk_filter_px)."""
     out = {"source": "benchmarks/results/transport_ladder.json",
            "command": ladder.get("command"), "machine": ladder.get("machine"),
            "created": ladder.get("created"), "reference_events": ladder["reference_events"],
@@ -69,13 +74,15 @@ def ladder_table(ladder: dict, scenes: dict) -> dict:
     for name, by_size in ladder["scenes"].items():
         sizes = {}
         for res, entry in by_size.items():
-            depths = {}
+            filters: dict = {}
             for rung, per in entry["rungs"].items():
-                if not rung.startswith("full, ") or "filtered" not in rung:
+                t = entry["transport"][rung]
+                if not t["object_interreflection"]:
                     continue
-                k = rung.split(",")[1].split()[0]
-                depths[k] = {c: _class_entry(v) for c, v in per.items()}
-            sizes[res] = dict(sorted(depths.items(), key=lambda kv: int(kv[0])))
+                filters.setdefault(str(t["walk_filter_px"]), {})[str(t["events"])] = {
+                    c: _class_entry(v) for c, v in per.items()}
+            sizes[res] = {f: dict(sorted(d.items(), key=lambda kv: int(kv[0])))
+                          for f, d in sorted(filters.items(), reverse=True)}
         out["scenes"][name] = {**scenes[name], "sizes": sizes}
     return out
 
@@ -133,17 +140,37 @@ def needed(depths: dict) -> tuple[int, bool]:
     return (min(ok), True) if ok else (max(int(k) for k in depths), False)
 
 
+def _depths(table: dict, name: str, size: str, filter_px: int) -> dict | None:
+    """{events: per class} of one ladder entry for the walk filter's radius [px] (None
+    where the ladder did not render that filter)."""
+    return table["scenes"][name]["sizes"][size].get(str(filter_px))
+
+
+def _most_needed(table: dict, filter_px: int) -> int:
+    """The most events any ladder scene and size needed with this walk filter (with any,
+    where the ladder did not render it)."""
+    entries = [d for s in table["scenes"].values() for by_filter in s["sizes"].values()
+               for f, d in by_filter.items() if f == str(filter_px)]
+    if not entries:
+        entries = [d for s in table["scenes"].values() for by_filter in s["sizes"].values()
+                   for d in by_filter.values()]
+    return max(needed(d)[0] for d in entries)
+
+
 def choose_events(cfg: SceneConfig, table: dict | None = None) -> dict:
     """``mirror_scatters = "auto"``: ``{"events", "why", "scene", "size"}``, the fewest
-    filtered events the ladder found enough for this scene and size (module docstring)."""
+    events of the full transport, with the scene's walk filter, that the ladder found
+    enough for this scene and size (module docstring)."""
     table = table or read_transport_table()
+    filt = cfg.render.walk_filter_px
     name, size, where = ladder_entry(cfg, table)
-    if name is None:
-        k = max(needed(depths)[0] for s in table["scenes"].values()
-                for depths in s["sizes"].values())
+    depths = None if name is None else _depths(table, name, size, filt)
+    if depths is None:
+        k = _most_needed(table, filt)
+        if name is not None:
+            where = f"{where} did not render the walk filter {filt} px"
         return {"events": k, "scene": None, "size": None,
                 "why": f"{where}: {k}, the most any ladder scene needed"}
-    depths = table["scenes"][name]["sizes"][size]
     k, ok = needed(depths)
     why = (f"the fewest events with every class ≤ {ALLOWED_BEYOND} cap beyond max(2 %, 3 SE) "
            f"of {table['reference_events']} events" if ok else
@@ -152,24 +179,40 @@ def choose_events(cfg: SceneConfig, table: dict | None = None) -> dict:
     return {"events": k, "scene": name, "size": size, "why": f"{where}: {why}"}
 
 
+def _pct(x: float) -> str:
+    """A relative value in per cent, two decimals below 1 % (so that 0.04 % is not 0.0 %)."""
+    return f"{x:+.2%}" if abs(x) < 0.01 else f"{x:+.1%}"
+
+
+def _chance(v: dict) -> str:
+    e = v.get("expected_beyond")
+    return "" if e is None else f", {e:.1f} expected by chance"
+
+
 def measured_words(cfg: SceneConfig, k: int, table: dict) -> str:
-    """What the ladder measured for ``k`` filtered events on this scene's ladder entry, in
-    words (nothing where the scene or that depth is not on the ladder)."""
+    """What the ladder measured for ``k`` events of the full transport with the scene's
+    walk filter on this scene's ladder entry, in words (nothing where the scene, that
+    filter or that depth is not on the ladder)."""
     name, size, where = ladder_entry(cfg, table)
     if name is None:
         return where
-    depth = table["scenes"][name]["sizes"][size].get(str(k))
+    filt = cfg.render.walk_filter_px
+    depths = _depths(table, name, size, filt)
+    if depths is None:
+        return f"{where} did not render the walk filter {filt} px"
+    depth = depths.get(str(k))
     ref = table["reference_events"]
     if depth is None:
-        return f"{where} did not render {k} events"
+        return f"{where} did not render {k} events with the walk filter {filt} px"
     beyond = {c: v for c, v in depth.items() if v["beyond"]}
     if not beyond:
         worst = max(depth.items(), key=lambda cv: abs(cv[1]["worst"]))
         return (f"{where}: every cap of every class within max(2 %, 3 SE) of {ref} events "
-                f"(worst {worst[0]} {worst[1]['worst']:+.1%} ± {worst[1]['worst_se']:.1%})")
+                f"(worst {worst[0]} {_pct(worst[1]['worst'])} ± "
+                f"{_pct(worst[1]['worst_se'])[1:]})")
     return (f"{where}, against {ref} events: " + "; ".join(
         f"{c} {v['beyond']} cap{'s' if v['beyond'] > 1 else ''} beyond max(2 %, 3 SE) "
-        f"(cap {v['worst_cap']} {v['worst']:+.1%} ± {v['worst_se']:.1%})"
+        f"(cap {v['worst_cap']} {_pct(v['worst'])} ± {_pct(v['worst_se'])[1:]}{_chance(v)})"
         for c, v in beyond.items()) + ", every other cap within")
 
 
@@ -190,8 +233,7 @@ def transport_words(cfg: SceneConfig, table: dict | None = None) -> str:
         table = table or read_transport_table()
     except InputError as e:
         return f"{head}; {e}"
-    said = measured_words(cfg, k, table) if filt == 2 else \
-        "the transport ladder measures the walk filtered over 5² px only"
+    said = measured_words(cfg, k, table)
     auto = choose_events(cfg, table)
     if auto["scene"] is None:
         fewer = f"; mirror_scatters = \"auto\" would render {auto['events']}, the most any needed"
