@@ -46,6 +46,7 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.transport_ladder --chart out/bench/transport_ladder.json out/bench/full_transport.json --out out/bench
 	$(PY) -m benchmarks.seed_sets --out out/bench --scene pcb --res 32
 	$(PY) -m benchmarks.seed_sets --out out/bench --scene brushed_aluminium --res 32
+	$(PY) -m benchmarks.seed_sets --out out/bench --scene brushed_aluminium --res 96 --seeds 4
 	$(PY) -m benchmarks.transport_events --out out/bench --sizes 32,48,96
 	$(PY) -m benchmarks.light_tracer_events --out out/bench
 	$(PY) -m benchmarks.design_budget --out out/bench

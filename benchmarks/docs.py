@@ -286,7 +286,9 @@ def seed_sets_section(d: dict, source: str) -> list[str]:
     st = d["settings"]
     lines = [f"## Beyond by chance or by bias: independent seed sets, `{st['scene']}` at "
              f"{st['res']}² (`benchmarks.seed_sets`)", "",
-             f"The scene file's default ({d['transport']}) at spp {st['spp']} against the "
+             "The scene file's default ("
+             + ", ".join(f"{k} {v}" for k, v in d["transport"].items())
+             + f") at spp {st['spp']} against the "
              f"reference ({d['reference_events']} events, the walk through the objects, "
              f"unfiltered, spp {st['ref_spp']}), {st['sets']} sets of {st['seeds']} seeds each "
              "side, every set against every set: per class the caps beyond max(2 %, 3 SE) "
