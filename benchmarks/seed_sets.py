@@ -44,15 +44,17 @@ def main(argv=None) -> int:
                "object_interreflection": s.object_interreflection}
     if s.object_interreflection and s.walk_filter_px:
         options.update(walk_filter=s.walk_filter_px, labels=labels)
+    seeds = {side: [[1000 * i + off + j for j in range(1, a.seeds + 1)]
+                    for i in range(1, a.sets + 1)]
+             for side, off in (("default", 0), ("reference", 500))}
     t0 = time.perf_counter()
-    default = [np.array([OnePassRenderer(scene, spp=a.spp, seed=1000 * i + j, **options)
-                         .render_basis() for j in range(1, a.seeds + 1)])
-               for i in range(1, a.sets + 1)]
+    default = [np.array([OnePassRenderer(scene, spp=a.spp, seed=s, **options).render_basis()
+                         for s in set_]) for set_ in seeds["default"]]
     t1 = time.perf_counter()
-    ref = [np.array([OnePassRenderer(scene, spp=a.ref_spp, seed=1000 * i + 500 + j,
+    ref = [np.array([OnePassRenderer(scene, spp=a.ref_spp, seed=s,
                                      mirror_scatters=REFERENCE_EVENTS,
                                      object_interreflection=True).render_basis()
-                     for j in range(1, a.seeds + 1)]) for i in range(1, a.sets + 1)]
+                     for s in set_]) for set_ in seeds["reference"]]
     t2 = time.perf_counter()
     log(f"{a.scene} {a.res}²: default {t1 - t0:.0f} s, reference {t2 - t1:.0f} s")
     pairs = []
@@ -73,10 +75,7 @@ def main(argv=None) -> int:
                          f"--res {a.res}", "settings": vars(a), "transport": {
                   k: v for k, v in options.items() if k != "labels"},
               "reference_events": REFERENCE_EVENTS,
-              "seeds": {"default": [[1000 * i + j for j in range(1, a.seeds + 1)]
-                                    for i in range(1, a.sets + 1)],
-                        "reference": [[1000 * i + 500 + j for j in range(1, a.seeds + 1)]
-                                      for i in range(1, a.sets + 1)]},
+              "seeds": seeds,
               "seconds": {"default": t1 - t0, "reference": t2 - t1}, "pairs": pairs}
     path = os.path.join(a.out, f"seed_sets_{a.scene}_{a.res}.json")
     write_json(path, result)

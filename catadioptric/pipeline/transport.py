@@ -149,12 +149,10 @@ def _depths(table: dict, name: str, size: str, filter_px: int) -> dict | None:
 def _most_needed(table: dict, filter_px: int) -> int:
     """The most events any ladder scene and size needed with this walk filter (with any,
     where the ladder did not render it)."""
-    entries = [d for s in table["scenes"].values() for by_filter in s["sizes"].values()
-               for f, d in by_filter.items() if f == str(filter_px)]
-    if not entries:
-        entries = [d for s in table["scenes"].values() for by_filter in s["sizes"].values()
-                   for d in by_filter.values()]
-    return max(needed(d)[0] for d in entries)
+    entries = [(f, d) for s in table["scenes"].values() for by_filter in s["sizes"].values()
+               for f, d in by_filter.items()]
+    same = [d for f, d in entries if f == str(filter_px)]
+    return max(needed(d)[0] for d in (same or [d for _, d in entries]))
 
 
 def choose_events(cfg: SceneConfig, table: dict | None = None) -> dict:
