@@ -54,6 +54,25 @@ def set_variant(name: str | None = None) -> str:
     return name
 
 
+#: (plugin name, variant) pairs registered by :func:`register_bsdf`.
+_REGISTERED: set[tuple[str, str]] = set()
+
+
+def bsdf_registered(name: str) -> bool:
+    """Whether :func:`register_bsdf` registered the BSDF plugin ``name`` for the active
+    variant (a plugin's class derives from that variant's ``mi.BSDF``)."""
+    return (name, mi.variant()) in _REGISTERED
+
+
+def register_bsdf(name: str, cls) -> str:
+    """Register the Python BSDF class ``cls`` as Mitsuba plugin ``name`` for the active
+    variant; return ``name``."""
+    mi.register_bsdf(name, lambda props: cls(props))
+    _REGISTERED.add((name, mi.variant()))
+    return name
+
+
 set_variant()
 
-__all__ = ["mi", "dr", "set_variant", "default_variant", "SUPPORTED_VARIANTS"]
+__all__ = ["mi", "dr", "set_variant", "default_variant", "SUPPORTED_VARIANTS",
+           "bsdf_registered", "register_bsdf"]

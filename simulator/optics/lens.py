@@ -14,18 +14,14 @@ Registered under ``ideal_lens``, not ``thinlens``, which is Mitsuba's thin-lens 
 from __future__ import annotations
 
 from ..errors import InputError
-from ..runtime import dr, mi
+from ..runtime import bsdf_registered, dr, mi, register_bsdf
 
 PLUGIN = "ideal_lens"
 
 
-_registered: set[str] = set()
-
-
 def register() -> str:
     """Register ``ideal_lens`` for the active variant (once per variant); return the name."""
-    variant = mi.variant()
-    if variant in _registered:
+    if bsdf_registered(PLUGIN):
         return PLUGIN
 
     class IdealLens(mi.BSDF):
@@ -68,6 +64,4 @@ def register() -> str:
         def to_string(self):
             return f"IdealLens[focal_length={self.focal_length} mm]"
 
-    mi.register_bsdf(PLUGIN, lambda props: IdealLens(props))
-    _registered.add(variant)
-    return PLUGIN
+    return register_bsdf(PLUGIN, IdealLens)
