@@ -86,6 +86,7 @@ def events_to_converge(rows, res: int, classes) -> dict:
 
 
 def main(argv=None) -> int:
+    from catadioptric.pipeline.renderers import device_transport
     from catadioptric.pipeline.settings import RenderSettings
     from catadioptric.scenes.pcb import LABELS, PCB
     from catadioptric.simulator.files.io import write_json
@@ -126,11 +127,10 @@ def main(argv=None) -> int:
                                  optics=DeviceOptics(mirror_bounces=k), resolution=res)
                   for k in EVENTS}
         labels = scenes[EVENTS[-1]].pixel_labels(pcb.shape_labels())
-        filt = {"walk_filter": s.walk_filter_px, "labels": labels} if s.walk_filter_px else {}
         t0 = time.perf_counter()
         series = {name: [OnePassRenderer(scenes[EVENTS[-1]], spp=cspp, seed=sd, **opts)
                          .render_basis() for sd in seeds]
-                  for name, opts in (("default", {**default, **filt}),
+                  for name, opts in (("default", device_transport(s, labels)),
                                      ("old_default", {"mirror_scatters": 2}))}
         log(f"{res}²: the default and old default series, two seeds: "
             f"{time.perf_counter() - t0:.0f} s")

@@ -21,6 +21,7 @@ import numpy as np
 
 
 def main(argv=None) -> int:
+    from catadioptric.pipeline.renderers import device_transport
     from catadioptric.simulator.files.io import write_json
     from catadioptric.simulator.rendering.render import OnePassRenderer
 
@@ -40,10 +41,7 @@ def main(argv=None) -> int:
         raise SystemExit("--sets and --seeds must be ≥ 2")
     log = lambda *m: print(*m, file=sys.stderr, flush=True)  # noqa: E731
     scene, labels, classes, s = scene_of(a.scene, a.res)
-    options = {"mirror_scatters": s.mirror_scatters,
-               "object_interreflection": s.object_interreflection}
-    if s.object_interreflection and s.walk_filter_px:
-        options.update(walk_filter=s.walk_filter_px, labels=labels)
+    options = device_transport(s, labels)
     seeds = {side: [[1000 * i + off + j for j in range(1, a.seeds + 1)]
                     for i in range(1, a.sets + 1)]
              for side, off in (("default", 0), ("reference", 500))}

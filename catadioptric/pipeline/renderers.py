@@ -20,6 +20,21 @@ METHODS = ("per-pattern", "one-pass", "light-tracer")
 SECOND_SEED = 7919
 
 
+def device_transport(settings, labels) -> dict:
+    """The device rung's camera-side transport as renderer keywords: ``settings``'
+    ``mirror_scatters`` events, the walk through the objects with ``object_interreflection``,
+    and the walk's pass filtered within each class of ``labels`` over ``walk_filter_px``
+    [px] where there is a walk (more than one event). The filter is the same in the series
+    and in every per-pattern render: it is linear and the same for every pattern, so the ±
+    patterns and captures stay G·w of the series."""
+    s = settings
+    transport = {"mirror_scatters": s.mirror_scatters,
+                 "object_interreflection": s.object_interreflection}
+    if s.walk_filter_px and s.mirror_scatters > 1:
+        transport.update(walk_filter=s.walk_filter_px, labels=labels)
+    return transport
+
+
 def make_renderer(setup, settings, *, method: str = "per-pattern",
                   seed: int, spp: int | None = None, emitter_samples: int | None = None):
     """The application's one renderer factory (every command's renders come from here).
@@ -39,13 +54,7 @@ def make_renderer(setup, settings, *, method: str = "per-pattern",
     spp = spp or s.spp
     es = emitter_samples or s.emitter_samples
     device = setup.rung in ("device", "collimated")
-    # the device rung's transport; its walk filter in the series and in every per-pattern
-    # render alike: the filter is linear and the same for every pattern, so the ± patterns
-    # and captures stay G·w of the series
-    transport = ({"mirror_scatters": s.mirror_scatters,
-                  "object_interreflection": s.object_interreflection} if device else {})
-    if device and s.walk_filter_px and s.mirror_scatters > 1:
-        transport.update(walk_filter=s.walk_filter_px, labels=setup.labels)
+    transport = device_transport(s, setup.labels) if device else {}
     if method == "one-pass":
         return OnePassRenderer(setup.scene, spp=spp, seed=seed,
                                shadow_rays=setup.rung != "local", **transport)
