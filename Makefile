@@ -49,6 +49,7 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.seed_sets --out out/bench --scene brushed_aluminium --res 96 --seeds 4
 	$(PY) -m benchmarks.transport_events --out out/bench --sizes 32,48,96
 	$(PY) -m benchmarks.light_tracer_events --out out/bench
+	$(PY) -m benchmarks.light_tracer_seeds --out out/bench --res 32
 	$(PY) -m benchmarks.design_budget --out out/bench
 	$(PY) -m benchmarks.design_instances --out out/bench
 	$(PY) -m benchmarks.design_instances --out out/bench --scenes brushed_aluminium+spread,pcb+spread --results design_instances_spread.json

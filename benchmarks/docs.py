@@ -185,7 +185,10 @@ def light_tracer_events_section(d: dict, source: str) -> list[str]:
            "mirror), and the light tracer at k against itself at 5 events (the same seeds: "
            "the same paths cut short, its SE the paired difference's). Two seeds each; "
            "per class the relative difference of the class means ± its SE (from the two "
-           "seeds of both sides: one degree of freedom each, a rough SE).", "",
+           "seeds of both sides: one degree of freedom each, a rough SE). The board's "
+           "normal-mapped BSDFs reach the light tracer through `adjoint` (until "
+           "2026-12-24, 13:00 UTC, the light tracer did not render their adjoint: "
+           "docs/rendering.md).", "",
            f"**Machine:** {machine_words(d['machine'])}; **measured:** {d.get('created', '')}.",
            "", f"Reproduce: `{d.get('command', '')}`", ""]
     pm = lambda v: "" if v is None else f"{v['rel']:+.2%} ± {v['se']:.2%}"  # noqa: E731
@@ -306,6 +309,36 @@ def seed_sets_section(d: dict, source: str) -> list[str]:
     return lines + ["", f"Source: `{source}`", ""]
 
 
+def light_tracer_seeds_section(d: dict, source: str) -> list[str]:
+    """``benchmarks.light_tracer_seeds``: the default against the light tracer, N seeds a
+    side, per cap."""
+    tr = d["default"]
+    lines = [f"## The default against the light tracer with {d['seeds']} seeds a side, "
+             f"{d['res']}² (`benchmarks.light_tracer_seeds`)", "",
+             "The commands' default one-pass series ("
+             + ", ".join(f"{k} {v}" for k, v in tr.items())
+             + f"; spp {d['camera_spp']}) against the light tracer (`ptracer`, "
+             f"{d['light_events']} scattering events, spp {d['light_spp']}; the board's "
+             f"normal-mapped BSDFs through `adjoint`), {d['seeds']} seeds each side: per "
+             "class and cap the bias of the class mean ± its SE over tiles and seeds "
+             "(`benchmarks/percap.py`), beyond max(2 %, 3 SE) marked, and how many caps "
+             "chance alone puts beyond.", "",
+             f"**Machine:** {machine_words(d['machine'])}; **measured:** {d.get('created', '')}"
+             f"; seconds: light tracer {d['seconds']['light_tracer']:.0f}, camera side "
+             f"{d['seconds']['camera_side']:.0f}.", "", f"Reproduce: `{d.get('command', '')}`",
+             "", "| class (pixels) | " + " | ".join(
+                 f"cap {r['cap']}" for r in next(iter(d["classes"].values())))
+             + " | beyond by chance |",
+             "| --- | " + " | ".join("---" for _ in next(iter(d["classes"].values())))
+             + " | --- |"]
+    for c, rows in d["classes"].items():
+        cells = [f"{r['bias']:+.2%} ± {r['se']:.2%}" + (" (beyond)" if r["beyond"] else "")
+                 for r in rows]
+        lines.append(f"| {c} ({d['pixels'][c]}) | " + " | ".join(cells)
+                     + f" | {d['expected_beyond'][c]:.2f} |")
+    return lines + ["", f"Source: `{source}`", ""]
+
+
 SECTIONS = {"render_rates.json": render_rates_section,
             "transport_ladder.json": transport_ladder_section,
             "calibration.json": calibration_section,
@@ -330,8 +363,10 @@ def page(results: str = RESULTS) -> str:
             d = json.load(fh)
         source = os.path.relpath(f, ROOT)
         name = os.path.basename(f)
-        fn = (SECTIONS.get(name) or (seed_sets_section if name.startswith("seed_sets_") else None)
-              if os.path.dirname(f) == results else None)
+        prefixed = (seed_sets_section if name.startswith("seed_sets_") else
+                    light_tracer_seeds_section if name.startswith("light_tracer_seeds_")
+                    else None)
+        fn = (SECTIONS.get(name) or prefixed) if os.path.dirname(f) == results else None
         lines += (fn or recorded_section)(d, source)
     return "\n".join(lines).rstrip() + "\n"
 
