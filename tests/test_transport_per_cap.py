@@ -23,11 +23,13 @@ def test_the_default_series_against_the_light_tracer_per_cap():
     """The independent check that opened issue 35, smaller: the commands' default series
     (``render --patterns basis:60``'s transport: 4 events, the walk through the objects, its
     pass filtered) of the default board at 32² against the light tracer (``ptracer``, 5
-    scattering events after the lens), caps 27 and 45, two seeds each side: every class
-    within max(2 %, 3 SE) (measured: silver +2.8 % ± 1.7 % and +0.2 % ± 2.0 %, substrate and
-    gold within 0.7 %). The old default (2 events, the walk on the mirror), rendered the same
-    way, is beyond it for silver on cap 27 (measured −5.4 % ± 0.7 %), so the test tells the
-    transports apart. About 20 s on 2 cores."""
+    scattering events after the lens; the board's normal-mapped BSDFs through ``adjoint``),
+    caps 27 and 45, two seeds each side: every class within max(2 %, 3 SE) (measured: silver
+    +2.3 % ± 1.7 % and +0.3 % ± 2.1 %, gold −0.8 % ± 0.5 % and +0.4 % ± 1.0 %, substrate
+    within 0.1 %; before the light tracer's adjoint, substrate and gold to 0.7 %). The old
+    default (2 events, the walk on the mirror), rendered the same way, is beyond it for
+    silver on cap 27 (measured −5.9 % ± 0.7 %), so the test tells the transports apart.
+    About 20 s on 2 cores."""
     cfg = configure(None, rung="device", res=32)
     settings = DemoSettings.from_scene(cfg)
     assert (settings.mirror_scatters, settings.object_interreflection,
