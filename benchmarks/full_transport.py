@@ -17,7 +17,7 @@ renders, after a compile at spp 4):
   walk's pass averaged within each class over 5 × 5 px
   (:mod:`catadioptric.simulator.rendering.walk_filter`, r = 2 px): the per-pixel noise of
   the filtered images (their neighbours correlated), the class means per cap kept (the
-  bias: ``benchmarks.walk_filter``).
+  bias: ``benchmarks.transport_ladder``).
 
 Per curve: the time at which its worst class reaches 2 % per-pixel noise
 (:func:`benchmarks.run.time_to_worst`, interpolated between measured points, never

@@ -20,7 +20,7 @@ cap's class mean on the default board and ≤ 0.7 % on the brushed part, whose i
 are all walk. Dividing by the direct light first (filtering W/D, "demodulated") kept the
 texture but failed where D is small and noisy: −32 to −56 % on the brushed part's caps;
 not kept. Neighbouring pixels of the result are correlated: a per-pixel noise measured on
-it is its own (``tests/test_device_rung.py``, ``benchmarks/walk_filter.py``).
+it is its own (``tests/test_device_rung.py``, ``benchmarks/transport_ladder.py``).
 """
 from __future__ import annotations
 
