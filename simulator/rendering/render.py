@@ -127,7 +127,9 @@ class Renderer:
         ``optics.mirror_bounces``, the light tracer's).
     object_interreflection:
         Device rung, camera side: the walk also through the object (default False: the
-        object's light is direct, :mod:`.integrators.device_field`).
+        object's light is direct, and silver's worst cap on the default board is 7–13 %
+        low at 2 events; the commands render True with 4 events:
+        :mod:`.integrators.device_field`).
     walk_rate:
         Device rung, camera side, more than one scattering event: as
         :class:`OnePassRenderer`'s — the light the walk's vertices bring (smooth, ≤ 1 % of a
@@ -296,9 +298,10 @@ class OnePassRenderer:
     one BSDF sample per camera sample), ``shadow_rays`` (False: the local rung); device
     rung: ``mirror_scatters`` (default ``optics.mirror_bounces``), ``mirror_connection``
     (``analytic``, the default, or ``traced``) and ``object_interreflection`` (default
-    False): :mod:`.integrators.device_field`; ``walk_rate`` (default 4): with more than one
-    scattering event, the light the walk's vertices bring (after the first scattering: on
-    the default board ≤ 1 % of a class's mean, ≤ 20 % of an outer cap's, and smooth) is
+    False, biased per cap: silver's worst cap on the default board 7–13 % low at 2 events;
+    the commands render True with 4 events): :mod:`.integrators.device_field`;
+    ``walk_rate`` (default 4): with more than one scattering event, the light the walk's
+    vertices bring (after the first scattering: on the default board ≤ 1 % of a class's mean, ≤ 20 % of an outer cap's, and smooth) is
     rendered in a pass of its own at spp / walk_rate camera samples (at least 1; seed
     :func:`pattern_seed` (seed, "walk")), the object point's own connection at spp; 1
     renders both in one pass. Both are unbiased; the walk's pass costs a quarter.

@@ -81,12 +81,16 @@ distant rung (calibrated unit radiance arrives at F as 1).
    - Whether the walk of ``mirror_scatters`` also passes through the object (its own
      interreflection: object → object, object → mirror → object): ``false`` keeps the walk
      on the mirror, so that the object's light is direct, as ``max_depth = 2`` says and as
-     the distant rung renders it; the light tracer follows every surface. On the default
-     board at 2 events the object's own interreflection is 0.70 % (substrate), 0.10 %
-     (silver) and 0.04 % (gold) of a class's mean (worst cap 3.9 %) and 85 % of the
-     substrate's variance (``benchmarks/device_sampler.py``, 128²); at 3 events the part
-     through the object (object → mirror → object) adds up to 1.4 / 2.4 / 1.4 %
-     (``benchmarks/ladder.py``). (Default: false)
+     the distant rung renders it; the light tracer follows every surface. ``false`` is
+     biased per cap: with 2 events (the commands' old default) silver's worst cap on the
+     default board is 7–13 % low and 55–57 of its 60 caps miss by more than 2 %
+     (``benchmarks/transport_ladder.py``), though summed over the caps it is ≤ 1 % of a
+     class's mean, which the bright inner caps dominate. The commands render ``true`` with 4
+     events and the walk filtered (5 events unfiltered on the brushed part), within max(2 %,
+     3 SE) of the event-converged reference per class and cap (``docs/device-rung.md``, the
+     default since 2026-12-24); the plugin's default is the
+     least transport, for the ladder's lower rungs.
+     (Default: false)
  * - object_branch
    - |bool|
    - With ``object_interreflection``: the object branch from each mirror vertex but the
