@@ -293,6 +293,30 @@ def test_device_field_plugin_from_a_dictionary():
     assert isinstance(given, DeviceFieldIntegrator)
 
 
+def test_the_objects_extent_leaves_out_the_lens_by_its_id():
+    """The object branch aims at the objects' extent: the bounding box of every shape but
+    the mirror, the lens and emitters. The lens is found by the ``lens`` parameter's id, so
+    a scene that names its lens otherwise says so; left at ``lens`` there, the lens's disk
+    (50 mm) would be taken for an object. The oracle: the object's own bounding box."""
+    scene = mi.load_dict({
+        "type": "scene",
+        "mirror": {"type": "rectangle", "to_world": mi.ScalarTransform4f().translate(
+            [0, 0, 30]) @ mi.ScalarTransform4f().scale(60)},
+        "fresnel": {"type": "disk", "to_world": mi.ScalarTransform4f().translate(
+            [0, 0, -20]) @ mi.ScalarTransform4f().scale(50)},
+        "part": {"type": "cube", "to_world": mi.ScalarTransform4f().translate([1, -2, 0])
+                 @ mi.ScalarTransform4f().scale([3, 4, 0.5])}})
+    part = next(sh for sh in scene.shapes() if sh.id() == "part").bbox()
+    named = mi.load_dict({"type": "device_field", "lens": "fresnel"}).region_of(scene)
+    np.testing.assert_allclose(named, (part.min.x, part.max.x, part.min.y, part.max.y,
+                                       part.max.z), atol=1e-5)
+    unnamed = mi.load_dict({"type": "device_field"}).region_of(scene)
+    assert unnamed[0] == pytest.approx(-50, abs=1e-3) and unnamed[3] == pytest.approx(
+        50, abs=1e-3)
+    with pytest.raises(Exception, match="lens and mirror name the same shape"):
+        mi.load_dict({"type": "device_field", "lens": "mirror"})
+
+
 @pytest.mark.parametrize("sampler, extra", [
     ("multijitter", {}),
     ("independent", {"cap_samples": 2, "cap_group": 7, "lane_caps": 3}),

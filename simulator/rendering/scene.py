@@ -48,7 +48,8 @@ class DistantLight:
 class DeviceLight:
     """The device (or collimated) rung's illumination: a collimated beam from the lens plane
     ``lens_z_mm`` (projector + lens, or ``directionalarea``) scattered by the mirror shape
-    with id ``mirror_id``, calibrated by ``calibration``."""
+    with id ``mirror_id`` (the lens, where there is one, has id ``lens_id``), calibrated
+    by ``calibration``."""
 
     basis: BasisPatterns
     geometry: object  # catadioptric.simulator.optics.geometry.DeviceGeometry
@@ -58,6 +59,7 @@ class DeviceLight:
     direct_only: bool  # the object's own light is direct (max_depth 2)
     projector: object = None
     mirror_id: str = "mirror"
+    lens_id: str = "lens"
 
     def camera_side_problem(self) -> str | None:
         """Why the camera-side transport (:mod:`catadioptric.simulator.rendering.integrators.device_field`) does
@@ -84,6 +86,7 @@ class DeviceLight:
                 "hole_radius_mm": float(g.hole_radius_mm),
                 "rim_radius_mm": float(g.rim_radius_mm),
                 "lens_z_mm": float(self.optics.lens_z_mm), "mirror": self.mirror_id,
+                "lens": self.lens_id,
                 "calibration_theta_deg": floats(np.degrees(c.theta)),
                 "calibration_factor": floats(factor),
                 "beam_irradiance": float(c.beam_irradiance),

@@ -68,6 +68,10 @@ distant rung (calibrated unit radiance arrives at F as 1).
  * - mirror
    - |string|
    - Id of the mirror shape in the scene. (Default: ``mirror``)
+ * - lens
+   - |string|
+   - Id of the lens shape in the scene (none is required), left out of the objects' extent
+     with the mirror and the emitters. (Default: ``lens``)
  * - calibration_theta_deg, calibration_factor, beam_irradiance
    - string, |float|
    - The calibration c(θ) on a grid of θ and E⊥ (:mod:`catadioptric.simulator.optics.calibration`). (Default:
@@ -530,6 +534,10 @@ class _DeviceIntegrator(CameraPassIntegrator):
         self.z_lens = P.get(props, "lens_z_mm", _OPTICS.lens_z_mm, float, plugin=pl,
                             what="a number < 0 [mm]", check=lambda v: v < 0)
         self.mirror_id = str(props.get("mirror", "mirror"))
+        self.lens_id = str(props.get("lens", "lens"))
+        if self.lens_id == self.mirror_id:
+            raise InputError(f"{pl}: lens and mirror name the same shape id "
+                             f"{self.mirror_id!r}")
         self.mirror_scatters = P.get(props, "mirror_scatters", _OPTICS.mirror_bounces, int,
                                      plugin=pl,
                                      what="an integer in [1, 8]", check=lambda v: 1 <= v <= 8)
@@ -606,7 +614,7 @@ class _DeviceIntegrator(CameraPassIntegrator):
         (:func:`scatter_chain`); None without such shapes."""
         def find():
             boxes = [s.bbox() for s in scene.shapes()
-                     if s.id() not in (self.mirror_id, "lens") and not s.is_emitter()]
+                     if s.id() not in (self.mirror_id, self.lens_id) and not s.is_emitter()]
             if not boxes:
                 return None
             lo = np.min([[b.min.x, b.min.y] for b in boxes], axis=0)
