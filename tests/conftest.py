@@ -30,16 +30,19 @@ def small_demo(tmp_path_factory):
     return out
 
 
-#: The slowest files, slowest first (seconds per file on two workers, AMD EPYC 2 cores,
-#: ``pytest -n 2 --dist loadfile --durations=0``): test_sweep ≈ 160 (Ray's processes
-#: starting under the other worker's load; mostly waiting), test_device_rung 51,
-#: test_stability 42, test_series 28, test_interrupts 25, test_scenes 24, test_cli 23. With
-#: ``--dist loadfile`` a worker takes the next file when it is free, so running the long
-#: files first (longest-processing-time first) keeps one long file from starting last and
-#: running alone. The order changes no test's result: each file's tests keep their order.
-SLOW_FIRST = ("test_sweep.py", "test_device_rung.py",
-              "test_stability.py", "test_series.py", "test_interrupts.py", "test_scenes.py",
-              "test_cli.py")
+#: The slowest files, slowest first (seconds per file, setup included, on two workers with a
+#: warm kernel cache, AMD EPYC 2 cores, ``pytest -n 2 --dist loadfile --durations=0``,
+#: 2026-12-24): test_device_route 113 (one test: the device route as the README writes it),
+#: test_sweep 96 (Ray's processes starting under the other worker's load; mostly waiting),
+#: test_route 49, test_device_rung 42, test_transport_per_cap 39, test_stability 31,
+#: test_cli 26, test_report_browser 25, test_design_instances 23, test_interrupts 22; of
+#: 570 s in all. With ``--dist loadfile`` a worker takes the next file when it is free, so
+#: running the long files first (longest-processing-time first) keeps one long file from
+#: starting last and running alone. The order changes no test's result: each file's tests
+#: keep their order.
+SLOW_FIRST = ("test_device_route.py", "test_sweep.py", "test_route.py", "test_device_rung.py",
+              "test_transport_per_cap.py", "test_stability.py", "test_cli.py",
+              "test_report_browser.py", "test_design_instances.py", "test_interrupts.py")
 
 
 def pytest_collection_modifyitems(items):
