@@ -304,7 +304,8 @@ class OnePassRenderer:
     vertices bring (after the first scattering: on the default board ≤ 1 % of a class's
     mean, ≤ 20 % of an outer cap's, and smooth) is rendered in a pass of its own at spp /
     walk_rate camera samples (at least 1; seed :func:`pattern_seed` (seed, "walk")), the
-    object point's own connection at spp; 1 renders both in one pass. Both are unbiased; the walk's pass costs a quarter.
+    object point's own connection at spp; 1 renders both in one pass. Both are unbiased;
+    the walk's pass costs a quarter.
     ``walk_options``: how the walk through the objects is sampled (``device_field``'s
     ``vertex_mis``, ``object_branch``, ``object_splits``; :data:`WALK_OPTIONS`).
     ``walk_filter`` r [px] (with the walk's own pass): its images filtered within each

@@ -92,9 +92,8 @@ distant rung (calibrated unit radiance arrives at F as 1).
      class's mean, which the bright inner caps dominate. The commands render ``true`` with 4
      events and the walk filtered (5 events unfiltered on the brushed part), within max(2 %,
      3 SE) of the event-converged reference per class and cap (``docs/device-rung.md``, the
-     default since 2026-12-24); the plugin's default is the
-     least transport, for the ladder's lower rungs.
-     (Default: false)
+     default since 2026-12-24); the plugin's default is the least transport, for the
+     ladder's lower rungs. (Default: false)
  * - object_branch
    - |bool|
    - With ``object_interreflection``: the object branch from each mirror vertex but the
